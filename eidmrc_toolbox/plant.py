@@ -1,0 +1,206 @@
+"""The nonlinear stochastic plant of the paper, eq. (1).
+
+``dx = [A x + B1 u + B2 wd + Hf(t, x)] dt + AS x dw``,  ``y = C x``,
+with ``w`` a scalar Wiener process (Itô interpretation).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+
+from ._validation import as_matrix, check_callable, frozen_array
+from .errors import InputError
+
+__all__ = ["LinearStateCoupling", "StochasticPlant", "signal_names"]
+
+
+def signal_names(prefix: str, count: int) -> list[str]:
+    """python-control style indexed signal names: ``prefix[0]``, ``prefix[1]``, ..."""
+    return [f"{prefix}[{i}]" for i in range(count)]
+
+
+@dataclass(frozen=True, eq=False)
+class LinearStateCoupling:
+    """A nonlinearity term of the form ``Hf(t, x) = gain * x[source] * direction``.
+
+    The paper's F-18 example writes ``Hf(t, x) = 0.1 x1(t)`` without saying which
+    state equations the term enters; ``direction`` makes that explicit. It is a
+    picklable callable (unlike a lambda), so scenarios that use it can be sent
+    to process pools.
+
+    Parameters
+    ----------
+    gain : float
+        Scalar factor (0.1 in the paper).
+    source : int
+        Index of the state that drives the term (0 for ``x1``).
+    direction : array_like, shape (n,)
+        Vector the term is added along.
+    """
+
+    gain: float
+    source: int
+    direction: np.ndarray
+
+    def __post_init__(self):
+        direction = np.asarray(self.direction, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(direction)):
+            raise InputError("direction must be finite", argument="direction")
+        if not 0 <= int(self.source) < direction.size:
+            raise InputError(
+                f"source must index a state (0 <= source < {direction.size}); "
+                f"got {self.source}",
+                argument="source",
+            )
+        object.__setattr__(self, "gain", float(self.gain))
+        object.__setattr__(self, "source", int(self.source))
+        object.__setattr__(self, "direction", frozen_array(direction))
+
+    def __call__(self, t, x):
+        """Evaluate ``Hf(t, x)``; ``x`` may be a batch of shape ``(..., n)``."""
+        x = np.asarray(x, dtype=float)
+        return self.gain * x[..., self.source, None] * self.direction
+
+
+@dataclass(frozen=True, eq=False)
+class StochasticPlant:
+    """Specification of the stochastic plant (1).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix.
+    B1 : array_like, shape (n, m)
+        Control input matrix; must have full column rank (``B1+`` must exist).
+    C : array_like, shape (q, n)
+        Output matrix; must have full row rank.
+    B2 : array_like, shape (n, p), optional
+        Disturbance input matrix; defaults to ``B1``.
+    AS : array_like, shape (n, n), optional
+        Diffusion matrix of the multiplicative noise ``AS x dw``; defaults to zeros.
+    nonlinearity : callable, optional
+        ``Hf(t, x) -> ndarray`` of shape (n,). The simulator calls it with a batch
+        ``x`` of shape ``(n_paths, n)`` and expects shape ``(n_paths, n)`` back;
+        write it with ``x[..., i]`` indexing. ``None`` means ``Hf = 0``.
+    name : str
+        System name used for the python-control system.
+
+    Raises
+    ------
+    InputError, DimensionError
+        Non-finite entries, non-conformable shapes, ``B1`` not of full column
+        rank or ``C`` not of full row rank.
+
+    Examples
+    --------
+    >>> plant = StochasticPlant(A=[[-1.0]], B1=[[1.0]], C=[[1.0]])
+    >>> plant.n, plant.m, plant.q, plant.p
+    (1, 1, 1, 1)
+    """
+
+    A: np.ndarray
+    B1: np.ndarray
+    C: np.ndarray
+    B2: np.ndarray | None = None
+    AS: np.ndarray | None = None
+    nonlinearity: Callable | None = field(default=None)
+    name: str = "plant"
+
+    def __post_init__(self):
+        A = as_matrix("A", self.A, square=True)
+        n = A.shape[0]
+        B1 = as_matrix("B1", self.B1, shape=(n, None))
+        C = as_matrix("C", self.C, shape=(None, n))
+        B2 = B1 if self.B2 is None else as_matrix("B2", self.B2, shape=(n, None))
+        AS = frozen_array(np.zeros((n, n))) if self.AS is None else as_matrix(
+            "AS", self.AS, shape=(n, n)
+        )
+        if np.linalg.matrix_rank(B1) < B1.shape[1]:
+            raise InputError(
+                f"B1 must have full column rank {B1.shape[1]} so that its pseudo-inverse "
+                f"B1+ = (B1' B1)^-1 B1' exists; got rank {np.linalg.matrix_rank(B1)}",
+                argument="B1",
+            )
+        if np.linalg.matrix_rank(C) < C.shape[0]:
+            raise InputError(
+                f"C must have full row rank {C.shape[0]} (no redundant outputs); "
+                f"got rank {np.linalg.matrix_rank(C)}",
+                argument="C",
+            )
+        if self.nonlinearity is not None:
+            check_callable("nonlinearity", self.nonlinearity)
+        if not isinstance(self.name, str):
+            raise InputError("name must be a string", argument="name")
+        for key, val in (("A", A), ("B1", B1), ("C", C), ("B2", B2), ("AS", AS)):
+            object.__setattr__(self, key, val)
+
+    # dimensions -------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Number of states."""
+        return self.A.shape[0]
+
+    @property
+    def m(self) -> int:
+        """Number of control inputs."""
+        return self.B1.shape[1]
+
+    @property
+    def q(self) -> int:
+        """Number of measured outputs."""
+        return self.C.shape[0]
+
+    @property
+    def p(self) -> int:
+        """Number of disturbance inputs."""
+        return self.B2.shape[1]
+
+    # derived matrices -----------------------------------------------------
+    @property
+    def B1_pinv(self) -> np.ndarray:
+        """``B1+ = (B1' B1)^{-1} B1'``, the left inverse used by the EID estimate (9)."""
+        return frozen_array(np.linalg.solve(self.B1.T @ self.B1, self.B1.T))
+
+    @property
+    def is_controllable(self) -> bool:
+        """Whether ``(A, B1)`` is controllable (rank test on the controllability matrix)."""
+        return _full_rank(control.ctrb(self.A, self.B1))
+
+    @property
+    def is_observable(self) -> bool:
+        """Whether ``(C, A)`` is observable."""
+        return _full_rank(control.obsv(self.A, self.C))
+
+    def drift_nonlinearity(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Evaluate ``Hf(t, x)``, returning zeros when the plant has none."""
+        if self.nonlinearity is None:
+            return np.zeros_like(np.asarray(x, dtype=float))
+        return np.asarray(self.nonlinearity(t, x), dtype=float)
+
+    def to_statespace(self) -> control.StateSpace:
+        """The linear part as a ``control.StateSpace``.
+
+        Inputs are ``u[0..m-1]`` then ``wd[0..p-1]``; outputs ``y[0..q-1]``;
+        states ``x[0..n-1]``. The noise and ``Hf`` are not part of it.
+        """
+        return control.ss(
+            self.A,
+            np.hstack([self.B1, self.B2]),
+            self.C,
+            np.zeros((self.q, self.m + self.p)),
+            inputs=signal_names("u", self.m) + signal_names("wd", self.p),
+            outputs=signal_names("y", self.q),
+            states=signal_names("x", self.n),
+            name=self.name,
+        )
+
+
+def _full_rank(M: np.ndarray) -> bool:
+    # An SVD-based rank with a scale-aware tolerance: ctrb/obsv matrices mix
+    # powers of A, so an absolute tolerance would be meaningless.
+    s = np.linalg.svd(M, compute_uv=False)
+    return bool(s[-1] > max(M.shape) * np.finfo(float).eps * s[0]) if s.size else False

@@ -1,0 +1,229 @@
+"""References and disturbances as picklable callables of time.
+
+Every signal ``s`` has a dimension ``s.dim`` and evaluates at a scalar time to
+an array of shape ``(dim,)`` or at an array of times of shape ``(N,)`` to an
+array of shape ``(N, dim)``. They are frozen dataclasses (not lambdas), so
+scenarios can be pickled to process pools and compared by value.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import DimensionError, InputError
+
+__all__ = [
+    "Constant",
+    "Ramp",
+    "Signal",
+    "Sinusoid",
+    "Stack",
+    "Zero",
+    "as_signal",
+    "evaluate",
+]
+
+
+class Signal:
+    """Base class: a vector signal of time. Subclasses define ``_evaluate``."""
+
+    dim: int
+
+    def __call__(self, t):
+        t_arr = np.asarray(t, dtype=float)
+        out = self._evaluate(np.atleast_1d(t_arr))
+        return out[0] if t_arr.ndim == 0 else out
+
+    def _evaluate(self, t: np.ndarray) -> np.ndarray:  # (N,) -> (N, dim)
+        raise NotImplementedError
+
+
+def _finite(name, value) -> float:
+    if isinstance(value, bool):
+        raise InputError(f"{name} must be a real number; got a bool", argument=name)
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be a real number", argument=name) from exc
+    if not np.isfinite(x):
+        raise InputError(f"{name} must be finite; got {x}", argument=name)
+    return x
+
+
+@dataclass(frozen=True)
+class Zero(Signal):
+    """The zero signal of dimension ``dim``."""
+
+    dim: int = 1
+
+    def __post_init__(self):
+        dim = self.dim
+        if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
+            raise InputError(f"dim must be a positive integer; got {self.dim!r}", argument="dim")
+
+    def _evaluate(self, t):
+        return np.zeros((t.size, self.dim))
+
+
+@dataclass(frozen=True)
+class Constant(Signal):
+    """A scalar constant ``value`` (dimension 1)."""
+
+    value: float = 0.0
+    dim: int = 1
+
+    def __post_init__(self):
+        object.__setattr__(self, "value", _finite("value", self.value))
+        object.__setattr__(self, "dim", 1)
+
+    def _evaluate(self, t):
+        return np.full((t.size, 1), self.value)
+
+
+@dataclass(frozen=True)
+class Sinusoid(Signal):
+    """``amplitude * sin(omega t + phase) + offset`` (dimension 1).
+
+    ``0.5 sin(pi t)`` is ``Sinusoid(0.5, np.pi)``; ``2 cos(pi t)`` is
+    ``Sinusoid(2, np.pi, phase=np.pi / 2)``.
+    """
+
+    amplitude: float
+    omega: float
+    phase: float = 0.0
+    offset: float = 0.0
+    dim: int = 1
+
+    def __post_init__(self):
+        for key in ("amplitude", "omega", "phase", "offset"):
+            object.__setattr__(self, key, _finite(key, getattr(self, key)))
+        object.__setattr__(self, "dim", 1)
+
+    @property
+    def period(self) -> float:
+        """``2 pi / |omega|`` (inf for a constant)."""
+        return np.inf if self.omega == 0 else 2 * np.pi / abs(self.omega)
+
+    def _evaluate(self, t):
+        return (self.amplitude * np.sin(self.omega * t + self.phase) + self.offset)[:, None]
+
+
+@dataclass(frozen=True)
+class Ramp(Signal):
+    """``slope * t + offset`` on the window ``start < t <= stop``, zero elsewhere.
+
+    The paper's ``d1(t) = 2.9 t`` for ``15 < t <= 45`` is ``Ramp(2.9, 15, 45)``.
+    ``start=-inf`` / ``stop=inf`` give an unbounded ramp; ``slope=0`` a pulse.
+    """
+
+    slope: float
+    start: float = -np.inf
+    stop: float = np.inf
+    offset: float = 0.0
+    dim: int = 1
+
+    def __post_init__(self):
+        object.__setattr__(self, "slope", _finite("slope", self.slope))
+        object.__setattr__(self, "offset", _finite("offset", self.offset))
+        start, stop = float(self.start), float(self.stop)
+        if np.isnan(start) or np.isnan(stop) or not start < stop:
+            raise InputError(f"need start < stop; got start={start}, stop={stop}", argument="stop")
+        object.__setattr__(self, "start", start)
+        object.__setattr__(self, "stop", stop)
+        object.__setattr__(self, "dim", 1)
+
+    def _evaluate(self, t):
+        on = (t > self.start) & (t <= self.stop)
+        return np.where(on, self.slope * t + self.offset, 0.0)[:, None]
+
+
+@dataclass(frozen=True)
+class Stack(Signal):
+    """Channels stacked into one vector signal: ``Stack([s1, s2])(t) = [s1(t), s2(t)]``."""
+
+    channels: tuple
+    dim: int = 0
+
+    def __post_init__(self):
+        chans = tuple(self.channels)
+        if not chans:
+            raise InputError("channels must not be empty", argument="channels")
+        for i, c in enumerate(chans):
+            if not isinstance(c, Signal):
+                raise InputError(
+                    f"channels[{i}] must be a Signal; got {type(c).__name__}",
+                    argument="channels",
+                )
+        object.__setattr__(self, "channels", chans)
+        object.__setattr__(self, "dim", sum(c.dim for c in chans))
+
+    def _evaluate(self, t):
+        return np.hstack([c._evaluate(t) for c in self.channels])
+
+
+@dataclass(frozen=True, eq=False)
+class _Callable(Signal):
+    """Adapter for a user callable ``f(t) -> (dim,)``; evaluated point by point."""
+
+    func: object
+    dim: int
+
+    def _evaluate(self, t):
+        out = np.empty((t.size, self.dim))
+        for i, ti in enumerate(t):
+            val = np.asarray(self.func(float(ti)), dtype=float).reshape(-1)
+            if val.size != self.dim:
+                raise DimensionError(
+                    f"signal returned {val.size} values at t={ti}; expected {self.dim}",
+                    argument="signal",
+                )
+            out[i] = val
+        return out
+
+
+def as_signal(name: str, value, dim: int) -> Signal:
+    """Turn ``value`` into a :class:`Signal` of dimension ``dim``.
+
+    Accepts a :class:`Signal`, ``None`` or ``0`` (zero), a constant vector, a
+    sequence of per-channel signals, or a callable ``f(t) -> (dim,)``.
+
+    Raises
+    ------
+    DimensionError
+        The signal's dimension is not ``dim``.
+    InputError
+        ``value`` is none of the accepted kinds.
+    """
+    if value is None or (np.isscalar(value) and not isinstance(value, str) and value == 0):
+        return Zero(dim)
+    if isinstance(value, Signal):
+        sig = value
+    elif callable(value):
+        sig = _Callable(value, dim)
+        sig(0.0)  # fail early with a clear message if the callable does not fit
+    elif isinstance(value, Sequence) and value and all(isinstance(v, Signal) for v in value):
+        sig = Stack(tuple(value))
+    else:
+        try:
+            vec = np.asarray(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise InputError(
+                f"{name} must be a Signal, a callable of t, or a constant vector",
+                argument=name,
+            ) from exc
+        if not np.all(np.isfinite(vec)):
+            raise InputError(f"{name} must be finite", argument=name)
+        sig = Stack(tuple(Constant(v) for v in vec))
+    if sig.dim != dim:
+        raise DimensionError(f"{name} must have dimension {dim}; got {sig.dim}", argument=name)
+    return sig
+
+
+def evaluate(signal: Signal, timepts) -> np.ndarray:
+    """Evaluate ``signal`` on ``timepts`` (shape (N,)) -> array (N, dim)."""
+    t = np.asarray(timepts, dtype=float).reshape(-1)
+    return signal._evaluate(t)
+

@@ -1,0 +1,22 @@
+"""Shared fixtures. Plots are tested headless."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np
+import pytest
+
+from eidmrc_toolbox.examples import f18
+
+
+@pytest.fixture(scope="session")
+def f18_example():
+    """The paper's F-18 scenario (immutable, so shared)."""
+    return f18()
+
+
+@pytest.fixture
+def rng():
+    """A fixed-seed generator."""
+    return np.random.default_rng(20261212)

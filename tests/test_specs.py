@@ -1,0 +1,160 @@
+"""Specifications: plant, MRC, EID filter, gains, scenario — values and validation."""
+
+import dataclasses
+import pickle
+
+import numpy as np
+import pytest
+
+from eidmrc_toolbox import (
+    MRC,
+    DimensionError,
+    EIDFilter,
+    Gains,
+    InputError,
+    LinearStateCoupling,
+    Scenario,
+    StochasticPlant,
+)
+from eidmrc_toolbox.examples import f18
+
+
+def test_plant_dimensions_defaults_and_pinv():
+    A = np.diag([-1.0, -2.0, -3.0])
+    B1 = np.array([[1.0], [0.0], [1.0]])
+    C = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]])
+    plant = StochasticPlant(A, B1, C)
+    assert (plant.n, plant.m, plant.q, plant.p) == (3, 1, 2, 1)
+    np.testing.assert_array_equal(plant.B2, B1)
+    np.testing.assert_array_equal(plant.AS, np.zeros((3, 3)))
+    np.testing.assert_allclose(plant.B1_pinv @ B1, [[1.0]])
+    np.testing.assert_allclose(plant.B1_pinv, [[0.5, 0.0, 0.5]])
+    assert not plant.is_controllable  # x[1] is not reached by B1 in a diagonal A
+    assert plant.is_observable
+    sys = plant.to_statespace()
+    assert sys.input_labels == ["u[0]", "wd[0]"]
+    assert sys.output_labels == ["y[0]", "y[1]"]
+    np.testing.assert_allclose(sys.dcgain()[:, 0], C @ np.linalg.solve(-A, B1)[:, 0])
+
+
+def test_plant_arrays_are_read_only():
+    plant = StochasticPlant([[0.0]], [[1.0]], [[1.0]])
+    with pytest.raises(ValueError):
+        plant.A[0, 0] = 1.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        plant.A = np.eye(1)
+
+
+@pytest.mark.parametrize(
+    "kwargs, argument",
+    [
+        (dict(A=[[1.0, 0.0]], B1=[[1.0]], C=[[1.0]]), "A"),
+        (dict(A=[[np.nan]], B1=[[1.0]], C=[[1.0]]), "A"),
+        (dict(A=np.eye(2), B1=[[1.0]], C=[[1.0, 0.0]]), "B1"),
+        (dict(A=np.eye(2), B1=[[1.0, 2.0], [2.0, 4.0]], C=[[1.0, 0.0]]), "B1"),
+        (dict(A=np.eye(2), B1=[[1.0], [0.0]], C=[[1.0, 0.0], [2.0, 0.0]]), "C"),
+        (dict(A=np.eye(2), B1=[[1.0], [0.0]], C=[[1.0, 0.0, 0.0]]), "C"),
+        (dict(A=np.eye(2), B1=[[1.0], [0.0]], C=[[1.0, 0.0]], AS=np.eye(3)), "AS"),
+        (dict(A=np.eye(2), B1=[[1.0], [0.0]], C=[[1.0, 0.0]], B2=[[1.0]]), "B2"),
+        (dict(A=np.eye(1), B1=[[1.0]], C=[[1.0]], nonlinearity=3), "nonlinearity"),
+        (dict(A="abc", B1=[[1.0]], C=[[1.0]]), "A"),
+    ],
+)
+def test_plant_rejects_bad_input(kwargs, argument):
+    with pytest.raises(InputError) as info:
+        StochasticPlant(**kwargs)
+    assert info.value.argument == argument
+    assert argument in str(info.value)
+    assert isinstance(info.value, ValueError)
+
+
+def test_mrc_cutoff_forms():
+    assert np.array_equal(MRC(2.0, 5.0).wm, [[5.0]])
+    np.testing.assert_array_equal(MRC(2.0, 5.0, channels=3).wm, 5.0 * np.eye(3))
+    np.testing.assert_array_equal(MRC(2.0, [250, 100]).wm, np.diag([250.0, 100.0]))
+    full = MRC(1.0, [[2.0, 1.0], [0.0, 3.0]])
+    assert not full.is_diagonal and full.channels == 2
+    assert MRC(2.0, [1, 2]).fundamental == pytest.approx(np.pi)
+    np.testing.assert_allclose(MRC(2.0, 1.0).harmonics(3), np.pi * np.array([1, 2, 3]))
+    np.testing.assert_allclose(MRC(2.0, [1, 2]).with_cutoff_scale(3).wm, np.diag([3.0, 6.0]))
+
+
+@pytest.mark.parametrize(
+    "args, kwargs, argument",
+    [
+        ((0.0, 1.0), {}, "period"),
+        ((-1.0, 1.0), {}, "period"),
+        ((np.inf, 1.0), {}, "period"),
+        ((1.0, 0.0), {}, "cutoff"),
+        ((1.0, [1.0, -2.0]), {}, "cutoff"),
+        ((1.0, [[1.0, 0.0], [0.0, -1.0]]), {}, "cutoff"),
+        ((1.0, "fast"), {}, "cutoff"),
+        ((1.0, [1.0, 2.0]), {"channels": 3}, "channels"),
+        ((1.0, 1.0), {"channels": 0}, "channels"),
+    ],
+)
+def test_mrc_rejects_bad_input(args, kwargs, argument):
+    with pytest.raises(InputError) as info:
+        MRC(*args, **kwargs)
+    assert info.value.argument == argument
+
+
+def test_eid_filter_values_and_validation():
+    f = EIDFilter(Ae=np.diag([-101.0, -51.0]), Be=np.diag([100.0, 50.0]), Ce=np.eye(2))
+    np.testing.assert_allclose(f.dc_gain, np.diag([100 / 101, 50 / 51]))
+    np.testing.assert_allclose(f.effective_A, -np.eye(2))
+    g = EIDFilter.first_order([10.0, 20.0, 30.0])
+    assert g.order == 3 and g.m == 3
+    np.testing.assert_allclose(g.dc_gain, np.eye(3))
+    with pytest.raises(InputError, match="Hurwitz"):
+        EIDFilter(Ae=[[0.0]], Be=[[1.0]], Ce=[[1.0]])
+    with pytest.raises(DimensionError) as info:
+        EIDFilter(Ae=-np.eye(2), Be=np.ones((2, 1)), Ce=np.ones((2, 2)))
+    assert info.value.argument == "Ce"
+    with pytest.raises(InputError):
+        EIDFilter.first_order([1.0, -1.0])
+
+
+def test_gains_dimensions():
+    g = Gains(Ko=np.ones((1, 3)), Km=np.ones((1, 2)), L=np.ones((3, 2)))
+    g.check_dimensions(n=3, m=1, q=2, k=2)
+    with pytest.raises(DimensionError, match="Km"):
+        g.check_dimensions(n=3, m=1, q=2, k=3)
+    with pytest.raises(DimensionError):
+        Gains(Ko=np.ones((1, 3)), Km=np.ones((2, 2)), L=np.ones((3, 2)))
+
+
+def test_linear_state_coupling_batches():
+    hf = LinearStateCoupling(0.1, 0, [1.0, 1.0])
+    np.testing.assert_allclose(hf(0.0, [2.0, 5.0]), [0.2, 0.2])
+    batch = np.array([[1.0, 0.0], [3.0, 1.0]])
+    np.testing.assert_allclose(hf(0.0, batch), [[0.1, 0.1], [0.3, 0.3]])
+    with pytest.raises(InputError):
+        LinearStateCoupling(0.1, 2, [1.0, 1.0])
+
+
+def test_f18_scenario_matches_paper_and_pickles():
+    ex = f18()
+    assert ex.plant.n == 2 and ex.mrc.period == 2.0
+    np.testing.assert_allclose(ex.reference(0.5), [0.5, 0.0], atol=1e-12)
+    np.testing.assert_allclose(ex.disturbance([15.0, 15.5, 45.0, 45.1]),
+                               [[0, 0], [2.9 * 15.5, 0.6 * 15.5], [2.9 * 45, 0.6 * 45], [0, 0]])
+    assert ex.paper_gains.Km[1, 0] == 1134100.0
+    assert ex.paper_parameters.gamma == 1e-6
+    clone = pickle.loads(pickle.dumps(ex))
+    np.testing.assert_array_equal(clone.plant.A, ex.plant.A)
+    short = dataclasses.replace(ex, t_final=5.0)
+    assert short.t_final == 5.0 and short.paper_gains is ex.paper_gains
+
+
+def test_scenario_checks_loop_dimensions(f18_example):
+    ex = f18_example
+    with pytest.raises(DimensionError, match="MRC"):
+        Scenario(plant=ex.plant, mrc=MRC(2.0, 1.0), eid=ex.eid)
+    with pytest.raises(DimensionError, match="reference"):
+        Scenario(plant=ex.plant, mrc=ex.mrc, eid=ex.eid, reference=[1.0, 2.0, 3.0])
+    with pytest.raises(InputError, match="tracking"):
+        Scenario(plant=ex.plant, mrc=ex.mrc, eid=ex.eid, tracking="both")
+    s = Scenario(plant=ex.plant, mrc=MRC(2.0, [1.0, 2.0]), eid=ex.eid, tracking="output")
+    np.testing.assert_array_equal(s.T, ex.plant.C)
+    np.testing.assert_array_equal(s.xo0, np.zeros(2))
