@@ -1,0 +1,1 @@
+"""Plots: frequency responses, loop shaping and time responses (matplotlib / python-control)."""
