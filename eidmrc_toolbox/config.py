@@ -26,12 +26,28 @@ keys are errors, so a typo never silently falls back to a default::
     Be = [[100.0, 0.0], [0.0, 50.0]]
     Ce = [[1.0, 0.0], [0.0, 1.0]]
 
-    [signals]
-    reference = [ { kind = "sinusoid", amplitude = 0.5, omega = 3.141592653589793 },
-                  { kind = "sinusoid", amplitude = 2.0, omega = 3.141592653589793,
-                    phase = 1.5707963267948966 } ]
-    disturbance = [ { kind = "ramp", slope = 2.9, start = 15.0, stop = 45.0 },
-                    { kind = "ramp", slope = 0.6, start = 15.0, stop = 45.0 } ]
+    [[signals.reference]]
+    kind = "sinusoid"
+    amplitude = 0.5
+    omega = 3.141592653589793
+
+    [[signals.reference]]
+    kind = "sinusoid"
+    amplitude = 2.0
+    omega = 3.141592653589793
+    phase = 1.5707963267948966
+
+    [[signals.disturbance]]
+    kind = "ramp"
+    slope = 2.9
+    start = 15.0
+    stop = 45.0
+
+    [[signals.disturbance]]
+    kind = "ramp"
+    slope = 0.6
+    start = 15.0
+    stop = 45.0
 
     [scenario]
     x0 = [0.1, 0.2]
