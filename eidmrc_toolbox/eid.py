@@ -1,4 +1,4 @@
-"""The EID low-pass filter ``Fe(s)``, eq. (10): specification.
+"""The EID low-pass filter ``Fe(s)``, eq. (10), and the EID estimator (7), (9), (10).
 
 ``dxe = [Ae xe + Be w_hat] dt``, ``ye = Ce xe``; ``w_hat`` is the
 equivalent-input-disturbance estimate (9), ``ye`` is subtracted from the
@@ -9,12 +9,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import control
 import numpy as np
 
 from ._validation import as_matrix, as_vector, frozen_array
-from .errors import InputError
+from .errors import DimensionError, InputError
+from .plant import StochasticPlant, signal_names
 
-__all__ = ["EIDFilter"]
+__all__ = ["EIDFilter", "eid_estimator"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,3 +114,114 @@ class EIDFilter:
         filter state obeys ``dxe = [(Ae + Be Ce) xe + Be B1+ L C (x - xo)] dt``.
         """
         return frozen_array(self.Ae + self.Be @ self.Ce)
+
+    def system(self) -> control.StateSpace:
+        """``Fe(s)`` as a ``control.StateSpace``: inputs ``w_hat[i]``, outputs ``ye[i]``.
+
+        States are ``xe[0..ne-1]``.
+
+        Examples
+        --------
+        >>> fe = EIDFilter.first_order([100.0, 50.0]).system()
+        >>> fe.input_labels, fe.output_labels
+        (['w_hat[0]', 'w_hat[1]'], ['ye[0]', 'ye[1]'])
+        """
+        return control.ss(
+            self.Ae,
+            self.Be,
+            self.Ce,
+            np.zeros((self.m, self.m)),
+            inputs=signal_names("w_hat", self.m),
+            outputs=signal_names("ye", self.m),
+            states=signal_names("xe", self.order),
+            name="Fe",
+        )
+
+
+def eid_estimator(plant: StochasticPlant, eid: EIDFilter, L) -> control.StateSpace:
+    """The EID estimator: observer (7), disturbance estimate (9) and filter (10).
+
+    With ``ue = u + ye`` (the control law (11), ``u = ue - ye``, solved for ``ue``)::
+
+        dxo/dt = A xo + L (y - C xo) + B1 ue
+        w_hat  = B1+ L (y - C xo) + ue - u  =  B1+ L (y - C xo) + ye
+        dxe/dt = Ae xe + Be w_hat,            ye = Ce xe
+
+    Parameters
+    ----------
+    plant : StochasticPlant
+        Supplies ``A``, ``B1``, ``C`` and ``B1+``; noise and ``Hf`` are what is estimated.
+    eid : EIDFilter
+        ``Fe(s)`` with ``m`` channels.
+    L : array_like, shape (n, q)
+        Observer gain.
+
+    Returns
+    -------
+    control.StateSpace
+        Inputs ``u[0..m-1]`` (the plant input actually applied), ``y[0..q-1]``;
+        outputs ``xo[0..n-1]``, ``w_hat[0..m-1]``, ``ye[0..m-1]``; states
+        ``xo[...]`` then ``xe[...]``.
+
+    Raises
+    ------
+    InputError
+        ``plant`` or ``eid`` of the wrong type.
+    DimensionError
+        ``L`` not ``n x q`` (``argument="L"``) or a filter without ``m`` channels.
+
+    Examples
+    --------
+    A constant input disturbance ``d`` is estimated exactly in steady state when
+    ``Fe(0) = I``:
+
+    >>> plant = StochasticPlant(A=[[-1.0]], B1=[[1.0]], C=[[1.0]])
+    >>> est = eid_estimator(plant, EIDFilter.first_order(10.0), L=[[4.0]])
+    >>> loop = control.interconnect(
+    ...     [plant.to_statespace(), est], inputs=["u[0]", "wd[0]"], outputs=["w_hat[0]"],
+    ...     check_unused=False)
+    >>> np.round(loop.dcgain(), 12)  # w_hat from (u, d): u is known, d is estimated
+    array([[0., 1.]])
+    """
+    for key, value, cls in (("plant", plant, StochasticPlant), ("eid", eid, EIDFilter)):
+        if not isinstance(value, cls):
+            raise InputError(
+                f"{key} must be a {cls.__name__}; got {type(value).__name__}", argument=key
+            )
+    n, m, q = plant.n, plant.m, plant.q
+    L = as_matrix("L", L, shape=(n, q))
+    if eid.m != m:
+        raise DimensionError(
+            f"the EID filter must have m = {m} channels (the plant's inputs); got {eid.m}",
+            argument="eid",
+        )
+    A, B1, C, Bp = plant.A, plant.B1, plant.C, plant.B1_pinv
+    Ae, Be, Ce = eid.Ae, eid.Be, eid.Ce
+    ne = eid.order
+    gain = Bp @ L  # m x q: y - C xo -> w_hat
+    state = np.block([[A - L @ C, B1 @ Ce], [-Be @ gain @ C, Ae + Be @ Ce]])
+    inputs = np.block([[B1, L], [np.zeros((ne, m)), Be @ gain]])
+    outputs = np.block(
+        [
+            [np.eye(n), np.zeros((n, ne))],
+            [-gain @ C, Ce],
+            [np.zeros((m, n)), Ce],
+        ]
+    )
+    feedthrough = np.block(
+        [
+            [np.zeros((n, m + q))],
+            [np.zeros((m, m)), gain],
+            [np.zeros((m, m + q))],
+        ]
+    )
+    return control.ss(
+        state,
+        inputs,
+        outputs,
+        feedthrough,
+        inputs=signal_names("u", m) + signal_names("y", q),
+        outputs=signal_names("xo", n) + signal_names("w_hat", m) + signal_names("ye", m),
+        states=signal_names("xo", n) + signal_names("xe", ne),
+        name="eid_estimator",
+    )
