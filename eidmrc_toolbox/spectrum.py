@@ -1,0 +1,669 @@
+"""Characteristic roots of the delay closed loop ``psi' = A psi + Ad psi(t - tau)``.
+
+The roots are the zeros of ``det D(s)``, ``D(s) = sI - A - Ad e^{-s tau}``, of
+which a retarded system has finitely many in any right half-plane.
+
+Method (Breda, Maset and Vermiglio's spectral discretisation of the
+infinitesimal generator, reduced to the delayed subspace):
+
+1. Factor ``Ad = U V'`` with ``r = rank(Ad)`` columns (the MRC delays only
+   ``xm``, so ``r = k``). Only ``z = V' psi`` needs a history, so the
+   generator acts on ``(psi(t), z(t + theta))``, ``theta`` in ``[-tau, 0)``.
+2. Collocate ``z`` at the ``M`` Chebyshev nodes ``theta_j = tau (cos(j pi/M) - 1)/2``,
+   ``j = 1..M`` (``z(0) = V' psi``); the eigenvalues of the resulting
+   ``(N + r M)``-square matrix approximate the roots. An eigenfunction is
+   ``e^{s theta}``: Chebyshev interpolation on an interval of length ``tau``
+   resolves it once ``M`` exceeds ``|Im s| tau / 2`` (the wavenumber) by a
+   margin, so ``M = ceil(1.15 |Im s| tau / 2) + 24`` nodes are used for a
+   frequency window ``|Im s| <= W``.
+3. The window ``W`` comes from a frequency bound: a root ``s`` with
+   ``Re s >= c`` needs ``||G(s)|| e^{-c tau} >= 1`` for
+   ``G(s) = V' (sI - A)^{-1} U``, because ``det D = det(sI - A) det(I - G e^{-s tau})``.
+   ``||G||`` is evaluated on vertical lines ``Re s = c, c + 1/(2 tau), c + 2/tau``
+   on a dense logarithmic grid (200 points per decade plus the imaginary parts
+   of the eigenvalues of ``A``) up to ``||A|| + ||U|| ||V|| e^{-c tau}``, past
+   which ``||G|| < e^{c tau}`` holds analytically; ``W`` is the largest frequency
+   at which the test fails, ``c`` the real part of the ``count``-th root found.
+4. The roots are computed at ``M`` and at a larger ``M2``; the two must agree
+   (``max_change``) and each is then refined by Newton's method on ``det D``
+   (step ``1 / trace(D(s)^{-1} D'(s))``, ``D' = I + tau Ad e^{-s tau}``).
+
+What is certified: the reported roots are zeros of ``det D`` to the reported
+backward errors, and the two discretisations agree; that no root with
+``Re s >= cut`` lies outside ``|Im s| <= frequency_bound`` rests on the grid
+evaluation of step 3 (a numerical, not an interval-arithmetic, certificate).
+:func:`delay_independent_check` is the cheap alternative: a frequency sweep
+that certifies stability for every delay.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from ._validation import as_matrix, as_positive_scalar, frozen_array
+from .errors import ConvergenceError, InputError
+
+__all__ = [
+    "DelayIndependentResult",
+    "DelaySpectrum",
+    "delay_independent_check",
+    "delay_independent_check_matrices",
+    "delay_spectrum",
+    "delay_spectrum_matrices",
+    "nodes_for_frequency",
+    "spectral_abscissa",
+]
+
+_MIN_NODES = 16
+_NODE_FACTOR = 1.15
+_NODE_MARGIN = 24
+
+
+@dataclass(frozen=True, eq=False)
+class DelaySpectrum:
+    """Rightmost characteristic roots of a linear system with one state delay.
+
+    Attributes
+    ----------
+    roots : ndarray of complex
+        Roots sorted by real part (descending); conjugates adjacent, the one
+        with positive imaginary part first. ``count`` of them, plus one when
+        needed to complete a conjugate pair.
+    abscissa : float
+        ``max Re(roots)``, the spectral abscissa (the system is exponentially
+        stable iff it is negative).
+    nodes : int
+        Chebyshev nodes ``M`` of the reported discretisation.
+    converged : bool
+        Whether the two discretisations agree to ``tol``, every Newton
+        refinement converged and the frequency window covers ``frequency_bound``.
+    max_change : float
+        Largest ``|s_M - s_M2| / max(1, |s_M|)`` over the reported roots
+        between the discretisations with ``M`` and ``M2`` nodes.
+    backward_errors : ndarray of float
+        ``sigma_min(D(s)) / (|s| + ||A|| + ||Ad|| |e^{-s tau}|)`` at each root,
+        the normwise backward error of the nonlinear eigenvalue problem.
+    sigma_min : ndarray of float
+        Smallest singular value of ``D(s)`` at each root.
+    cut : float
+        Real part down to which the window was sized (the ``count``-th root's,
+        less a margin); roots with ``Re s >= cut`` are all inside the window.
+    frequency_bound : float
+        No root with ``Re s >= cut`` has ``|Im s|`` above this (see module notes).
+    window : float
+        Largest ``|Im s|`` the ``M``-node discretisation resolves.
+    delay : float
+        The delay ``tau``.
+    rank : int
+        Rank of ``Ad`` (size of the delayed subspace).
+    """
+
+    roots: np.ndarray
+    abscissa: float
+    nodes: int
+    converged: bool
+    max_change: float
+    backward_errors: np.ndarray
+    sigma_min: np.ndarray
+    cut: float
+    frequency_bound: float
+    window: float
+    delay: float
+    rank: int
+
+    @property
+    def is_stable(self) -> bool:
+        """``abscissa < 0``."""
+        return bool(self.abscissa < 0)
+
+
+@dataclass(frozen=True, eq=False)
+class DelayIndependentResult:
+    """Outcome of the delay-independent (small-gain) stability test.
+
+    Attributes
+    ----------
+    A_hurwitz : bool
+        All eigenvalues of ``A`` in the open left half-plane.
+    A_plus_Ad_hurwitz : bool
+        The delay-free system ``A + Ad`` is Hurwitz (the test at ``w = 0``).
+    peak : float
+        ``sup_{w > 0} rho((jwI - A)^{-1} Ad)`` on the grid, locally refined.
+    peak_frequency : float
+        Where the peak occurs (rad/s); ``0`` when the supremum is the limit
+        ``w -> 0``.
+    rho_at_zero : float
+        ``rho(-A^{-1} Ad)``.
+    stable_for_all_delays : bool
+        ``A_hurwitz and A_plus_Ad_hurwitz and peak < 1``.
+    omega : ndarray
+        The frequency grid used.
+    rho : ndarray
+        ``rho((jwI - A)^{-1} Ad)`` on ``omega``.
+    """
+
+    A_hurwitz: bool
+    A_plus_Ad_hurwitz: bool
+    peak: float
+    peak_frequency: float
+    rho_at_zero: float
+    stable_for_all_delays: bool
+    omega: np.ndarray
+    rho: np.ndarray
+
+
+# ---------------------------------------------------------------------------
+# input checking
+
+
+def _delay_matrices(cl) -> tuple[np.ndarray, np.ndarray, float]:
+    try:
+        A, Ad, tau = cl.A, cl.Ad, cl.delay
+    except AttributeError as exc:
+        raise InputError(
+            f"cl must be a ClosedLoop (with .A, .Ad, .delay); got {type(cl).__name__}",
+            argument="cl",
+        ) from exc
+    return A, Ad, tau
+
+
+def _check_system(A, Ad, tau) -> tuple[np.ndarray, np.ndarray, float]:
+    A = as_matrix("A", A, square=True)
+    Ad = as_matrix("Ad", Ad, shape=A.shape)
+    return A, Ad, as_positive_scalar("tau", tau)
+
+
+def _positive_int(name: str, value, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise InputError(f"{name} must be an integer >= {minimum}; got {value!r}", argument=name)
+    return int(value)
+
+
+# ---------------------------------------------------------------------------
+# discretisation
+
+
+def nodes_for_frequency(omega: float, tau: float) -> int:
+    """Chebyshev nodes ``M`` that resolve roots with ``|Im s| <= omega`` for delay ``tau``.
+
+    ``M = ceil(1.15 omega tau / 2) + 24`` (at least 16): the eigenfunction
+    ``e^{s theta}`` on ``[-tau, 0]`` has wavenumber ``omega tau / 2`` on the
+    reference interval, and Chebyshev interpolation converges geometrically
+    once the degree exceeds it.
+
+    Examples
+    --------
+    >>> nodes_for_frequency(100.0, 2.0)
+    139
+    """
+    omega = as_positive_scalar("omega", omega, allow_zero=True)
+    tau = as_positive_scalar("tau", tau)
+    return max(_MIN_NODES, int(np.ceil(_NODE_FACTOR * omega * tau / 2)) + _NODE_MARGIN)
+
+
+def _window(nodes: int, tau: float) -> float:
+    """Inverse of :func:`nodes_for_frequency`: the frequency ``nodes`` resolve."""
+    return max(0.0, (nodes - _NODE_MARGIN) * 2.0 / (_NODE_FACTOR * tau))
+
+
+def _chebyshev(M: int) -> np.ndarray:
+    """Chebyshev differentiation matrix on the nodes ``cos(j pi / M)`` (Trefethen)."""
+    x = np.cos(np.pi * np.arange(M + 1) / M)
+    c = np.r_[2.0, np.ones(M - 1), 2.0] * (-1.0) ** np.arange(M + 1)
+    dx = x[:, None] - x[None, :]
+    D = np.outer(c, 1.0 / c) / (dx + np.eye(M + 1))
+    return D - np.diag(D.sum(axis=1))
+
+
+def _factor(Ad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``Ad = U V'`` with ``rank(Ad)`` columns."""
+    U, S, Vt = np.linalg.svd(Ad)
+    if S[0] == 0:
+        return U[:, :0], Vt[:0].T
+    r = int(np.sum(S > max(Ad.shape) * np.finfo(float).eps * S[0]))
+    return U[:, :r] * S[:r], Vt[:r].T
+
+
+def _generator_eigenvalues(A, U, V, tau, M) -> np.ndarray:
+    N, r = A.shape[0], U.shape[1]
+    D = _chebyshev(M) * (2.0 / tau)
+    G = np.zeros((N + r * M, N + r * M))
+    G[:N, :N] = A
+    G[:N, N + r * (M - 1) :] = U  # z at theta_M = -tau
+    G[N:, :N] = np.kron(D[1:, :1], V.T)
+    G[N:, N:] = np.kron(D[1:, 1:], np.eye(r))
+    return sla.eigvals(G, overwrite_a=True, check_finite=False)
+
+
+# ---------------------------------------------------------------------------
+# frequency bound
+
+
+def _frequency_grid(A: np.ndarray, top: float, tau: float) -> np.ndarray:
+    low = min(1e-3, 0.1 / tau)
+    top = max(top, 10 * low)
+    decades = np.log10(top / low)
+    grid = np.geomspace(low, top, int(np.ceil(200 * decades)) + 2)
+    poles = np.abs(np.linalg.eigvals(A).imag)
+    return np.unique(np.r_[0.0, grid, poles[poles <= top]])
+
+
+def _radius(A, U, V, s) -> np.ndarray:
+    """``rho(V' (sI - A)^{-1} U)`` for an array of complex ``s`` (batched)."""
+    N = A.shape[0]
+    out = np.empty(s.size)
+    for start in range(0, s.size, 512):
+        z = s[start : start + 512]
+        S = z[:, None, None] * np.eye(N) - A
+        try:
+            X = np.linalg.solve(S, np.broadcast_to(U, (z.size, *U.shape)))
+        except np.linalg.LinAlgError:
+            out[start : start + z.size] = np.inf  # s on an eigenvalue of A
+            continue
+        out[start : start + z.size] = np.abs(np.linalg.eigvals(V.T @ X)).max(axis=1)
+    return out
+
+
+def _frequency_bound(A, U, V, tau, c) -> float:
+    """``W`` such that no root with ``Re s >= c`` has ``|Im s| > W`` (grid certificate).
+
+    A root needs ``phi(s) = rho(G(s)) e^{-Re s tau} >= 1``. ``log phi`` is
+    subharmonic where ``G`` is analytic (Vesentini), so on the region
+    ``{Re s > c, |Im s| > W}`` (free of eigenvalues of ``A`` by the choice of
+    ``W``) it is below its supremum on the boundary: the line ``Re s = c`` and
+    the rays ``Im s = +-W`` (``phi -> 0`` at infinity). Both are checked on grids.
+    """
+    normA = np.linalg.norm(A, 2)
+    uv = np.linalg.norm(U, 2) * np.linalg.norm(V, 2)
+    eigA = np.linalg.eigvals(A)
+    inside = eigA[eigA.real >= c]
+    bound = float(np.abs(inside.imag).max()) if inside.size else 0.0
+    # the line Re s = c; past `top`, rho <= ||G|| <= uv / (w - ||A||) < e^{c tau}
+    top = normA + uv * np.exp(-c * tau)
+    omega = _frequency_grid(A, top, tau)
+    fails = omega[_radius(A, U, V, c + 1j * omega) * np.exp(-c * tau) >= 1]
+    if fails.size:
+        bound = max(bound, 1.012 * fails.max())  # one grid step (<= 1.2 %) beyond
+    # the rays Im s = W, Re s >= c (the conjugate ray is its mirror image)
+    offsets = np.r_[0.0, np.geomspace(1e-3 / tau, max(normA + uv, 10.0), 400)]
+    for _ in range(60):
+        sigma = c + offsets
+        phi = _radius(A, U, V, sigma + 1j * bound) * np.exp(-sigma * tau)
+        if np.all(phi < 1):
+            return float(bound)
+        bound = max(1.1 * bound, bound + 1.0 / tau)
+    return float(bound)
+
+
+# ---------------------------------------------------------------------------
+# Newton refinement
+
+
+def _characteristic(A, Ad, tau, s):
+    E = Ad * np.exp(-s * tau)
+    return s * np.eye(A.shape[0]) - A - E, np.eye(A.shape[0]) + tau * E
+
+
+def _newton(A, Ad, tau, s0, radius) -> tuple[complex, bool]:
+    """Newton on ``det D``; ``False`` when it leaves the disc ``|s - s0| <= radius``."""
+    s = complex(s0)
+    for _ in range(40):
+        Dm, dD = _characteristic(A, Ad, tau, s)
+        try:
+            tr = np.trace(np.linalg.solve(Dm, dD))
+        except np.linalg.LinAlgError:
+            return s, True  # exactly singular: s is a root
+        if tr == 0 or not np.isfinite(tr):
+            return complex(s0), False
+        step = 1.0 / tr
+        s -= step
+        if abs(s - s0) > radius:
+            return complex(s0), False
+        if abs(step) <= 4 * np.finfo(float).eps * max(1.0, abs(s)):
+            return s, True
+    return s, abs(step) <= 1e-10 * max(1.0, abs(s))
+
+
+def _residuals(A, Ad, tau, roots):
+    nA, nAd = np.linalg.norm(A, 2), np.linalg.norm(Ad, 2)
+    smin = np.array(
+        [np.linalg.svd(_characteristic(A, Ad, tau, s)[0], compute_uv=False)[-1] for s in roots]
+    )
+    scale = np.abs(roots) + nA + nAd * np.exp(-roots.real * tau)
+    return smin / scale, smin
+
+
+# ---------------------------------------------------------------------------
+# public API
+
+
+def _sort_roots(z: np.ndarray) -> np.ndarray:
+    return z[np.lexsort((-z.imag, np.abs(z.imag), -z.real))]
+
+
+def _select(ev: np.ndarray, window: float, count: int) -> np.ndarray:
+    """The ``count`` rightmost eigenvalues inside the window, pairs completed."""
+    ev = _sort_roots(ev[np.abs(ev.imag) <= window])
+    take = min(count, ev.size)
+    if 0 < take < ev.size and abs(ev[take - 1].imag) > 0 and ev[take].imag == -ev[take - 1].imag:
+        take += 1
+    return ev[:take]
+
+
+def _refine(A, Ad, tau, raw: np.ndarray, everything: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Newton-refine the upper-half-plane roots, mirror their conjugates."""
+    out, ok_all = [], True
+    for s in raw:
+        if s.imag < 0 and np.any(np.isclose(raw, s.conjugate(), rtol=0, atol=1e-12 * (1 + abs(s)))):
+            continue
+        others = everything[np.abs(everything - s) > 0]
+        gap = np.min(np.abs(others - s)) if others.size else 1.0
+        z, ok = _newton(A, Ad, tau, s, radius=0.3 * gap)
+        ok_all &= ok
+        if s.imag == 0:
+            z = complex(z.real, 0.0)
+        out.append(z)
+        if s.imag > 0:
+            out.append(z.conjugate())
+    return _sort_roots(np.array(out, dtype=complex))[: raw.size], ok_all
+
+
+def delay_spectrum_matrices(
+    A,
+    Ad,
+    tau: float,
+    *,
+    count: int = 10,
+    nodes: int | None = None,
+    tol: float = 1e-6,
+    strict: bool = True,
+    max_nodes: int = 1200,
+) -> DelaySpectrum:
+    """Rightmost roots of ``det(sI - A - Ad e^{-s tau}) = 0`` (see the module notes).
+
+    Parameters
+    ----------
+    A, Ad : array_like, shape (N, N)
+        Matrices on ``psi(t)`` and ``psi(t - tau)``.
+    tau : float
+        The delay, positive.
+    count : int
+        How many rightmost roots to report (one more to complete a conjugate pair).
+    nodes : int, optional
+        Force the number of Chebyshev nodes ``M`` (at least 2); by default it is
+        chosen from the frequency bound by :func:`nodes_for_frequency`.
+    tol : float
+        Agreement required between the discretisations with ``M`` and
+        ``M2 = M + max(8, M // 4)`` nodes (relative to ``max(1, |s|)``).
+    strict : bool
+        Raise :class:`ConvergenceError` when not converged (else return
+        ``converged=False``).
+    max_nodes : int
+        Largest ``M`` the automatic choice may use.
+
+    Returns
+    -------
+    DelaySpectrum
+
+    Raises
+    ------
+    InputError, DimensionError
+        Bad matrices, delay, ``count``, ``nodes`` or ``tol``.
+    ConvergenceError
+        ``strict`` and the discretisations disagree, Newton fails, or the
+        window needs more than ``max_nodes`` nodes.
+
+    Examples
+    --------
+    ``x' = -x(t - 1)``: the rightmost roots are ``W_0(-1)`` and its conjugate.
+
+    >>> sp = delay_spectrum_matrices([[0.0]], [[-1.0]], 1.0, count=2)
+    >>> np.round(sp.roots, 6)
+    array([-0.318132+1.337236j, -0.318132-1.337236j])
+    """
+    A, Ad, tau = _check_system(A, Ad, tau)
+    count = _positive_int("count", count)
+    tol = as_positive_scalar("tol", tol)
+    max_nodes = _positive_int("max_nodes", max_nodes, minimum=2)
+    if nodes is not None:
+        nodes = _positive_int("nodes", nodes, minimum=2)
+    U, V = _factor(Ad)
+    if U.shape[1] == 0:  # no delayed term: an ordinary eigenvalue problem
+        roots = _select(np.linalg.eigvals(A), np.inf, count)
+        be, smin = _residuals(A, Ad, tau, roots)
+        return _result(roots, 0, True, 0.0, be, smin, -np.inf, 0.0, np.inf, tau, 0)
+
+    problems = []
+    if nodes is None:
+        # start from what an unstable root could need and room for count / 2 harmonics
+        start = max(_frequency_bound(A, U, V, tau, 0.0), np.pi * count / tau)
+        M = min(nodes_for_frequency(start, tau), max_nodes)
+    else:
+        M = nodes
+    for _ in range(16):
+        window = _window(M, tau)
+        ev = _generator_eigenvalues(A, U, V, tau, M)
+        raw = _select(ev, window if nodes is None else np.inf, count)
+        if raw.size < count and nodes is None and M < max_nodes:
+            M = min(2 * M, max_nodes)  # too few roots in the window: widen it
+            continue
+        cut = raw[-1].real - 1e-4 * max(1.0, abs(raw[-1].real)) if raw.size else 0.0
+        bound = _frequency_bound(A, U, V, tau, cut)
+        need = nodes_for_frequency(bound, tau)
+        if nodes is not None or need <= M or M == max_nodes:
+            break
+        M = min(need, 2 * M, max_nodes)  # grow geometrically: the cut rises as M grows
+    if raw.size < count:
+        problems.append(
+            f"only {raw.size} of count={count} roots lie in the window |Im s| <= "
+            f"{_window(M, tau):.4g} of {M} nodes (max_nodes={max_nodes})"
+        )
+    elif bound > _window(M, tau):
+        problems.append(
+            f"{M} nodes resolve |Im s| <= {_window(M, tau):.4g} but roots with "
+            f"Re s >= {cut:.4g} may reach |Im s| = {bound:.4g}"
+            + (f" (max_nodes={max_nodes})" if M == max_nodes else "")
+        )
+
+    M2 = M + max(8, M // 4)
+    ev2 = _generator_eigenvalues(A, U, V, tau, M2)
+    change = np.array([np.min(np.abs(ev2 - s)) / max(1.0, abs(s)) for s in raw])
+    max_change = float(change.max()) if change.size else 0.0
+    if max_change > tol:
+        problems.append(
+            f"roots changed by {max_change:.3g} (> tol={tol:g}) between {M} and {M2} nodes"
+        )
+    roots, newton_ok = _refine(A, Ad, tau, raw, ev)
+    if not newton_ok:
+        problems.append("Newton refinement did not converge for every root")
+    be, smin = _residuals(A, Ad, tau, roots)
+    converged = not problems
+    if strict and not converged:
+        raise ConvergenceError(
+            "delay spectrum not converged: " + "; ".join(problems)
+            + ". Pass more nodes (or strict=False to inspect the estimate)."
+        )
+    return _result(roots, M, converged, max_change, be, smin, cut, bound, _window(M, tau), tau,
+                   U.shape[1])
+
+
+def _frozen_complex(z: np.ndarray) -> np.ndarray:
+    out = np.array(z, dtype=complex, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+def _result(roots, M, converged, max_change, be, smin, cut, bound, window, tau, rank):
+    return DelaySpectrum(
+        roots=_frozen_complex(roots),
+        abscissa=float(roots.real.max()) if roots.size else -np.inf,
+        nodes=int(M),
+        converged=bool(converged),
+        max_change=float(max_change),
+        backward_errors=frozen_array(be),
+        sigma_min=frozen_array(smin),
+        cut=float(cut),
+        frequency_bound=float(bound),
+        window=float(window),
+        delay=float(tau),
+        rank=int(rank),
+    )
+
+
+def delay_spectrum(
+    cl,
+    *,
+    count: int = 10,
+    nodes: int | None = None,
+    tol: float = 1e-6,
+    strict: bool = True,
+    max_nodes: int = 1200,
+) -> DelaySpectrum:
+    """Rightmost characteristic roots of a :class:`~eidmrc_toolbox.closed_loop.ClosedLoop`.
+
+    The roots of ``det(sI - cl.A - cl.Ad e^{-s cl.delay}) = 0``; see
+    :func:`delay_spectrum_matrices` for the parameters and the module notes for
+    the method and what is certified.
+
+    Examples
+    --------
+    >>> from eidmrc_toolbox import closed_loop
+    >>> from eidmrc_toolbox.examples import f18
+    >>> ex = f18()
+    >>> sp = delay_spectrum(closed_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains), count=4)
+    >>> bool(sp.converged), round(sp.abscissa, 4)
+    (True, -1.0495)
+    """
+    A, Ad, tau = _delay_matrices(cl)
+    return delay_spectrum_matrices(
+        A, Ad, tau, count=count, nodes=nodes, tol=tol, strict=strict, max_nodes=max_nodes
+    )
+
+
+def spectral_abscissa(cl, **kwargs) -> float:
+    """``max Re s`` over the characteristic roots of ``cl`` (keywords as :func:`delay_spectrum`).
+
+    Examples
+    --------
+    >>> from eidmrc_toolbox import closed_loop
+    >>> from eidmrc_toolbox.examples import f18
+    >>> ex = f18()
+    >>> round(spectral_abscissa(closed_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains)), 4)
+    -1.0495
+    """
+    return delay_spectrum(cl, **kwargs).abscissa
+
+
+# ---------------------------------------------------------------------------
+# delay-independent test
+
+
+def delay_independent_check_matrices(A, Ad, omega=None) -> DelayIndependentResult:
+    """Delay-independent stability of plain matrices (see :func:`delay_independent_check`)."""
+    A = as_matrix("A", A, square=True)
+    Ad = as_matrix("Ad", Ad, shape=A.shape)
+    eigA = np.linalg.eigvals(A)
+    hurwitz = bool(np.all(eigA.real < 0))
+    hurwitz_0 = bool(np.all(np.linalg.eigvals(A + Ad).real < 0))
+    U, V = _factor(Ad)
+    if omega is None:
+        omega = _frequency_grid(A, 10 * max(np.abs(eigA).max(), 1.0), 1.0)[1:]
+    else:
+        omega = np.unique(np.abs(np.asarray(omega, dtype=float).reshape(-1)))
+        if omega.size == 0 or not np.all(np.isfinite(omega)):
+            raise InputError("omega must be a non-empty finite grid", argument="omega")
+        omega = omega[omega > 0] if np.any(omega > 0) else omega
+    if not hurwitz or U.shape[1] == 0:
+        rho = np.zeros(omega.size) if hurwitz else np.full(omega.size, np.nan)
+        peak, where, rho0 = (0.0, 0.0, 0.0) if hurwitz else (np.inf, np.nan, np.nan)
+        return DelayIndependentResult(
+            hurwitz, hurwitz_0, peak, where, rho0,
+            bool(hurwitz and hurwitz_0), frozen_array(omega), frozen_array(rho),
+        )
+    rho = _rho(A, U, V, omega)
+    rho0 = float(_rho(A, U, V, np.zeros(1))[0])
+    i = int(np.argmax(rho))
+    peak, where = _refine_peak(A, U, V, omega, i)
+    if rho0 >= peak:  # supremum as w -> 0+
+        peak, where = rho0, 0.0
+    return DelayIndependentResult(
+        A_hurwitz=hurwitz,
+        A_plus_Ad_hurwitz=hurwitz_0,
+        peak=float(peak),
+        peak_frequency=float(where),
+        rho_at_zero=rho0,
+        stable_for_all_delays=bool(hurwitz and hurwitz_0 and peak < 1),
+        omega=frozen_array(omega),
+        rho=frozen_array(rho),
+    )
+
+
+def _rho(A, U, V, omega):
+    """``rho((jwI - A)^{-1} Ad) = rho(V' (jwI - A)^{-1} U)`` (the nonzero eigenvalues agree)."""
+    return _radius(A, U, V, 1j * np.asarray(omega, dtype=float))
+
+
+def _refine_peak(A, U, V, omega, i):
+    """Golden-section search for the maximum of rho between the grid neighbours of ``i``."""
+    from scipy.optimize import minimize_scalar
+
+    lo = omega[max(i - 1, 0)]
+    hi = omega[min(i + 1, omega.size - 1)]
+    best = (float(_rho(A, U, V, omega[i : i + 1])[0]), float(omega[i]))
+    if hi > lo:
+        res = minimize_scalar(
+            lambda w: -_rho(A, U, V, np.array([w]))[0], bounds=(lo, hi), method="bounded",
+            options={"xatol": 1e-10 * hi},
+        )
+        if -res.fun > best[0]:
+            best = (float(-res.fun), float(res.x))
+    return best
+
+
+def delay_independent_check(cl, omega=None) -> DelayIndependentResult:
+    """Certify stability for **every** delay ``tau >= 0`` (cheap; no root finding).
+
+    Theory (Chen, Gu and Nett 1995; Gu, Kharitonov and Chen 2003, Thm 2.9):
+    ``psi' = A psi + Ad psi(t - tau)`` is stable independently of the delay iff
+    ``A`` is Hurwitz, ``A + Ad`` is Hurwitz and
+    ``rho((jwI - A)^{-1} Ad) < 1`` for all ``w > 0``. Sufficiency: a root
+    ``s = jw`` on the axis would need ``e^{-jw tau}`` to be an eigenvalue of
+    ``(jwI - A)^{-1} Ad``'s inverse, impossible when the spectral radius is
+    below one; roots move continuously with ``tau`` from those of ``A + Ad``.
+
+    For the MRC loop the delayed term is ``wm xm(t - P)``; without feedback the
+    ``xm`` block is ``Mrc(jw) = wm (jwI + wm)^{-1}``, whose spectral radius
+    tends to 1 as ``w -> 0`` (the repetitive loop's integral action) and is
+    close to 1 over the MRC band: the test is then marginal. The supremum is
+    reported with where it occurs; ``peak_frequency == 0`` flags the limit
+    ``w -> 0+``, where ``rho(-A^{-1} Ad) = 1`` would mean ``A + Ad`` singular.
+    The delay-independent Lyapunov-Krasovskii functional (19) of the paper
+    (constant ``Q``) certifies exactly this kind of stability, so an LMI-feasible
+    design must pass this test.
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+    omega : array_like, optional
+        Frequencies (rad/s); default a logarithmic grid (200 per decade) up to
+        ten times the largest ``|eig(A)|`` plus the eigenvalues' imaginary parts,
+        with a bounded local search around the grid maximum.
+
+    Returns
+    -------
+    DelayIndependentResult
+
+    Examples
+    --------
+    ``x' = -2 x + x(t - tau)`` is stable for every delay (``|1/(jw + 2)| < 1``):
+
+    >>> r = delay_independent_check_matrices([[-2.0]], [[1.0]])
+    >>> r.stable_for_all_delays, round(r.peak, 6), r.peak_frequency
+    (True, 0.5, 0.0)
+    """
+    A, Ad, _ = _delay_matrices(cl)
+    return delay_independent_check_matrices(A, Ad, omega)
+

@@ -1,0 +1,235 @@
+"""Delay spectrum: Lambert-W roots, decoupled and transformed systems, limits, failures."""
+
+import numpy as np
+import pytest
+from scipy.special import lambertw
+
+from eidmrc_toolbox import ConvergenceError, DimensionError, InputError, closed_loop
+from eidmrc_toolbox.spectrum import (
+    _chebyshev,
+    _factor,
+    _generator_eigenvalues,
+    _window,
+    delay_independent_check,
+    delay_independent_check_matrices,
+    delay_spectrum,
+    delay_spectrum_matrices,
+    nodes_for_frequency,
+    spectral_abscissa,
+)
+
+
+def _sorted(s):
+    return s[np.lexsort((-s.imag, np.abs(s.imag), -s.real))]
+
+
+def lambert_roots(a, b, tau, branches=80):
+    """All roots of s = a + b e^{-s tau} from branches -K..K (a may be complex)."""
+    k = np.arange(-branches, branches + 1)
+    return a + lambertw(b * tau * np.exp(-a * tau), k) / tau
+
+
+@pytest.mark.parametrize(
+    ("a", "b", "tau"),
+    [
+        (-1.0, 0.5, 1.0),  # stable, rightmost real
+        (0.0, -1.0, 1.0),  # stable, rightmost complex pair W_0(-1)
+        (-1.0, -2.0, 2.0),  # unstable pair (delay beyond the critical 1.209)
+        (1.0, 0.5, 0.5),  # unstable real root
+        (-20.0, 20.0, 2.0),  # the MRC chain: a root at 0, a chain along the axis
+    ],
+)
+def test_scalar_dde_matches_lambert_w(a, b, tau):
+    sp = delay_spectrum_matrices([[a]], [[b]], tau, count=15)
+    exact = _sorted(lambert_roots(a, b, tau))[: sp.roots.size]
+    assert sp.converged
+    np.testing.assert_allclose(sp.roots, exact, rtol=0, atol=1e-8)
+    assert sp.abscissa == pytest.approx(exact.real.max(), abs=1e-8)
+    assert sp.max_change < 1e-6
+    assert np.all(sp.backward_errors < 1e-13)
+    assert sp.is_stable == (exact.real.max() < 0)
+
+
+def test_rightmost_root_at_high_frequency():
+    """A lightly damped oscillator at 50 rad/s: a complex scalar DDE in real form."""
+    sig, om, b, tau = -0.05, 50.0, -0.04, 1.0
+    A = np.array([[sig, om], [-om, sig]])
+    sp = delay_spectrum_matrices(A, b * np.eye(2), tau, count=6)
+    upper = lambert_roots(sig + 1j * om, b, tau)
+    exact = _sorted(np.r_[upper, upper.conj()])[:6]
+    np.testing.assert_allclose(sp.roots, exact, atol=1e-8)
+    assert sp.roots[0].imag == pytest.approx(49.988, abs=1e-3)
+
+
+def test_diagonal_system_is_the_union_of_scalar_spectra_under_any_similarity(rng):
+    a, b, tau = np.array([-1.0, 0.0, -3.0]), np.array([0.5, -1.0, 2.0]), 1.0
+    scalar = [lambert_roots(ai, bi, tau) for ai, bi in zip(a, b, strict=True)]
+    exact = _sorted(np.concatenate(scalar))[:12]
+    T = rng.normal(size=(3, 3)) + 3 * np.eye(3)
+    Ti = np.linalg.inv(T)
+    for A, Ad in ((np.diag(a), np.diag(b)), (T @ np.diag(a) @ Ti, T @ np.diag(b) @ Ti)):
+        sp = delay_spectrum_matrices(A, Ad, tau, count=12)
+        np.testing.assert_allclose(sp.roots[:12], exact, atol=1e-8)
+
+
+def test_rank_deficient_delay_is_reduced_and_leaves_undelayed_modes_exact():
+    """Ad of rank 1: the undelayed, decoupled mode -3 is an exact root; the other a chain."""
+    A = np.array([[-3.0, 1.0], [0.0, -1.0]])
+    Ad = np.array([[0.0, 0.0], [0.0, 0.5]])
+    sp = delay_spectrum_matrices(A, Ad, 1.5, count=40)
+    assert sp.rank == 1
+    chain = _sorted(lambert_roots(-1.0, 0.5, 1.5))
+    np.testing.assert_allclose(sp.roots[:5], chain[:5], atol=1e-8)
+    assert np.min(np.abs(sp.roots + 3.0)) < 1e-10
+
+
+def test_small_delay_limit_is_the_delay_free_spectrum(rng):
+    A = rng.normal(size=(4, 4)) - 3 * np.eye(4)
+    Ad = rng.normal(size=(4, 4))
+    delay_free = _sorted(np.linalg.eigvals(A + Ad))
+    for tau, atol in ((1e-3, 5e-2), (1e-5, 5e-4)):
+        sp = delay_spectrum_matrices(A, Ad, tau, count=4)
+        np.testing.assert_allclose(sp.roots[:4], delay_free, atol=atol)
+
+
+def test_no_delayed_term_gives_the_eigenvalues():
+    A = np.array([[-1.0, 2.0], [0.0, -4.0]])
+    sp = delay_spectrum_matrices(A, np.zeros((2, 2)), 1.0, count=2)
+    np.testing.assert_allclose(sp.roots, [-1.0, -4.0])
+    assert sp.rank == 0 and sp.converged
+
+
+def test_node_rule_resolves_the_stated_window():
+    """Raw collocation eigenvalues inside window(M) are accurate (pure MRC chain, wm=20)."""
+    a, b, tau = -20.0, 20.0, 2.0
+    exact = lambert_roots(a, b, tau, branches=200)
+    for M in (40, 120):
+        ev = _generator_eigenvalues(np.array([[a]]), *_factor(np.array([[b]])), tau, M)
+        inside = ev[np.abs(ev.imag) <= _window(M, tau)]
+        err = [np.min(np.abs(exact - s)) for s in inside]
+        assert len(inside) >= 0.9 * 2 * _window(M, tau) / (2 * np.pi / tau)
+        assert max(err) < 1e-9
+    assert nodes_for_frequency(0.0, 1.0) == 24
+    assert _window(nodes_for_frequency(300.0, 2.0), 2.0) >= 300.0
+
+
+def test_chebyshev_matrix_differentiates_polynomials_exactly():
+    M = 12
+    x = np.cos(np.pi * np.arange(M + 1) / M)
+    np.testing.assert_allclose(_chebyshev(M) @ x**5, 5 * x**4, atol=1e-11)
+
+
+def test_too_few_nodes_fail_to_converge():
+    with pytest.raises(ConvergenceError, match="nodes"):
+        delay_spectrum_matrices([[-20.0]], [[20.0]], 2.0, count=10, nodes=4)
+    sp = delay_spectrum_matrices([[-20.0]], [[20.0]], 2.0, count=10, nodes=4, strict=False)
+    assert not sp.converged and sp.max_change > 1e-6
+
+
+def test_max_nodes_cap_is_reported():
+    with pytest.raises(ConvergenceError, match="max_nodes"):
+        delay_spectrum_matrices([[-200.0]], [[200.0]], 2.0, count=80, max_nodes=40)
+
+
+@pytest.mark.parametrize(
+    ("args", "kwargs", "error", "argument"),
+    [
+        (([[1.0, 2.0]], [[1.0, 2.0]], 1.0), {}, DimensionError, "A"),
+        ((np.eye(2), np.eye(3), 1.0), {}, DimensionError, "Ad"),
+        ((np.eye(2), np.eye(2), 0.0), {}, InputError, "tau"),
+        ((np.eye(2), np.eye(2), -1.0), {}, InputError, "tau"),
+        ((np.eye(2), np.eye(2), 1.0), {"count": 0}, InputError, "count"),
+        ((np.eye(2), np.eye(2), 1.0), {"nodes": 1}, InputError, "nodes"),
+        ((np.eye(2), np.eye(2), 1.0), {"tol": -1.0}, InputError, "tol"),
+        (([[np.nan]], [[1.0]], 1.0), {}, InputError, "A"),
+    ],
+)
+def test_bad_input(args, kwargs, error, argument):
+    with pytest.raises(error) as info:
+        delay_spectrum_matrices(*args, **kwargs)
+    assert info.value.argument == argument
+
+
+def test_closed_loop_argument_is_checked():
+    with pytest.raises(InputError, match="ClosedLoop"):
+        delay_spectrum(np.eye(2))
+
+
+# --- the F-18 example with the paper's gains ---------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def paper_loop(f18_example):
+    ex = f18_example
+    return closed_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains)
+
+
+def test_paper_gains_spectrum(paper_loop):
+    sp = delay_spectrum(paper_loop, count=10)
+    assert sp.converged and sp.rank == 2
+    # xd and xe do not see the delay: eig of that block are exact roots, here the rightmost
+    blk = np.asarray(paper_loop.A)[2:6, 2:6]
+    np.testing.assert_allclose(sp.roots[:2], _sorted(np.linalg.eigvals(blk))[:2], rtol=1e-10)
+    assert sp.abscissa == pytest.approx(-1.0495018, abs=1e-6)
+    # then the MRC chain, at the harmonics k pi of P = 2 s, all near Re s = -1.19
+    chain = sp.roots[2:]
+    harmonic = np.round(np.abs(chain.imag) / np.pi)
+    np.testing.assert_allclose(np.abs(chain.imag), harmonic * np.pi, rtol=1e-3)
+    assert np.all((chain.real < -1.19) & (chain.real > -1.2))
+    assert spectral_abscissa(paper_loop) == pytest.approx(sp.abscissa, abs=1e-12)
+
+
+def test_paper_gains_are_stable_for_every_delay(paper_loop):
+    r = delay_independent_check(paper_loop)
+    assert r.A_hurwitz and r.A_plus_Ad_hurwitz and r.stable_for_all_delays
+    A, Ad = np.asarray(paper_loop.A), np.asarray(paper_loop.Ad)
+    rho0 = np.abs(np.linalg.eigvals(np.linalg.solve(-A, Ad))).max()
+    assert r.rho_at_zero == pytest.approx(rho0, rel=1e-10)
+    assert r.peak == pytest.approx(0.0921, abs=1e-4)
+    # the certificate holds: spectra at other delays stay in the left half-plane
+    for tau in (0.3, 7.0):
+        assert delay_spectrum_matrices(A, Ad, tau, count=4).abscissa < 0
+
+
+# --- delay-independent test --------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("a", "b", "verdict", "peak"),
+    [(-2.0, 1.0, True, 0.5), (-2.0, -1.0, True, 0.5), (-1.0, -2.0, False, 2.0),
+     (-1.0, 2.0, False, 2.0)],
+)
+def test_scalar_delay_independence(a, b, verdict, peak):
+    r = delay_independent_check_matrices([[a]], [[b]])
+    assert r.stable_for_all_delays is verdict
+    assert r.peak == pytest.approx(peak, rel=1e-9)
+    assert r.A_plus_Ad_hurwitz == (a + b < 0)
+
+
+def test_failed_independence_means_a_destabilising_delay_exists():
+    """x' = -x - 2 x(t - tau) loses stability at tau* = 2 pi / (3 sqrt 3)."""
+    tau_star = 2 * np.pi / (3 * np.sqrt(3))
+    assert delay_spectrum_matrices([[-1.0]], [[-2.0]], 0.95 * tau_star).abscissa < 0
+    assert delay_spectrum_matrices([[-1.0]], [[-2.0]], 1.05 * tau_star).abscissa > 0
+    sp = delay_spectrum_matrices([[-1.0]], [[-2.0]], tau_star, count=2)
+    assert sp.roots[0] == pytest.approx(1j * np.sqrt(3), abs=1e-9)
+
+
+def test_peak_at_a_resonance_is_located():
+    A = np.array([[-0.1, 5.0], [-5.0, -0.1]])
+    r = delay_independent_check_matrices(A, 0.05 * np.eye(2))
+    assert r.peak == pytest.approx(0.5, rel=1e-6)
+    assert r.peak_frequency == pytest.approx(5.0, rel=1e-4)
+    assert r.stable_for_all_delays
+
+
+def test_unstable_A_is_not_delay_independent():
+    r = delay_independent_check_matrices([[0.5]], [[-1.0]])
+    assert not r.A_hurwitz and not r.stable_for_all_delays
+
+
+def test_omega_grid_argument():
+    r = delay_independent_check_matrices([[-2.0]], [[1.0]], omega=[0.5, 1.0, 2.0])
+    np.testing.assert_allclose(r.rho, 1 / np.abs(1j * np.array([0.5, 1.0, 2.0]) + 2))
+    with pytest.raises(InputError):
+        delay_independent_check_matrices([[-2.0]], [[1.0]], omega=[])
