@@ -16,14 +16,17 @@ infinitesimal generator, reduced to the delayed subspace):
    resolves it once ``M`` exceeds ``|Im s| tau / 2`` (the wavenumber) by a
    margin, so ``M = ceil(1.15 |Im s| tau / 2) + 24`` nodes are used for a
    frequency window ``|Im s| <= W``.
-3. The window ``W`` comes from a frequency bound: a root ``s`` with
-   ``Re s >= c`` needs ``||G(s)|| e^{-c tau} >= 1`` for
-   ``G(s) = V' (sI - A)^{-1} U``, because ``det D = det(sI - A) det(I - G e^{-s tau})``.
-   ``||G||`` is evaluated on vertical lines ``Re s = c, c + 1/(2 tau), c + 2/tau``
-   on a dense logarithmic grid (200 points per decade plus the imaginary parts
-   of the eigenvalues of ``A``) up to ``||A|| + ||U|| ||V|| e^{-c tau}``, past
-   which ``||G|| < e^{c tau}`` holds analytically; ``W`` is the largest frequency
-   at which the test fails, ``c`` the real part of the ``count``-th root found.
+3. The window ``W`` comes from a frequency bound. Since
+   ``det D = det(sI - A) det(I - G(s) e^{-s tau})`` with ``G(s) = V' (sI - A)^{-1} U``,
+   a root needs ``phi(s) = rho(G(s)) e^{-tau Re s} >= 1``. ``log phi`` is
+   subharmonic where ``G`` is analytic (Vesentini), so on
+   ``{Re s > c, |Im s| > W}`` (with ``W`` above the eigenvalues of ``A`` right
+   of ``c``) it is bounded by its values on the line ``Re s = c`` and the rays
+   ``Im s = +-W``. Both are sampled (200 points per decade plus the eigenvalue
+   frequencies of ``A``, up to ``||A|| + ||U|| ||V|| e^{-c tau}``, beyond which
+   ``phi < 1`` holds analytically); ``W`` is the smallest frequency that passes,
+   for ``c`` just left of the ``count``-th root found. ``M`` grows until its
+   window covers ``W``.
 4. The roots are computed at ``M`` and at a larger ``M2``; the two must agree
    (``max_change``) and each is then refined by Newton's method on ``det D``
    (step ``1 / trace(D(s)^{-1} D'(s))``, ``D' = I + tau Ad e^{-s tau}``).
@@ -626,23 +629,26 @@ def _refine_peak(A, U, V, omega, i):
 def delay_independent_check(cl, omega=None) -> DelayIndependentResult:
     """Certify stability for **every** delay ``tau >= 0`` (cheap; no root finding).
 
-    Theory (Chen, Gu and Nett 1995; Gu, Kharitonov and Chen 2003, Thm 2.9):
-    ``psi' = A psi + Ad psi(t - tau)`` is stable independently of the delay iff
-    ``A`` is Hurwitz, ``A + Ad`` is Hurwitz and
-    ``rho((jwI - A)^{-1} Ad) < 1`` for all ``w > 0``. Sufficiency: a root
-    ``s = jw`` on the axis would need ``e^{-jw tau}`` to be an eigenvalue of
-    ``(jwI - A)^{-1} Ad``'s inverse, impossible when the spectral radius is
-    below one; roots move continuously with ``tau`` from those of ``A + Ad``.
+    Theory (Chen, Gu and Nett 1995; Gu, Kharitonov and Chen 2003, ch. 2):
+    ``psi' = A psi + Ad psi(t - tau)`` is stable for every ``tau >= 0`` iff
+    ``A`` is Hurwitz, ``A + Ad`` is Hurwitz (``tau = 0``) and
+    ``rho((jwI - A)^{-1} Ad) < 1`` for all ``w > 0``: the roots move
+    continuously with ``tau``, start at the eigenvalues of ``A + Ad`` and can
+    only cross the axis at ``s = jw`` with ``e^{jw tau}`` an eigenvalue of
+    ``(jwI - A)^{-1} Ad``, impossible when its spectral radius is below one.
 
-    For the MRC loop the delayed term is ``wm xm(t - P)``; without feedback the
-    ``xm`` block is ``Mrc(jw) = wm (jwI + wm)^{-1}``, whose spectral radius
-    tends to 1 as ``w -> 0`` (the repetitive loop's integral action) and is
-    close to 1 over the MRC band: the test is then marginal. The supremum is
-    reported with where it occurs; ``peak_frequency == 0`` flags the limit
-    ``w -> 0+``, where ``rho(-A^{-1} Ad) = 1`` would mean ``A + Ad`` singular.
-    The delay-independent Lyapunov-Krasovskii functional (19) of the paper
-    (constant ``Q``) certifies exactly this kind of stability, so an LMI-feasible
-    design must pass this test.
+    For the MRC loop ``Ad = blockdiag(0, 0, 0, wm)`` and the nonzero eigenvalues
+    are those of ``G(jw) = [(jwI - A)^{-1}]_{xm,xm} wm``, the loop gain around
+    the delay line with the delay line cut. The test is then the classical
+    small-gain condition of modified repetitive control (stability for any
+    period ``P``). At ``w = 0``, ``Mrc(0) = I``: with no feedback from ``xm``
+    (``Km = 0``) ``G(0) = I``, ``rho = 1`` and ``A + Ad`` is singular (a root at
+    ``s = 0`` for every ``P``); feedback lowers ``rho(G(0)) = rho(-A^{-1} Ad)``
+    below one. A good internal model wants ``G(jw)`` near ``I`` over the band, so
+    the test becomes marginal there; ``peak_frequency == 0`` flags a supremum
+    attained as ``w -> 0+``. The delay-independent Lyapunov-Krasovskii
+    functional (19) of the paper (constant ``Q``) certifies exactly this kind
+    of stability, so a design that satisfies Theorem 3.1 must pass this test.
 
     Parameters
     ----------
