@@ -1,14 +1,24 @@
 """Frequency plots, headless: the plotted data are the analytic responses."""
 
+import json
 import warnings
+from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from eidmrc_toolbox import MRC, EIDFilter, InputError, PadeRangeWarning
+from eidmrc_toolbox import (
+    MRC,
+    EIDFilter,
+    InputError,
+    PadeRangeWarning,
+    Scenario,
+    StochasticPlant,
+)
 from eidmrc_toolbox.frequency import cutoff_tradeoff
+from eidmrc_toolbox.frequency_report import main, summary_text, write_frequency_report
 from eidmrc_toolbox.mrc import pade_validity
 from eidmrc_toolbox.plots.frequency import (
     plot_cutoff_tradeoff,
@@ -117,3 +127,47 @@ def test_plots_reject_bad_input(f18_example):
         with pytest.raises(InputError) as info:
             call()
         assert info.value.argument == argument
+
+
+# the report -------------------------------------------------------------------------
+def test_frequency_report_for_f18(tmp_path, f18_example):
+    summary = write_frequency_report(f18_example, tmp_path, points=100)
+    for key in ("mrc_bode", "eid_filter_bode", "internal_model_bode", "cutoff_tradeoff"):
+        assert Path(summary["files"][key]).stat().st_size > 10_000
+    assert json.loads((tmp_path / "frequency_report.json").read_text()) == json.loads(
+        json.dumps(summary)
+    )
+    np.testing.assert_allclose(
+        summary["bandwidth"]["omega"], np.array([250.0, 100.0]) * np.sqrt(1 / 0.95**2 - 1)
+    )
+    pade = summary["pade"]
+    assert pade["order_needed_for_cutoff"] is None and pade["cutoff_wP"] == 500.0
+    assert [v["omega_max"] for v in pade["validity"]] == [
+        pade_validity(n, 2.0) for n in range(1, 13)
+    ]
+    dc = summary["dc_gain"]
+    np.testing.assert_allclose(dc["Fe"], np.diag([100 / 101, 50 / 51]))
+    np.testing.assert_allclose(dc["Mrc"], np.eye(2), atol=1e-14)
+    assert dc["estimation_loop_stable"] and dc["estimation_loop_state_effect_error"] < 2e-3
+    np.testing.assert_allclose(
+        summary["harmonic_precision"]["gain"][0], np.abs(1j * np.pi + np.array([250, 100])) / np.pi
+    )
+    assert 250.0 in summary["cutoff_tradeoff"]["cutoffs"]
+    assert "no Padé order <= 12" in summary_text(summary)
+
+
+def test_frequency_report_other_scenario_and_cli(tmp_path, capsys):
+    plant = StochasticPlant(np.diag([-1.0, -2.0, -3.0]), [[1.0], [0.0], [1.0]], np.eye(3)[:2])
+    scenario = Scenario(
+        plant=plant, mrc=MRC(1.0, [2.0, 3.0, 4.0]), eid=EIDFilter.first_order(20.0), name="s3"
+    )
+    summary = write_frequency_report(scenario, tmp_path / "s3", points=50, harmonics=2)
+    assert summary["pade"]["order_needed_for_cutoff"] == 4  # w P = 4 rad: 4.24 rad at order 4
+    assert "estimation_loop_wd_to_w_hat" not in summary["dc_gain"]  # no L given
+    assert np.array(summary["harmonic_precision"]["attenuation"]).shape == (2, 3)
+    with pytest.raises(InputError) as info:
+        write_frequency_report("f18", tmp_path)
+    assert info.value.argument == "scenario"
+    assert main(["--out", str(tmp_path / "cli"), "--quick"]) == 0
+    assert "band |Mrc| >= 0.95: 82.17, 32.87 rad/s" in capsys.readouterr().out
+    assert (tmp_path / "cli" / "frequency_report.json").exists()
