@@ -1,0 +1,696 @@
+"""Closed-loop frequency response of the EID-MRC loop with the exact delay ``e^{-jwP}``.
+
+The loop is built from its signal equations (NOTES.md, "The loop, in signals"),
+with ``r`` and ``wd`` as inputs and the noise and ``Hf`` left out::
+
+    x  = (sI - A)^{-1} (B1 u + B2 wd),          y = C x,   e = r - T x
+    xm = e + v,   v = Mrc(s) xmd,   xmd = e^{-sP} xm     (Xm = E / (I - Mrc e^{-sP}))
+    observer and EID estimator (7), (9), (10):  xo, ye   (eid_estimator)
+    ue = Km xm + Ko xo,   u = ue - ye   (u = ue without EID)
+
+Everything but the delay line is LTI: :func:`cut_loop` returns it as a
+``control.StateSpace`` (python-control ``interconnect`` of the blocks) with the
+delay cut, inputs ``xmd[i]`` and outputs ``xm[i]``. At each frequency the cut is
+closed exactly, ``xmd = e^{-jwP} xm`` (a linear fractional transformation), so
+no Padé approximation enters anywhere: the delay's phase ``wP`` reaches
+hundreds of radians at the MRC cutoffs.
+
+``T = I`` (state tracking, ``k = n`` MRC channels) or ``T = C`` (output
+tracking, ``k = q``). Loop shaping (:func:`loop_shape`) breaks the loop at the
+plant input: the plant is driven by ``up`` while the controller (observer, EID
+estimator, MRC, gains) still sees its own ``u``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from ._validation import frozen_array
+from .eid import EIDFilter, eid_estimator
+from .errors import InputError
+from .frequency import _harmonic_numbers
+from .gains import Gains
+from .mrc import MRC, as_omega
+from .plant import StochasticPlant, signal_names
+from .scenario import check_loop_dimensions, tracking_matrix
+
+__all__ = [
+    "ChannelMargins",
+    "HarmonicTracking",
+    "LoopResponse",
+    "LoopShape",
+    "cut_loop",
+    "harmonic_tracking",
+    "loop_response",
+    "loop_shape",
+    "loop_shape_grid",
+]
+
+
+# ---------------------------------------------------------------------------
+# the LTI loop with the delay line cut
+
+
+def _static(D: np.ndarray, inputs: list[str], outputs: list[str], name: str):
+    D = np.atleast_2d(np.asarray(D, dtype=float))
+    return control.ss(
+        np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros((D.shape[0], 0)), D,
+        inputs=inputs, outputs=outputs, name=name,
+    )
+
+
+def _check(plant, mrc, eid, gains, tracking) -> int:
+    for key, value, cls in (
+        ("plant", plant, StochasticPlant), ("mrc", mrc, MRC), ("eid", eid, EIDFilter),
+        ("gains", gains, Gains),
+    ):
+        if not isinstance(value, cls):
+            raise InputError(
+                f"{key} must be a {cls.__name__}; got {type(value).__name__}", argument=key
+            )
+    T = tracking_matrix(plant, tracking)
+    check_loop_dimensions(plant, mrc, eid, tracking)
+    gains.check_dimensions(n=plant.n, m=plant.m, q=plant.q, k=T.shape[0])
+    return T.shape[0]
+
+
+def cut_loop(
+    plant: StochasticPlant,
+    mrc: MRC,
+    eid: EIDFilter,
+    gains: Gains,
+    *,
+    tracking: str = "state",
+    with_eid: bool = True,
+    break_at_input: bool = False,
+) -> control.StateSpace:
+    """The EID-MRC loop as an LTI system with the MRC's delay line cut.
+
+    Parameters
+    ----------
+    plant, mrc, eid, gains
+        The loop's specification (``k = n`` MRC channels for state tracking,
+        ``q`` for output tracking).
+    tracking : {"state", "output"}
+    with_eid : bool
+        ``False`` drops the EID compensation (``u = ue``); the observer then
+        runs on ``ue`` alone.
+    break_at_input : bool
+        Drive the plant by a separate input ``up[i]`` instead of ``u[i]`` (for
+        loop shaping at the plant input).
+
+    Returns
+    -------
+    control.StateSpace
+        Inputs ``xmd[0..k-1]`` (the delayed ``xm``), ``r[0..k-1]``, ``wd[0..p-1]``
+        (and ``up[0..m-1]`` when broken); outputs ``xm[0..k-1]``, ``e[0..k-1]``,
+        ``u[0..m-1]``. Closing ``xmd = e^{-sP} xm`` gives the loop.
+
+    Examples
+    --------
+    >>> from eidmrc_toolbox.examples import f18
+    >>> ex = f18()
+    >>> sys = cut_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains)
+    >>> sys.ninputs, sys.noutputs, sys.nstates
+    (6, 6, 8)
+    """
+    k = _check(plant, mrc, eid, gains, tracking)
+    n, m, p, q = plant.n, plant.m, plant.p, plant.q
+    T = tracking_matrix(plant, tracking)
+    drive = "up" if break_at_input else "u"
+    plant_sys = control.ss(
+        plant.A, np.hstack([plant.B1, plant.B2]), np.vstack([plant.C, np.eye(n)]),
+        np.zeros((q + n, m + p)),
+        inputs=signal_names(drive, m) + signal_names("wd", p),
+        outputs=signal_names("y", q) + signal_names("x", n),
+        name="plant",
+    )
+    error = _static(np.hstack([np.eye(k), -T]), signal_names("r", k) + signal_names("x", n),
+                    signal_names("e", k), "error")
+    junction = control.summing_junction(inputs=["e", "v"], output="xm", dimension=k, name="xm")
+    blocks = [plant_sys, error, mrc.lowpass(), junction]
+    law = np.hstack([gains.Km, gains.Ko])
+    law_in = signal_names("xm", k) + signal_names("xo", n)
+    if with_eid:
+        blocks.append(eid_estimator(plant, eid, gains.L))
+        law, law_in = np.hstack([law, -np.eye(m)]), law_in + signal_names("ye", m)
+    else:
+        LC = gains.L @ plant.C
+        blocks.append(control.ss(
+            plant.A - LC, np.hstack([plant.B1, gains.L]), np.eye(n), np.zeros((n, m + q)),
+            inputs=signal_names("u", m) + signal_names("y", q),
+            outputs=signal_names("xo", n), name="observer",
+        ))
+    blocks.append(_static(law, law_in, signal_names("u", m), "control_law"))
+    inputs = signal_names("xmd", k) + signal_names("r", k) + signal_names("wd", p)
+    if break_at_input:
+        inputs += signal_names("up", m)
+    return control.interconnect(
+        blocks, inputs=inputs,
+        outputs=signal_names("xm", k) + signal_names("e", k) + signal_names("u", m),
+        check_unused=False, name="eidmrc_cut",
+    )
+
+
+def _evaluate(sys: control.StateSpace, s: np.ndarray) -> np.ndarray:
+    """``C (sI - A)^{-1} B + D`` at each ``s`` as (N, outputs, inputs), batched solves."""
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
+    out = np.empty((s.size, *D.shape), dtype=complex)
+    eye = np.eye(A.shape[0])
+    for start in range(0, s.size, 2048):
+        z = s[start : start + 2048]
+        X = np.linalg.solve(z[:, None, None] * eye - A, np.broadcast_to(B, (z.size, *B.shape)))
+        out[start : start + z.size] = C @ X + D
+    return out
+
+
+def _close_delay(sys: control.StateSpace, k: int, period: float, s: np.ndarray) -> np.ndarray:
+    """Exact closure ``xmd = e^{-sP} xm``: (N, outputs - k, inputs - k) from the cut system."""
+    H = _evaluate(sys, s)
+    G11, G12 = H[:, :k, :k], H[:, :k, k:]
+    G21, G22 = H[:, k:, :k], H[:, k:, k:]
+    d = np.exp(-s * period)[:, None, None]
+    try:
+        xm = np.linalg.solve(np.eye(k) - G11 * d, G12)
+    except np.linalg.LinAlgError as exc:
+        raise InputError(
+            "a frequency hits a characteristic root of the loop (I - G e^{-jwP} singular)",
+            argument="omega",
+        ) from exc
+    return G22 + (G21 * d) @ xm
+
+
+# ---------------------------------------------------------------------------
+# closed-loop responses
+
+
+@dataclass(frozen=True, eq=False)
+class LoopResponse:
+    """Closed-loop frequency responses of the EID-MRC loop (exact delay).
+
+    Attributes
+    ----------
+    omega : ndarray (N,)
+        Frequencies (rad/s).
+    r_to_e, r_to_u, wd_to_e, wd_to_u : control.FrequencyResponseData
+        From the reference ``r[i]`` / disturbance ``wd[i]`` to the tracking error
+        ``e[i]`` / control ``u[i]``. ``r_to_e`` is the tracking sensitivity.
+    period : float
+        MRC period ``P``.
+    tracking : str
+    with_eid : bool
+    """
+
+    omega: np.ndarray
+    r_to_e: control.FrequencyResponseData
+    r_to_u: control.FrequencyResponseData
+    wd_to_e: control.FrequencyResponseData
+    wd_to_u: control.FrequencyResponseData
+    period: float
+    tracking: str
+    with_eid: bool
+
+    @property
+    def frd(self) -> control.FrequencyResponseData:
+        """All four as one FRD: inputs ``r[i]``, ``wd[i]``; outputs ``e[i]``, ``u[i]``."""
+        top = np.concatenate([self.r_to_e.frdata, self.wd_to_e.frdata], axis=1)
+        bottom = np.concatenate([self.r_to_u.frdata, self.wd_to_u.frdata], axis=1)
+        return control.frd(
+            np.concatenate([top, bottom], axis=0), self.omega,
+            inputs=self.r_to_e.input_labels + self.wd_to_e.input_labels,
+            outputs=self.r_to_e.output_labels + self.r_to_u.output_labels,
+            name="eidmrc_loop",
+        )
+
+
+def _frd(data: np.ndarray, omega, inputs, outputs, name):
+    return control.frd(np.moveaxis(data, 0, -1), omega, inputs=inputs, outputs=outputs, name=name)
+
+
+def loop_response(
+    plant: StochasticPlant,
+    mrc: MRC,
+    eid: EIDFilter,
+    gains: Gains,
+    omega=None,
+    *,
+    tracking: str = "state",
+    with_eid: bool = True,
+) -> LoopResponse:
+    """Frequency responses from ``r`` and ``wd`` to ``e`` and ``u``, exact delay.
+
+    Parameters
+    ----------
+    plant, mrc, eid, gains
+        The loop.
+    omega : array_like, optional
+        Positive increasing frequencies (rad/s); default :meth:`MRC.frequency_grid`
+        (log-spaced plus every harmonic).
+    tracking : {"state", "output"}
+    with_eid : bool
+        Include the EID compensation (``u = ue - ye``) or not (``u = ue``).
+
+    Returns
+    -------
+    LoopResponse
+
+    Raises
+    ------
+    InputError, DimensionError
+        Bad specifications, gains of the wrong sizes or a bad ``omega``.
+
+    Examples
+    --------
+    The paper's loop tracks the fundamental ``w0 = pi`` rad/s to about 0.1 %:
+
+    >>> from eidmrc_toolbox.examples import f18
+    >>> ex = f18()
+    >>> resp = loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=[np.pi])
+    >>> resp.r_to_e.input_labels, resp.r_to_e.output_labels
+    (['r[0]', 'r[1]'], ['e[0]', 'e[1]'])
+    >>> bool(np.abs(resp.r_to_e.frdata).max() < 2e-3)
+    True
+    """
+    k = _check(plant, mrc, eid, gains, tracking)
+    w = mrc.frequency_grid() if omega is None else as_omega(omega)
+    sys = cut_loop(plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid)
+    H = _close_delay(sys, k, mrc.period, 1j * w)  # outputs [e, u], inputs [r, wd]
+    m, p = plant.m, plant.p
+    r_in, wd_in = signal_names("r", k), signal_names("wd", p)
+    e_out, u_out = signal_names("e", k), signal_names("u", m)
+    return LoopResponse(
+        omega=frozen_array(w),
+        r_to_e=_frd(H[:, :k, :k], w, r_in, e_out, "r_to_e"),
+        r_to_u=_frd(H[:, k:, :k], w, r_in, u_out, "r_to_u"),
+        wd_to_e=_frd(H[:, :k, k:], w, wd_in, e_out, "wd_to_e"),
+        wd_to_u=_frd(H[:, k:, k:], w, wd_in, u_out, "wd_to_u"),
+        period=mrc.period,
+        tracking=tracking,
+        with_eid=bool(with_eid),
+    )
+
+
+# ---------------------------------------------------------------------------
+# harmonics and the disturbance at low frequency
+
+
+@dataclass(frozen=True, eq=False)
+class HarmonicTracking:
+    """Tracking and disturbance rejection at the harmonics ``h w0`` of the period.
+
+    Attributes
+    ----------
+    harmonics : ndarray of int (H,)
+    omega : ndarray (H,)
+        ``h w0 = 2 pi h / P`` (rad/s).
+    S_re : ndarray complex (H, k, k)
+        ``r -> e`` at each harmonic (exact: ``e^{-j h w0 P} = 1``).
+    S_wde : ndarray complex (H, k, p)
+        ``wd -> e`` at each harmonic.
+    dc_gain : ndarray (k, p)
+        ``wd -> e`` as ``w -> 0`` (zero when the internal model's pole at
+        ``s = 0`` is in the loop).
+    ramp_gain : ndarray (k, p)
+        ``lim_{s->0} G_{wd->e}(s) / s``: a ramp ``wd = a t`` leaves the
+        steady error ``ramp_gain @ a`` (when ``dc_gain`` is zero).
+    tracking : str
+    with_eid : bool
+    """
+
+    harmonics: np.ndarray
+    omega: np.ndarray
+    S_re: np.ndarray
+    S_wde: np.ndarray
+    dc_gain: np.ndarray
+    ramp_gain: np.ndarray
+    tracking: str
+    with_eid: bool
+
+    @property
+    def channel_error(self) -> np.ndarray:
+        """``|S_re,ii(j h w0)|`` (H, k): error per unit reference on channel ``i``."""
+        return np.abs(np.diagonal(self.S_re, axis1=1, axis2=2))
+
+    @property
+    def error_norm(self) -> np.ndarray:
+        """``sigma_max(S_re(j h w0))`` (H,): worst error over reference directions."""
+        return np.linalg.norm(self.S_re, ord=2, axis=(1, 2))
+
+    @property
+    def disturbance_norm(self) -> np.ndarray:
+        """``sigma_max(S_wde(j h w0))`` (H,)."""
+        return np.linalg.norm(self.S_wde, ord=2, axis=(1, 2))
+
+    def to_text(self) -> str:
+        """A fixed-width table, one row per harmonic."""
+        k = self.S_re.shape[1]
+        head = (f"{'h':>3} {'omega':>9} " + " ".join(f"{'|S_re,' + str(i) + '|':>11}"
+                for i in range(k)) + f" {'||S_re||':>10} {'||S_wde||':>10}")
+        rows = [
+            f"{h:>3d} {w:>9.4g} " + " ".join(f"{c:>11.3e}" for c in ch)
+            + f" {nr:>10.3e} {nd:>10.3e}"
+            for h, w, ch, nr, nd in zip(self.harmonics, self.omega, self.channel_error,
+                                        self.error_norm, self.disturbance_norm, strict=True)
+        ]
+        mode = "with EID" if self.with_eid else "without EID"
+        ramp = np.array2string(self.ramp_gain, precision=4)
+        return "\n".join(
+            [f"Harmonic tracking ({self.tracking} tracking, {mode})", head, "-" * len(head),
+             *rows, f"ramp gain lim G_wd->e(s)/s:\n{ramp}"]
+        )
+
+    def __str__(self) -> str:
+        return self.to_text()
+
+
+def harmonic_tracking(
+    plant: StochasticPlant,
+    mrc: MRC,
+    eid: EIDFilter,
+    gains: Gains,
+    harmonics=5,
+    *,
+    tracking: str = "state",
+    with_eid: bool = True,
+    epsilon: float | None = None,
+) -> HarmonicTracking:
+    """How well the loop tracks each harmonic of the period and rejects slow disturbances.
+
+    Parameters
+    ----------
+    plant, mrc, eid, gains, tracking, with_eid
+        As in :func:`loop_response`.
+    harmonics : int or sequence of int
+        A count ``H`` (harmonics ``1..H``) or explicit harmonic numbers.
+    epsilon : float, optional
+        Frequency used for the ``w -> 0`` limits (default ``1e-6 w0``).
+
+    Returns
+    -------
+    HarmonicTracking
+
+    Examples
+    --------
+    >>> from eidmrc_toolbox.examples import f18
+    >>> ex = f18()
+    >>> ht = harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, harmonics=2)
+    >>> ht.channel_error.shape
+    (2, 2)
+    """
+    k = _check(plant, mrc, eid, gains, tracking)
+    h = _harmonic_numbers(harmonics)
+    eps = 1e-6 * mrc.fundamental if epsilon is None else float(epsilon)
+    if not (np.isfinite(eps) and eps > 0):
+        raise InputError(f"epsilon must be positive; got {epsilon!r}", argument="epsilon")
+    sys = cut_loop(plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid)
+    w = mrc.fundamental * h
+    H = _close_delay(sys, k, mrc.period, 1j * np.r_[w, eps])
+    low = H[-1, :k, k:]
+    return HarmonicTracking(
+        harmonics=h,
+        omega=frozen_array(w),
+        S_re=_frozen(H[:-1, :k, :k]),
+        S_wde=_frozen(H[:-1, :k, k:]),
+        dc_gain=frozen_array(np.abs(low)),
+        ramp_gain=frozen_array((low / (1j * eps)).real),
+        tracking=tracking,
+        with_eid=bool(with_eid),
+    )
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    out = np.array(a, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+# ---------------------------------------------------------------------------
+# loop shaping at the plant input
+
+
+@dataclass(frozen=True)
+class ChannelMargins:
+    """Classical margins of one input channel, the other channels closed.
+
+    Conventions of ``control.stability_margins``: ``gain_margin`` is the
+    ``1/|L_i|`` at a phase crossover closest to 1 (in log), ``phase_margin``
+    (deg) the smallest in magnitude over the gain crossovers,
+    ``stability_margin`` the smallest ``|1 + L_i|``; the frequencies are where
+    they occur (rad/s; ``nan`` and ``inf`` margins when there is no crossing).
+    Crossings are located on the grid and refined on the exact loop (no
+    interpolation), so they are exact for every crossing the grid brackets.
+    ``phase_crossings`` and ``gain_crossings`` count them.
+    """
+
+    channel: int
+    gain_margin: float
+    phase_margin: float
+    stability_margin: float
+    phase_crossover: float
+    gain_crossover: float
+    stability_margin_frequency: float
+    phase_crossings: int
+    gain_crossings: int
+
+
+@dataclass(frozen=True, eq=False)
+class LoopShape:
+    """Loop gain, sensitivities and margins at the plant input (exact delay).
+
+    Attributes
+    ----------
+    omega : ndarray (N,)
+    L : control.FrequencyResponseData
+        Loop gain broken at the plant input, ``u = -L up`` (m x m).
+    S, T : control.FrequencyResponseData
+        ``(I + L)^{-1}`` and ``L (I + L)^{-1}``.
+    sigma_S, sigma_T : ndarray (N, m)
+        Singular values of ``S`` and ``T``, descending.
+    peak_S, peak_T : float
+        ``max sigma_max`` (grid maximum refined on the exact loop).
+    peak_S_frequency, peak_T_frequency : float
+    disk_margin : float
+        ``alpha = 2 / max sigma_max(S - T)``: the loop tolerates every input
+        perturbation ``(I + D/2)(I - D/2)^{-1}`` with ``||D|| < alpha`` (balanced
+        disk margin for fully coupled complex ``D``; a lower bound on the
+        multiloop one). For one channel it is the usual disk margin.
+    disk_gain_margin : tuple of float
+        Gain range ``((2 - alpha)/(2 + alpha), (2 + alpha)/(2 - alpha))`` it guarantees.
+    disk_phase_margin : float
+        ``2 atan(alpha / 2)`` in degrees.
+    channels : tuple of ChannelMargins
+        Loop-at-a-time margins.
+    """
+
+    omega: np.ndarray
+    L: control.FrequencyResponseData
+    S: control.FrequencyResponseData
+    T: control.FrequencyResponseData
+    sigma_S: np.ndarray
+    sigma_T: np.ndarray
+    peak_S: float
+    peak_S_frequency: float
+    peak_T: float
+    peak_T_frequency: float
+    disk_margin: float
+    disk_gain_margin: tuple
+    disk_phase_margin: float
+    channels: tuple
+
+    def loop_at_a_time(self, channel: int) -> control.FrequencyResponseData:
+        """``L_i``: channel ``i`` broken, the other input channels closed (SISO FRD)."""
+        m = self.L.ninputs
+        if isinstance(channel, bool) or not isinstance(channel, (int, np.integer)) or not (
+            0 <= channel < m
+        ):
+            raise InputError(f"channel must be in 0..{m - 1}; got {channel!r}",
+                             argument="channel")
+        data = _single_loop(-np.moveaxis(self.L.frdata, -1, 0), int(channel))
+        return control.frd(data, self.omega, inputs=[f"up[{channel}]"],
+                           outputs=[f"u[{channel}]"], name=f"L{channel}")
+
+
+def _single_loop(H: np.ndarray, i: int) -> np.ndarray:
+    """``L_i`` (N,) from ``u = H up`` (N, m, m): channel ``i`` open, the others closed."""
+    m = H.shape[1]
+    o = [j for j in range(m) if j != i]
+    Hii = H[:, i, i]
+    if o:
+        Hoo, Hoi, Hio = H[:, o][:, :, o], H[:, o][:, :, [i]], H[:, [i]][:, :, o]
+        Hii = Hii + (Hio @ np.linalg.solve(np.eye(len(o)) - Hoo, Hoi))[:, 0, 0]
+    return -Hii
+
+
+def _bisect(f, a: np.ndarray, b: np.ndarray, fa: np.ndarray, iterations: int = 48):
+    """Vectorised bisection of the sign changes of ``f`` on the brackets ``[a, b]``."""
+    for _ in range(iterations):
+        mid = 0.5 * (a + b)
+        fm = f(mid)
+        left = np.sign(fm) == np.sign(fa)
+        a, fa = np.where(left, mid, a), np.where(left, fm, fa)
+        b = np.where(left, b, mid)
+    return 0.5 * (a + b)
+
+
+def _channel_margins(loop, w: np.ndarray, Li: np.ndarray, i: int) -> ChannelMargins:
+    """Margins of ``L_i`` (``loop(w)`` evaluates it exactly), grid crossings refined."""
+    from scipy.optimize import minimize_scalar
+
+    im = Li.imag
+    pc = np.where((np.sign(im[:-1]) != np.sign(im[1:])) & (Li.real[:-1] < 0))[0]
+    wpc = _bisect(lambda x: loop(x).imag, w[pc], w[pc + 1], im[pc]) if pc.size else pc
+    Lpc = loop(wpc) if wpc.size else np.zeros(0, complex)
+    keep = Lpc.real < 0
+    wpc, Lpc = wpc[keep], Lpc[keep]
+    mag = np.abs(Li) - 1
+    gc = np.where(np.sign(mag[:-1]) != np.sign(mag[1:]))[0]
+    wgc = _bisect(lambda x: np.abs(loop(x)) - 1, w[gc], w[gc + 1], mag[gc]) if gc.size else gc
+    with np.errstate(divide="ignore"):
+        gm_all = 1.0 / np.abs(Lpc)
+    pm_all = np.remainder(np.angle(loop(wgc), deg=True), 360.0) - 180.0 if wgc.size else wgc
+    j = int(np.argmin(np.abs(1 + Li)))
+    lo, hi = w[max(j - 1, 0)], w[min(j + 1, w.size - 1)]
+    wsm, sm = w[j], float(np.abs(1 + Li[j]))
+    if hi > lo:
+        res = minimize_scalar(lambda x: np.abs(1 + loop(np.array([x]))[0]), bounds=(lo, hi),
+                              method="bounded", options={"xatol": 1e-12 * hi})
+        if res.fun < sm:
+            wsm, sm = float(res.x), float(res.fun)
+    g = int(np.argmin(np.abs(np.log(gm_all)))) if gm_all.size else None
+    q = int(np.argmin(np.abs(pm_all))) if pm_all.size else None
+    return ChannelMargins(
+        channel=i,
+        gain_margin=float(gm_all[g]) if g is not None else np.inf,
+        phase_margin=float(pm_all[q]) if q is not None else np.inf,
+        stability_margin=sm,
+        phase_crossover=float(wpc[g]) if g is not None else np.nan,
+        gain_crossover=float(wgc[q]) if q is not None else np.nan,
+        stability_margin_frequency=float(wsm),
+        phase_crossings=int(wpc.size),
+        gain_crossings=int(wgc.size),
+    )
+
+
+def _refine_peak(f, w: np.ndarray, values: np.ndarray) -> tuple[float, float]:
+    """Maximum of ``f`` near the grid maximum (bounded scalar search on the neighbours)."""
+    from scipy.optimize import minimize_scalar
+
+    j = int(np.argmax(values))
+    best = (float(values[j]), float(w[j]))
+    lo, hi = w[max(j - 1, 0)], w[min(j + 1, w.size - 1)]
+    if hi > lo:
+        res = minimize_scalar(lambda x: -f(x), bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-12 * hi})
+        if -res.fun > best[0]:
+            best = (float(-res.fun), float(res.x))
+    return best
+
+
+def loop_shape_grid(mrc: MRC, points_per_harmonic: int = 64, upper: float | None = None):
+    """Default ``omega`` of :func:`loop_shape`: log grid plus a fine linear grid.
+
+    :meth:`MRC.frequency_grid` merged with a linear grid of spacing
+    ``w0 / points_per_harmonic`` up to ``upper`` (default twice the largest
+    MRC cutoff): the loop gain wiggles at every harmonic, and crossings between
+    grid points further apart than a wiggle are missed.
+
+    Examples
+    --------
+    >>> g = loop_shape_grid(MRC(2.0, 10.0), points_per_harmonic=4)
+    >>> bool(np.all(np.diff(g) > 0)), bool(np.max(np.diff(g[g <= 20.0])) <= np.pi / 4 + 1e-12)
+    (True, True)
+    """
+    top = 2.0 * float(np.abs(np.linalg.eigvals(mrc.wm)).max()) if upper is None else upper
+    fine = np.arange(1, int(np.ceil(top * points_per_harmonic / mrc.fundamental)) + 1)
+    fine = fine * (mrc.fundamental / points_per_harmonic)
+    return np.unique(np.r_[mrc.frequency_grid(), fine])
+
+
+def loop_shape(
+    plant: StochasticPlant,
+    mrc: MRC,
+    eid: EIDFilter,
+    gains: Gains,
+    omega=None,
+    *,
+    tracking: str = "state",
+    with_eid: bool = True,
+) -> LoopShape:
+    """Loop gain at the plant input, ``S``, ``T`` and margins, with the exact delay.
+
+    Margins are meaningful only for a stable loop (check
+    :func:`~eidmrc_toolbox.spectrum.delay_spectrum` first). Crossings and peaks
+    are found on ``omega`` and refined on the exact loop; features narrower
+    than the grid spacing can be missed, so keep the default fine grid
+    (:func:`loop_shape_grid`) or pass a finer one near the crossovers.
+
+    Parameters
+    ----------
+    plant, mrc, eid, gains, tracking, with_eid
+        As in :func:`loop_response`.
+    omega : array_like, optional
+        Positive increasing frequencies (rad/s); default :func:`loop_shape_grid`.
+
+    Returns
+    -------
+    LoopShape
+
+    Examples
+    --------
+    >>> from eidmrc_toolbox.examples import f18
+    >>> ex = f18()
+    >>> ls = loop_shape(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=np.geomspace(1, 1e3, 50))
+    >>> ls.L.input_labels, len(ls.channels)
+    (['up[0]', 'up[1]'], 2)
+    """
+    k = _check(plant, mrc, eid, gains, tracking)
+    w = loop_shape_grid(mrc) if omega is None else as_omega(omega)
+    m, p = plant.m, plant.p
+    sys = cut_loop(plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid,
+                   break_at_input=True)
+    eye = np.eye(m)
+
+    def input_loop(x):  # u = H up at frequencies x
+        return _close_delay(sys, k, mrc.period, 1j * np.asarray(x, dtype=float).reshape(-1))[
+            :, k:, k + p:]
+
+    def sigma(x, which):
+        S = np.linalg.inv(eye - input_loop(x))
+        M = {"S": S, "T": eye - S, "S-T": 2 * S - eye}[which]
+        return np.linalg.norm(M, ord=2, axis=(1, 2))
+
+    H = input_loop(w)
+    S = np.linalg.inv(eye - H)  # I + L with L = -H
+    T = eye - S
+    sS = np.linalg.svd(S, compute_uv=False)
+    sT = np.linalg.svd(T, compute_uv=False)
+    peak_S = _refine_peak(lambda x: sigma([x], "S")[0], w, sS[:, 0])
+    peak_T = _refine_peak(lambda x: sigma([x], "T")[0], w, sT[:, 0])
+    peak_ST = _refine_peak(lambda x: sigma([x], "S-T")[0], w,
+                           np.linalg.norm(S - T, ord=2, axis=(1, 2)))[0]
+    alpha = 2.0 / peak_ST
+    up, u = signal_names("up", m), signal_names("u", m)
+    gm = ((2 - alpha) / (2 + alpha), (2 + alpha) / (2 - alpha)) if alpha < 2 else (0.0, np.inf)
+    channels = tuple(
+        _channel_margins(lambda x, i=i: _single_loop(input_loop(x), i), w, _single_loop(H, i), i)
+        for i in range(m)
+    )
+    return LoopShape(
+        omega=frozen_array(w),
+        L=_frd(-H, w, up, u, "L"),
+        S=_frd(S, w, up, up, "S"),
+        T=_frd(T, w, up, u, "T"),
+        sigma_S=frozen_array(sS),
+        sigma_T=frozen_array(sT),
+        peak_S=peak_S[0],
+        peak_S_frequency=peak_S[1],
+        peak_T=peak_T[0],
+        peak_T_frequency=peak_T[1],
+        disk_margin=float(alpha),
+        disk_gain_margin=(float(gm[0]), float(gm[1])),
+        disk_phase_margin=float(np.degrees(2 * np.arctan(alpha / 2))),
+        channels=channels,
+    )

@@ -1,0 +1,239 @@
+"""Exact-delay loop responses: resolvent cross-check, closed forms, margins vs the spectrum."""
+
+import control
+import numpy as np
+import pytest
+
+from eidmrc_toolbox import (
+    MRC,
+    DimensionError,
+    EIDFilter,
+    Gains,
+    InputError,
+    StochasticPlant,
+    closed_loop,
+)
+from eidmrc_toolbox.loop_response import (
+    cut_loop,
+    harmonic_tracking,
+    loop_response,
+    loop_shape,
+    loop_shape_grid,
+)
+from eidmrc_toolbox.spectrum import delay_spectrum_matrices
+
+
+def resolvent_response(plant, mrc, eid, gains, omega, tracking="state"):
+    """[e; u] from [r; wd] by (sI - Ahat - Bhat e^{-sP})^{-1} with the inputs of (13)."""
+    cl = closed_loop(plant, mrc, eid, gains, tracking=tracking)
+    n, p, ne = plant.n, plant.p, eid.order
+    T = np.eye(n) if tracking == "state" else np.asarray(plant.C)
+    k, N = T.shape[0], cl.order
+    out = []
+    for s in 1j * np.asarray(omega):
+        B = np.zeros((N, k + p), complex)
+        B[n : 2 * n, k:] = plant.B2  # xd' = x' - xo' gets B2 wd
+        B[N - k :, :k] = s * np.eye(k) + mrc.wm  # xm = e + v: xm' = r' + wm r + ...
+        B[N - k :, k:] = -T @ plant.B2
+        psi = np.linalg.solve(s * np.eye(N) - cl.A - cl.Ad * np.exp(-s * cl.delay), B)
+        x = psi[:n] + psi[n : 2 * n]
+        e = np.hstack([np.eye(k), np.zeros((k, p))]) - T @ x
+        u = gains.Ko @ psi[:n] + gains.Km @ psi[N - k :] - eid.Ce @ psi[2 * n : 2 * n + ne]
+        out.append(np.vstack([e, u]))
+    return np.array(out)
+
+
+def as_stack(resp):
+    return np.moveaxis(resp.frd.frdata, -1, 0)
+
+
+OMEGA = np.geomspace(0.01, 3000.0, 157)
+
+
+def test_f18_matches_the_resolvent_of_the_augmented_system(f18_example):
+    ex = f18_example
+    resp = loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=OMEGA)
+    ref = resolvent_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, OMEGA)
+    np.testing.assert_allclose(as_stack(resp), ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
+    assert resp.frd.input_labels == ["r[0]", "r[1]", "wd[0]", "wd[1]"]
+    assert resp.frd.output_labels == ["e[0]", "e[1]", "u[0]", "u[1]"]
+
+
+def test_without_eid_matches_the_augmented_system_with_a_silent_filter(f18_example):
+    """u = ue is the augmented loop with Ce = 0 (ye = 0)."""
+    ex = f18_example
+    silent = EIDFilter(ex.eid.Ae, ex.eid.Be, np.zeros_like(ex.eid.Ce))
+    resp = loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=OMEGA, with_eid=False)
+    ref = resolvent_response(ex.plant, ex.mrc, silent, ex.paper_gains, OMEGA)
+    np.testing.assert_allclose(as_stack(resp), ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
+    with_eid = loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=OMEGA)
+    assert not np.allclose(as_stack(resp), as_stack(with_eid))
+
+
+@pytest.fixture
+def tall_plant(rng):
+    """3 states, 1 input, 2 outputs (not a 2x2 case)."""
+    A = np.array([[-1.0, 2.0, 0.0], [0.0, -2.0, 1.0], [0.5, 0.0, -3.0]])
+    return StochasticPlant(A, [[0.0], [1.0], [0.5]], [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+                           B2=rng.normal(size=(3, 2)))
+
+
+@pytest.mark.parametrize(("tracking", "k"), [("output", 2), ("state", 3)])
+def test_general_dimensions_match_the_resolvent(tall_plant, rng, tracking, k):
+    eid = EIDFilter.first_order(20.0)
+    mrc = MRC(1.5, rng.uniform(5.0, 30.0, size=k))
+    gains = Gains(rng.normal(size=(1, 3)), rng.normal(size=(1, k)), rng.normal(size=(3, 2)))
+    resp = loop_response(tall_plant, mrc, eid, gains, omega=OMEGA, tracking=tracking)
+    ref = resolvent_response(tall_plant, mrc, eid, gains, OMEGA, tracking=tracking)
+    np.testing.assert_allclose(as_stack(resp), ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
+    assert resp.r_to_e.frdata.shape == (k, k, OMEGA.size)
+    assert resp.wd_to_u.frdata.shape == (1, 2, OMEGA.size)
+
+
+def test_scalar_loop_without_eid_has_the_closed_form():
+    """S_re = (s - a - b ko) / (s - a - b ko + b km Q), Q = 1 / (1 - wm e^{-sP}/(s + wm))."""
+    a, b, ko, km, l, wm, P = 0.5, 2.0, -3.0, 1.5, 4.0, 30.0, 1.0
+    plant = StochasticPlant([[a]], [[b]], [[1.0]], B2=[[0.7]])
+    mrc, gains = MRC(P, wm), Gains([[ko]], [[km]], [[l]])
+    resp = loop_response(plant, mrc, EIDFilter.first_order(5.0), gains, omega=OMEGA,
+                         with_eid=False)
+    s = 1j * OMEGA
+    Q = 1 / (1 - wm / (s + wm) * np.exp(-s * P))
+    den = s - a - b * ko + b * km * Q
+    np.testing.assert_allclose(resp.r_to_e.frdata[0, 0], (s - a - b * ko) / den, rtol=1e-10)
+    wd_to_x = 0.7 * (1 - b * ko / (s - a + l)) / den
+    np.testing.assert_allclose(resp.wd_to_e.frdata[0, 0], -wd_to_x, rtol=1e-10)
+
+
+def test_harmonic_tracking_agrees_with_the_response_and_the_low_frequency_limit(f18_example):
+    ex = f18_example
+    ht = harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, harmonics=5)
+    np.testing.assert_allclose(ht.omega, np.pi * np.arange(1, 6))
+    resp = loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=ht.omega)
+    np.testing.assert_allclose(ht.S_re, np.moveaxis(resp.r_to_e.frdata, -1, 0), rtol=1e-12)
+    np.testing.assert_allclose(ht.error_norm,
+                               [np.linalg.svd(S, compute_uv=False)[0] for S in ht.S_re])
+    # the internal model's pole at s = 0: zero DC gain, the ramp gain is the slope
+    assert np.abs(ht.dc_gain).max() < 1e-8
+    low = loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=[1e-4, 2e-4])
+    slope = low.wd_to_e.frdata[:, :, 0] / 1e-4j
+    np.testing.assert_allclose(ht.ramp_gain, slope.real, rtol=1e-5)
+    # the paper's claim for EID: smaller error from the ramp disturbance
+    no_eid = harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, 5, with_eid=False)
+    assert np.abs(ht.ramp_gain).max() < 0.05 * np.abs(no_eid.ramp_gain).max()
+    np.testing.assert_allclose(no_eid.S_re, ht.S_re, rtol=1e-6)  # r -> e does not see EID
+    assert "Harmonic tracking" in ht.to_text() and len(str(ht).splitlines()) == 3 + 5 + 1 + 2
+
+
+def test_scalar_harmonic_error_has_the_closed_form():
+    a, b, ko, km, l, wm, P = -1.0, 1.0, -2.0, 3.0, 2.0, 40.0, 2.0
+    plant = StochasticPlant([[a]], [[b]], [[1.0]])
+    ht = harmonic_tracking(plant, MRC(P, wm), EIDFilter.first_order(5.0),
+                           Gains([[ko]], [[km]], [[l]]), harmonics=[1, 3], with_eid=False)
+    s = 1j * np.pi * np.array([1, 3])
+    Q = 1 / (1 - wm / (s + wm))  # e^{-sP} = 1 at the harmonics
+    exact = np.abs((s - a - b * ko) / (s - a - b * ko + b * km * Q))
+    np.testing.assert_allclose(ht.channel_error[:, 0], exact, rtol=1e-10)
+
+
+# --- loop shaping ------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def paper_shape(f18_example):
+    ex = f18_example
+    return loop_shape(ex.plant, ex.mrc, ex.eid, ex.paper_gains)
+
+
+def abscissa_with_input_gain(ex, kappa):
+    """Spectral abscissa with the plant inputs scaled by diag(kappa), via the spectrum."""
+    sys = cut_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains, break_at_input=True)
+    m = ex.plant.m
+    gain = control.ss(np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0)), np.diag(kappa),
+                      inputs=[f"u[{i}]" for i in range(m)],
+                      outputs=[f"up[{i}]" for i in range(m)])
+    k = ex.mrc.channels
+    loop = control.interconnect([sys, gain], inputs=[f"xmd[{i}]" for i in range(k)],
+                                outputs=[f"xm[{i}]" for i in range(k)], check_unused=False)
+    assert np.all(loop.D == 0)
+    return delay_spectrum_matrices(loop.A, loop.B @ loop.C, ex.mrc.period, count=4).abscissa
+
+
+def test_input_gain_margins_are_where_the_spectrum_crosses_the_axis(f18_example, paper_shape):
+    ex = f18_example
+    assert abscissa_with_input_gain(ex, [1.0, 1.0]) == pytest.approx(-1.0495, abs=1e-4)
+    for ch in paper_shape.channels:
+        gm = ch.gain_margin
+        assert abs(np.log(gm)) < 0.02  # the paper's gains: about 1.5 % of input gain
+        inside, outside = np.ones(2), np.ones(2)
+        inside[ch.channel] = 1 + 0.9 * (gm - 1)
+        outside[ch.channel] = 1 + 1.1 * (gm - 1)
+        assert abscissa_with_input_gain(ex, inside) < 0 < abscissa_with_input_gain(ex, outside)
+
+
+def test_sensitivities_are_consistent(paper_shape):
+    ls = paper_shape
+    S, T, L = (np.moveaxis(f.frdata, -1, 0) for f in (ls.S, ls.T, ls.L))
+    eye = np.eye(2)
+    np.testing.assert_allclose(S + T, np.broadcast_to(eye, S.shape), atol=1e-9)
+    np.testing.assert_allclose(S @ (eye + L), np.broadcast_to(eye, S.shape), atol=1e-6)
+    assert ls.peak_S >= ls.sigma_S[:, 0].max() and ls.peak_S == pytest.approx(494.88, rel=1e-3)
+    assert ls.disk_margin <= 2 / np.linalg.norm(S - T, ord=2, axis=(1, 2)).max()
+    lo, hi = ls.disk_gain_margin
+    assert lo * hi == pytest.approx(1.0) and hi > 1
+    # a disk margin never exceeds the loop-at-a-time distance to -1 (times 2)
+    assert ls.disk_margin <= 2 * min(ch.stability_margin for ch in ls.channels)
+
+
+def test_loop_at_a_time_margins_match_python_control_on_a_smooth_loop():
+    """A slow, well-damped loop: control.stability_margins (spline) agrees with exact refinement."""
+    plant = StochasticPlant([[-1.0]], [[1.0]], [[1.0]])
+    mrc, eid = MRC(2.0, 2.0), EIDFilter.first_order(3.0)
+    gains = Gains([[-0.5]], [[0.8]], [[2.0]])
+    w = np.geomspace(0.05, 50.0, 4000)
+    ls = loop_shape(plant, mrc, eid, gains, omega=w)
+    ref = control.stability_margins(ls.loop_at_a_time(0))
+    ch = ls.channels[0]
+    np.testing.assert_allclose(
+        [ch.gain_margin, ch.phase_margin, ch.stability_margin],
+        [ref[0], ref[1], ref[2]], rtol=1e-3,
+    )
+    # SISO: the disk margin is 2 / max |S - T| = 1 / max |S - 1/2|
+    S = ls.S.frdata[0, 0]
+    assert ls.disk_margin == pytest.approx(1 / np.abs(S - 0.5).max(), rel=1e-3)
+    assert ls.disk_phase_margin == pytest.approx(np.degrees(2 * np.arctan(ls.disk_margin / 2)))
+
+
+def test_default_grid_is_fine_below_twice_the_cutoff(f18_example):
+    g = loop_shape_grid(f18_example.mrc)
+    band = g[(g > 1.0) & (g < 500.0)]
+    assert np.diff(band).max() <= np.pi / 64 + 1e-12
+
+
+# --- input errors -----------------------------------------------------------------------
+
+
+def test_bad_arguments(f18_example):
+    ex = f18_example
+    with pytest.raises(InputError, match="plant"):
+        loop_response("plant", ex.mrc, ex.eid, ex.paper_gains)
+    with pytest.raises(InputError, match="gains"):
+        loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains.as_dict())
+    with pytest.raises(DimensionError):
+        loop_response(ex.plant, MRC(2.0, [1.0, 2.0, 3.0]), ex.eid, ex.paper_gains)
+    bad_km = Gains(ex.paper_gains.Ko, np.ones((2, 3)), ex.paper_gains.L)
+    with pytest.raises(DimensionError, match="Km"):
+        loop_response(ex.plant, ex.mrc, ex.eid, bad_km)
+    with pytest.raises(InputError, match="omega"):
+        loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=[2.0, 1.0])
+    with pytest.raises(InputError, match="tracking"):
+        loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, tracking="outputs")
+    with pytest.raises(InputError, match="harmonics"):
+        harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, harmonics=0)
+    with pytest.raises(InputError, match="epsilon"):
+        harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, epsilon=-1.0)
+
+
+def test_bad_channel(paper_shape):
+    with pytest.raises(InputError, match="channel"):
+        paper_shape.loop_at_a_time(2)
