@@ -1,6 +1,7 @@
 """Exact-delay loop responses: resolvent cross-check, closed forms, margins vs the spectrum."""
 
 import control
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
@@ -19,6 +20,12 @@ from eidmrc_toolbox.loop_response import (
     loop_response,
     loop_shape,
     loop_shape_grid,
+)
+from eidmrc_toolbox.plots.loopshape import (
+    plot_harmonic_tracking,
+    plot_loop_gains,
+    plot_loop_response,
+    plot_sensitivities,
 )
 from eidmrc_toolbox.spectrum import delay_spectrum_matrices
 
@@ -237,3 +244,68 @@ def test_bad_arguments(f18_example):
 def test_bad_channel(paper_shape):
     with pytest.raises(InputError, match="channel"):
         paper_shape.loop_at_a_time(2)
+
+
+# --- plots (headless) -------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small_shape(f18_example):
+    ex = f18_example
+    return loop_shape(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=np.geomspace(0.1, 1e3, 300))
+
+
+def test_sensitivity_plot_draws_the_singular_values(small_shape, tmp_path):
+    before = plt.get_fignums()
+    cplt = plot_sensitivities(small_shape)
+    assert plt.get_fignums() == before
+    drawn = ((cplt.lines[0], small_shape.sigma_S), (cplt.lines[1], small_shape.sigma_T))
+    for lines, sigma in drawn:
+        assert len(lines) == 2
+        for j, line in enumerate(lines):
+            np.testing.assert_allclose(line.get_xdata(), small_shape.omega)
+            np.testing.assert_allclose(line.get_ydata(), sigma[:, j], rtol=1e-10)
+    marker = next(ln for ln in cplt.axes[0, 0].get_lines() if ln.get_marker() == "v")
+    assert marker.get_ydata()[0] == pytest.approx(small_shape.peak_S)
+    cplt.figure.savefig(tmp_path / "s.png")
+    assert (tmp_path / "s.png").stat().st_size > 0
+
+
+def test_loop_gain_plot_draws_each_loop(small_shape):
+    cplt = plot_loop_gains(small_shape, channels=[1])
+    np.testing.assert_allclose(cplt.lines[0, 0][0].get_ydata(),
+                               np.abs(small_shape.loop_at_a_time(1).frdata[0, 0]), rtol=1e-10)
+    texts = [t.get_text() for t in cplt.axes[0, 0].get_legend().texts]
+    assert any(t.startswith("L1: GM") for t in texts)
+
+
+def test_loop_response_plot(f18_example):
+    ex = f18_example
+    resp = loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=OMEGA)
+    cplt = plot_loop_response(resp, harmonics=3)
+    sigma = np.linalg.svd(np.moveaxis(resp.wd_to_e.frdata, -1, 0), compute_uv=False)
+    np.testing.assert_allclose(cplt.lines[1][0].get_ydata(), sigma[:, 0], rtol=1e-10)
+    vlines = [ln.get_xdata()[0] for ln in cplt.axes[0, 0].get_lines()
+              if np.ptp(ln.get_xdata()) == 0]
+    np.testing.assert_allclose(vlines, np.pi * np.arange(1, 4))
+    with pytest.raises(InputError, match="harmonics"):
+        plot_loop_response(resp, harmonics=-1)
+
+
+def test_harmonic_plot_bars(f18_example):
+    ex = f18_example
+    tables = [harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, 3, with_eid=flag)
+              for flag in (True, False)]
+    fig = plot_harmonic_tracking(*tables)
+    ax_e, ax_d = fig.axes
+    heights = np.array([p.get_height() for p in ax_e.patches]).reshape(2, 2, 3)  # table, ch, h
+    np.testing.assert_allclose(heights[1, 0], tables[1].channel_error[:, 0])
+    d = np.array([p.get_height() for p in ax_d.patches]).reshape(2, 3)
+    np.testing.assert_allclose(d[0], tables[0].disturbance_norm)
+    assert d[1].min() > d[0].max()  # EID rejects the disturbance better at every harmonic
+    with pytest.raises(InputError):
+        plot_harmonic_tracking()
+    with pytest.raises(InputError, match="labels"):
+        plot_harmonic_tracking(*tables, labels=["one"])
+    with pytest.raises(InputError, match="LoopShape"):
+        plot_sensitivities(tables[0])

@@ -1,0 +1,193 @@
+"""Loop-shaping plots of the exact-delay EID-MRC loop.
+
+``sigma(S)``, ``sigma(T)`` at the plant input and the closed-loop responses
+return python-control ``ControlPlot`` objects; the loop-at-a-time gains a
+``ControlPlot`` from ``control.bode_plot``; the harmonic table a matplotlib
+``Figure``. Every plot draws on a new ``Figure`` that pyplot does not track.
+
+Note: ``control.singular_values_plot`` given an FRD plots ``|frdata|`` as if it
+were already a singular-value response, so the responses are passed through
+``control.singular_values_response`` first.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from ..errors import InputError
+from ..loop_response import HarmonicTracking, LoopResponse, LoopShape
+
+__all__ = [
+    "plot_harmonic_tracking",
+    "plot_loop_gains",
+    "plot_loop_response",
+    "plot_sensitivities",
+]
+
+
+def _axes(rows: int, cols: int = 1, size=(6.4, 4.8)) -> np.ndarray:
+    fig = Figure(figsize=size)
+    FigureCanvasAgg(fig)  # python-control's layout code asks the canvas for a renderer
+    return fig.subplots(rows, cols, sharex=True, squeeze=False)
+
+
+def _check(name: str, value, cls) -> None:
+    if not isinstance(value, cls):
+        raise InputError(f"{name} must be a {cls.__name__}; got {type(value).__name__}",
+                         argument=name)
+
+
+def _title(cplt: control.ControlPlot, text: str) -> None:
+    # Not ControlPlot.set_plot_title: it calls plt.tight_layout() on pyplot's figure.
+    cplt.figure.suptitle(text)
+    cplt.figure.tight_layout()
+
+
+def plot_sensitivities(shape: LoopShape) -> control.ControlPlot:
+    """Singular values of ``S`` and ``T`` at the plant input, peaks marked.
+
+    Parameters
+    ----------
+    shape : LoopShape
+        From :func:`~eidmrc_toolbox.loop_response.loop_shape`.
+
+    Returns
+    -------
+    control.ControlPlot
+        ``lines[0]`` are the singular values of ``S`` (one line each), ``lines[1]``
+        those of ``T``; the peaks are drawn as markers with the disk margin in the title.
+    """
+    _check("shape", shape, LoopShape)
+    ax = _axes(1)
+    resp = control.singular_values_response([shape.S, shape.T])
+    cplt = control.singular_values_plot(resp, ax=ax, label=["S", "T"], title=False)
+    a = cplt.axes[0, 0]
+    a.plot([shape.peak_S_frequency], [shape.peak_S], "v", color="C0",
+           label=f"max sigma(S) = {shape.peak_S:.3g}")
+    a.plot([shape.peak_T_frequency], [shape.peak_T], "^", color="C1",
+           label=f"max sigma(T) = {shape.peak_T:.3g}")
+    a.legend(loc="best", fontsize="small")
+    _title(cplt, f"Plant-input sensitivities (disk margin {shape.disk_margin:.3g}, "
+                 f"{shape.disk_phase_margin:.3g} deg)")
+    return cplt
+
+
+def plot_loop_gains(shape: LoopShape, channels=None) -> control.ControlPlot:
+    """Bode plot of the loop-at-a-time gains ``L_i`` (channel ``i`` open, others closed).
+
+    Gain and phase crossovers of the reported margins are marked on the magnitude plot.
+
+    Parameters
+    ----------
+    shape : LoopShape
+    channels : sequence of int, optional
+        Which input channels; default all.
+
+    Returns
+    -------
+    control.ControlPlot
+        ``lines[0, 0][j]`` is ``|L_i|`` of the ``j``-th requested channel.
+    """
+    _check("shape", shape, LoopShape)
+    chans = range(shape.L.ninputs) if channels is None else list(channels)
+    loops = [shape.loop_at_a_time(i) for i in chans]
+    cplt = control.bode_plot(loops, label=[f"L{i}" for i in chans], ax=_axes(2), title=False)
+    mag = cplt.axes[0, 0]
+    for j, i in enumerate(chans):
+        ch = shape.channels[i]
+        color = cplt.lines[0, 0][j].get_color()
+        if np.isfinite(ch.gain_crossover):
+            mag.plot([ch.gain_crossover], [1.0], "o", color=color,
+                     label=f"L{i}: PM {ch.phase_margin:.3g} deg")
+        if np.isfinite(ch.phase_crossover):
+            mag.plot([ch.phase_crossover], [1.0 / ch.gain_margin], "s", color=color,
+                     label=f"L{i}: GM {ch.gain_margin:.4g}")
+    mag.legend(loc="best", fontsize="small")
+    _title(cplt, "Loop gain at the plant input, one channel at a time")
+    return cplt
+
+
+def plot_loop_response(response: LoopResponse, harmonics: int = 10) -> control.ControlPlot:
+    """Singular values of ``r -> e`` and ``wd -> e``, the first harmonics marked.
+
+    Parameters
+    ----------
+    response : LoopResponse
+        From :func:`~eidmrc_toolbox.loop_response.loop_response`.
+    harmonics : int
+        Number of harmonics ``h 2 pi / P`` drawn as dotted vertical lines.
+
+    Returns
+    -------
+    control.ControlPlot
+        ``lines[0]``: ``sigma(r -> e)``; ``lines[1]``: ``sigma(wd -> e)``.
+    """
+    _check("response", response, LoopResponse)
+    if isinstance(harmonics, bool) or not isinstance(harmonics, (int, np.integer)) or (
+        harmonics < 0
+    ):
+        raise InputError(f"harmonics must be a non-negative integer; got {harmonics!r}",
+                         argument="harmonics")
+    resp = control.singular_values_response([response.r_to_e, response.wd_to_e])
+    cplt = control.singular_values_plot(resp, ax=_axes(1), label=["r -> e", "wd -> e"],
+                                        title=False)
+    a = cplt.axes[0, 0]
+    w0 = 2 * np.pi / response.period
+    for h in range(1, harmonics + 1):
+        a.axvline(h * w0, color="0.7", linestyle=":", linewidth=0.8)
+    mode = "with EID" if response.with_eid else "without EID"
+    _title(cplt, f"Closed loop, exact delay ({response.tracking} tracking, {mode})")
+    return cplt
+
+
+def plot_harmonic_tracking(*tables: HarmonicTracking, labels=None) -> Figure:
+    """Bar chart of ``|S_re,ii|`` per channel and ``||S_wde||`` at each harmonic.
+
+    Parameters
+    ----------
+    *tables : HarmonicTracking
+        One or more (e.g. with and without EID) on the same harmonics.
+    labels : sequence of str, optional
+        One per table; default "with EID" / "without EID".
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Left axes: tracking error per channel (log scale); right: disturbance gain.
+        Bars are grouped by harmonic, in the order table, channel.
+    """
+    if not tables:
+        raise InputError("give at least one HarmonicTracking", argument="tables")
+    for t in tables:
+        _check("tables", t, HarmonicTracking)
+    if any(not np.array_equal(t.harmonics, tables[0].harmonics) for t in tables):
+        raise InputError("all tables must cover the same harmonics", argument="tables")
+    if labels is None:
+        labels = ["with EID" if t.with_eid else "without EID" for t in tables]
+    elif len(labels) != len(tables):
+        raise InputError("labels must have one entry per table", argument="labels")
+    h = tables[0].harmonics
+    k = tables[0].S_re.shape[1]
+    fig = Figure(figsize=(10, 4), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax_e, ax_d = fig.subplots(1, 2)
+    groups = len(tables) * k
+    width = 0.8 / groups
+    for ti, (t, lab) in enumerate(zip(tables, labels, strict=True)):
+        for c in range(k):
+            offset = (ti * k + c - (groups - 1) / 2) * width
+            ax_e.bar(h + offset, t.channel_error[:, c], width, label=f"{lab}, e[{c}]")
+        ax_d.bar(h + (ti - (len(tables) - 1) / 2) * 0.8 / len(tables), t.disturbance_norm,
+                 0.8 / len(tables), label=lab)
+    for ax, name in ((ax_e, "|S_re,ii(j h w0)|"), (ax_d, "||S_wd->e(j h w0)||")):
+        ax.set_yscale("log")
+        ax.set_xticks(h)
+        ax.set_xlabel("harmonic h")
+        ax.set_ylabel(name)
+        ax.legend(fontsize="small")
+    fig.suptitle(f"Tracking and disturbance rejection at the harmonics of "
+                 f"w0 = {tables[0].omega[0] / h[0]:.4g} rad/s")
+    return fig
