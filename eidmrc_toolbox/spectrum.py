@@ -263,11 +263,18 @@ def _radius(A, U, V, s) -> np.ndarray:
         S = z[:, None, None] * np.eye(N) - A
         try:
             X = np.linalg.solve(S, np.broadcast_to(U, (z.size, *U.shape)))
-        except np.linalg.LinAlgError:
-            out[start : start + z.size] = np.inf  # s on an eigenvalue of A
+        except np.linalg.LinAlgError:  # some s on an eigenvalue of A: point by point
+            out[start : start + z.size] = [_radius_at(Si, U, V) for Si in S]
             continue
         out[start : start + z.size] = np.abs(np.linalg.eigvals(V.T @ X)).max(axis=1)
     return out
+
+
+def _radius_at(S: np.ndarray, U: np.ndarray, V: np.ndarray) -> float:
+    try:
+        return float(np.abs(np.linalg.eigvals(V.T @ np.linalg.solve(S, U))).max())
+    except np.linalg.LinAlgError:
+        return np.inf  # a pole of G
 
 
 def _frequency_bound(A, U, V, tau, c) -> float:

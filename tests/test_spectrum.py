@@ -233,3 +233,12 @@ def test_omega_grid_argument():
     np.testing.assert_allclose(r.rho, 1 / np.abs(1j * np.array([0.5, 1.0, 2.0]) + 2))
     with pytest.raises(InputError):
         delay_independent_check_matrices([[-2.0]], [[1.0]], omega=[])
+
+
+def test_a_pole_on_the_sampled_line_does_not_spoil_the_bound():
+    """A has an eigenvalue exactly at s = 0, where the first frequency bound is sampled."""
+    A = np.array([[0.0, 0.0], [0.0, -2.0]])
+    Ad = np.array([[-1.0, 0.0], [0.0, 0.5]])
+    sp = delay_spectrum_matrices(A, Ad, 1.0, count=4)
+    both = np.r_[lambert_roots(0.0, -1.0, 1.0), lambert_roots(-2.0, 0.5, 1.0)]
+    np.testing.assert_allclose(sp.roots[:4], _sorted(both)[:4], atol=1e-8)
