@@ -1,0 +1,474 @@
+"""Time stepping of linear stochastic delay systems with held inputs.
+
+Every loop the toolbox simulates (the EID-MRC loop, the SDO baseline) is a
+:class:`LinearDelaySDE`::
+
+    dz = [M z + Bg g(t) + Bd y(t - P) + Bh h(t, z[:nh])] dt + S z dw
+    y  = Cy z + Dy g(t)
+
+with ``g`` known inputs (reference and disturbance), ``y`` a delayed output
+(the MRC's ``xm``), ``h`` an optional nonlinearity and ``w`` one scalar Wiener
+process per path (Itô).
+
+Methods (``dt = Δ``, ``t_n = n Δ``):
+
+``"exponential"`` (default)
+    ``z[n+1] = Φ (z[n] + S z[n] ΔW[n]) + G0 g[n] + G1 g[n+1] + D0 y_d[n] + D1 y_d[n+1]
+    + H0 h(t_n, z[n])`` with ``Φ = e^{MΔ}``. The linear drift is integrated
+    exactly; ``g`` and the delayed output are first-order holds (linear between
+    grid points), so the deterministic part is second-order accurate for smooth
+    inputs and exact for piecewise-linear ones. ``h`` is frozen over a step
+    (first order; a :class:`~eidmrc_toolbox.plant.LinearStateCoupling` is
+    folded into ``M`` instead, see :func:`linear_coupling_matrix`). The noise is
+    the exponential Euler-Maruyama term ``Φ S z ΔW``: strong order 1/2, weak
+    order 1, and the mean of a linear SDE is exact. No step-size limit from the
+    stiffness of ``M``.
+``"euler"`` (reference)
+    Euler-Maruyama, ``z[n+1] = z[n] + Δ (M z[n] + Bg g[n] + Bd y_d[n] + Bh h) + S z[n] ΔW[n]``:
+    deterministic order 1, strong order 1/2, weak order 1. Mean-square stable
+    on the linear drift only if ``|1 + Δ λ| < 1`` for every eigenvalue ``λ`` of
+    ``M`` with negative real part (``Δ |λ| < 2`` for real ``λ``); a larger step
+    is refused.
+
+Delay line: ``y(s) = 0`` for ``s < 0`` (the delay line starts empty) and
+``y(0) = Cy z0 + Dy g(0)``; a first-order hold that ends exactly at ``s = 0``
+uses the left limit 0. ``P / Δ`` need not be an integer: between grid points
+``y`` is interpolated linearly (second order). At least two steps per delay
+(``P / Δ >= 2``) are required.
+
+Random numbers: path ``i`` draws ``ΔW`` from its own generator seeded with
+``SeedSequence(entropy, spawn_key=(i,))``, so a path's noise depends neither
+on how paths are chunked nor on which worker integrates them.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from scipy.linalg.blas import dgemm
+
+from ._validation import frozen_array
+from .errors import DimensionError, InputError, StepSizeWarning
+from .plant import LinearStateCoupling
+from .signals import Signal, evaluate
+
+__all__ = [
+    "METHODS",
+    "Discretisation",
+    "LinearDelaySDE",
+    "discretise",
+    "euler_stable_step",
+    "integrate_blocks",
+    "linear_coupling_matrix",
+]
+
+METHODS = ("exponential", "euler")
+_BLOCK_ELEMENTS = 1 << 20  # 8 MB of float64 per block of step slots (cache-sized)
+_NOISE_STEPS = 1024  # Wiener increments drawn per path and generator call
+_INTEGER_TOL = 1e-9
+
+
+def linear_coupling_matrix(nonlinearity, n: int) -> np.ndarray | None:
+    """The matrix ``H`` with ``Hf(t, x) = H x`` when ``Hf`` is known to be linear.
+
+    Only :class:`~eidmrc_toolbox.plant.LinearStateCoupling` is recognised
+    (``H = gain * direction e_source'``); any other callable returns ``None``
+    and is integrated explicitly.
+    """
+    if isinstance(nonlinearity, LinearStateCoupling) and nonlinearity.direction.size == n:
+        H = np.zeros((n, n))
+        H[:, nonlinearity.source] = nonlinearity.gain * nonlinearity.direction
+        return H
+    return None
+
+
+@dataclass(frozen=True, eq=False)
+class LinearDelaySDE:
+    """``dz = [M z + Bg g + Bd y(t-P) + Bh h(t, z[:nh])] dt + S z dw``, ``y = Cy z + Dy g``.
+
+    Parameters
+    ----------
+    M, S : ndarray (N, N)
+        Linear drift and diffusion (scalar Wiener process).
+    Bg : ndarray (N, ng)
+        Input matrix of the known inputs ``g(t) = inputs(t)``.
+    inputs : Signal
+        ``g(t)`` of dimension ``ng``.
+    z0 : ndarray (N,)
+        Initial state (the same for every path).
+    outputs : dict of str -> (ndarray (d, N), ndarray (d, ng))
+        Recordable linear outputs ``o = Oz z + Og g``.
+    delay : float or None
+        ``P``; ``None`` for a system without delay line.
+    Bd, Cy, Dy : ndarray
+        Delayed-output input matrix (N, kd) and output maps (kd, N), (kd, ng).
+    nonlinearity : callable or None
+        ``h(t, x)`` with ``x = z[:, :nh]`` a batch (paths, nh); returns (paths, nh).
+    Bh : ndarray (N, nh) or None
+        Where ``h`` enters.
+    """
+
+    M: np.ndarray
+    S: np.ndarray
+    Bg: np.ndarray
+    inputs: Signal
+    z0: np.ndarray
+    outputs: dict
+    delay: float | None = None
+    Bd: np.ndarray | None = None
+    Cy: np.ndarray | None = None
+    Dy: np.ndarray | None = None
+    nonlinearity: Callable | None = None
+    Bh: np.ndarray | None = None
+
+    @property
+    def order(self) -> int:
+        """State dimension ``N``."""
+        return self.M.shape[0]
+
+    @property
+    def has_noise(self) -> bool:
+        """Whether ``S`` is not identically zero."""
+        return bool(np.any(self.S != 0))
+
+
+@dataclass(frozen=True, eq=False)
+class Discretisation:
+    """One-step matrices of a :class:`LinearDelaySDE` for a step ``dt`` and a method.
+
+    ``z[n+1] = Phi z[n] + Psi (z[n, w] ΔW) + G0 g[n] + G1 g[n+1] + D0 y_d[n] + D1 y_d[n+1]
+    + H0 h[n]`` where ``w = noise_cols`` are the columns of ``S`` that are not zero.
+    """
+
+    dt: float
+    method: str
+    Phi: np.ndarray
+    Psi: np.ndarray
+    noise_cols: slice
+    G0: np.ndarray
+    G1: np.ndarray
+    D0: np.ndarray | None
+    D1: np.ndarray | None
+    H0: np.ndarray | None
+    delay_steps: float | None
+
+    @property
+    def max_block(self) -> int | None:
+        """Most steps whose delayed inputs are all known at a block's start."""
+        if self.delay_steps is None:
+            return None
+        D = self.delay_steps
+        Dc = math.ceil(D - _INTEGER_TOL)
+        return Dc - 1 if abs(D - round(D)) > _INTEGER_TOL * D else Dc
+
+
+def euler_stable_step(M: np.ndarray) -> float:
+    """Largest ``dt`` with ``|1 + dt λ| < 1`` for every eigenvalue ``λ`` of ``M`` with Re < 0.
+
+    Eigenvalues with non-negative real part are ignored (growth there is the
+    system's, not the method's). Returns ``inf`` when there are none.
+    """
+    lam = np.linalg.eigvals(M)
+    lam = lam[lam.real < 0]
+    if lam.size == 0:
+        return math.inf
+    return float(np.min(-2.0 * lam.real / np.abs(lam) ** 2))
+
+
+def _phi_integrals(M: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``Φ = e^{MΔ}``, ``Γ0 = ∫0^Δ e^{M(Δ-s)} ds``, ``Γ1 = ∫0^Δ e^{M(Δ-s)} s ds`` (Van Loan)."""
+    N = M.shape[0]
+    X = np.zeros((3 * N, 3 * N))
+    X[:N, :N] = M
+    X[:N, N : 2 * N] = np.eye(N)
+    X[N : 2 * N, 2 * N :] = np.eye(N)
+    E = scipy.linalg.expm(X * dt)
+    return E[:N, :N], E[:N, N : 2 * N], E[:N, 2 * N :]
+
+
+def _noise_columns(S: np.ndarray) -> slice:
+    cols = np.flatnonzero(np.any(S != 0, axis=0))
+    if cols.size == 0:
+        return slice(0, 0)
+    return slice(int(cols[0]), int(cols[-1]) + 1)
+
+
+def discretise(
+    system: LinearDelaySDE, dt: float, method: str, *, noise: bool = True
+) -> Discretisation:
+    """Step matrices of ``system`` for step ``dt`` (see the module docstring).
+
+    Raises
+    ------
+    InputError
+        Unknown ``method``; fewer than two steps per delay; an Euler-Maruyama
+        step beyond the stability limit of the linear drift.
+
+    Warns
+    -----
+    StepSizeWarning
+        Euler-Maruyama with ``dt |λ| > 1`` for a real eigenvalue (oscillatory,
+        inaccurate although stable); fewer than 20 steps per delay.
+    """
+    if method not in METHODS:
+        raise InputError(f"method must be one of {METHODS}; got {method!r}", argument="method")
+    M, N = system.M, system.order
+    delay_steps = None
+    if system.delay is not None:
+        delay_steps = system.delay / dt
+        if delay_steps < 2 - _INTEGER_TOL:
+            raise InputError(
+                f"dt = {dt:g} is too large for the delay P = {system.delay:g}: need at "
+                f"least two steps per delay (dt <= {system.delay / 2:g})",
+                argument="dt",
+            )
+        if delay_steps < 20:
+            warnings.warn(
+                f"dt = {dt:g} resolves the delay P = {system.delay:g} with only "
+                f"{delay_steps:.1f} steps; the repetitive signal is coarsely sampled",
+                StepSizeWarning,
+                stacklevel=3,
+            )
+    if method == "euler":
+        limit = euler_stable_step(M)
+        if dt >= limit:
+            raise InputError(
+                f"dt = {dt:g} is beyond the Euler-Maruyama stability limit {limit:.4g} of "
+                f"the loop's linear drift (fastest eigenvalue "
+                f"{_fastest(M):.4g}); use dt < {limit:.4g} or method='exponential'",
+                argument="dt",
+            )
+        if dt > limit / 2:
+            warnings.warn(
+                f"dt = {dt:g} is more than half the Euler-Maruyama stability limit "
+                f"{limit:.4g}: the fast modes oscillate and the result is inaccurate",
+                StepSizeWarning,
+                stacklevel=3,
+            )
+        Phi = np.eye(N) + dt * M
+        Gam0, Gam1 = dt * np.eye(N), np.zeros((N, N))
+        Psi_full = system.S
+    else:
+        Phi, Gam0, Gam1 = _phi_integrals(M, dt)
+        Psi_full = Phi @ system.S
+    cols = _noise_columns(system.S) if noise else slice(0, 0)
+    first, second = Gam0 - Gam1 / dt, Gam1 / dt  # FOH weights of the values at t_n, t_n+1
+    D0 = D1 = None
+    if system.delay is not None:
+        D0, D1 = first @ system.Bd, second @ system.Bd
+    H0 = None if system.nonlinearity is None else Gam0 @ system.Bh
+    return Discretisation(
+        dt=float(dt),
+        method=method,
+        Phi=frozen_array(Phi),
+        Psi=frozen_array(Psi_full[:, cols]),
+        noise_cols=cols,
+        G0=frozen_array(first @ system.Bg),
+        G1=frozen_array(second @ system.Bg),
+        D0=None if D0 is None else frozen_array(D0),
+        D1=None if D1 is None else frozen_array(D1),
+        H0=None if H0 is None else frozen_array(H0),
+        delay_steps=delay_steps,
+    )
+
+
+def _fastest(M: np.ndarray) -> complex:
+    lam = np.linalg.eigvals(M)
+    fast = lam[np.argmax(np.abs(lam))]
+    return fast.real if fast.imag == 0 else fast
+
+
+class _DelayLine:
+    """Ring buffer of the delayed output ``y`` for a chunk of paths, shape (L, kd, paths)."""
+
+    def __init__(self, system: LinearDelaySDE, disc: Discretisation, n_paths: int, n_steps: int):
+        D = disc.delay_steps
+        self.D = D
+        self.integer = abs(D - round(D)) <= _INTEGER_TOL * D
+        self.Dc = round(D) if self.integer else math.ceil(D)
+        self.frac = 0.0 if self.integer else self.Dc - D
+        self.Cy, self.Dy = system.Cy, system.Dy
+        self.use_end = bool(np.any(disc.D1 != 0))
+        # one batched product for both hold values: [D0 D1] @ [y_d[n]; y_d[n+1]]
+        self.D01 = np.hstack([disc.D0, disc.D1]) if self.use_end else np.array(disc.D0)
+        # Until step D the delayed output is the empty pre-history: no buffer needed.
+        self.active = n_steps >= D - _INTEGER_TOL
+        self.L = self.Dc + 1
+        self.ring = np.zeros((self.L, system.Cy.shape[0], n_paths)) if self.active else None
+
+    def write(self, first: int, Z: np.ndarray, g: np.ndarray) -> None:
+        """Store ``y`` for global steps ``first, first+1, ...`` from states ``Z`` (b, N, paths)."""
+        if not self.active:
+            return
+        y = np.matmul(self.Cy, Z)
+        y += (g @ self.Dy.T)[:, :, None]
+        self.ring[(first + np.arange(Z.shape[0])) % self.L] = y
+
+    def forcing(self, n0: int, b: int, F: np.ndarray) -> bool:
+        """Write ``D0 y_d[n] + D1 y_d[n+1]`` for steps ``n0 .. n0+b-1`` into ``F`` (b, N, paths).
+
+        Returns ``False`` (and leaves ``F`` alone) when the whole block sees the
+        empty pre-history.
+        """
+        if not self.active:
+            return False
+        j = n0 + np.arange(b + 1)
+        rel = j - self.D
+        valid = rel >= -_INTEGER_TOL * self.D  # y(s) = 0 for s < 0
+        if not valid.any():
+            return False
+        i0 = j - self.Dc
+        vals = self.ring[i0 % self.L]
+        if self.frac:
+            vals *= 1.0 - self.frac
+            vals += self.frac * self.ring[(i0 + 1) % self.L]
+        vals[~valid] = 0.0
+        if self.use_end:
+            end = vals[1:]
+            if self.integer:
+                # the hold that ends at s = 0 uses the left limit y(0-) = 0
+                end = end.copy()
+                end[np.abs(rel[1:]) <= _INTEGER_TOL * self.D] = 0.0
+            vals = np.concatenate([vals[:-1], end], axis=1)
+        else:
+            vals = vals[:-1]
+        np.matmul(self.D01, vals, out=F)
+        return True
+
+
+def _make_gemm() -> Callable[[np.ndarray, np.ndarray, float, np.ndarray], None]:
+    """``gemm(a, b, beta, c)``: ``c[:] = a @ b + beta c`` in place, for F-contiguous arrays.
+
+    SciPy's ``dgemm(overwrite_c=1)`` writes into ``c`` without a temporary;
+    should a SciPy build copy ``c`` instead, fall back to numpy.
+    """
+    probe = np.ones((3, 2))
+    dgemm(1.0, np.ones((2, 2), order="F"), np.ones((3, 2)).T, 1.0, probe.T, overwrite_c=1)
+    if np.all(probe == 3.0):
+        def gemm(a, b, beta, c):
+            dgemm(1.0, a, b, beta, c, overwrite_c=1)
+    else:  # pragma: no cover - depends on the SciPy build
+        def gemm(a, b, beta, c):
+            c *= beta
+            c += a @ b
+    return gemm
+
+
+_gemm = _make_gemm()
+
+
+class _Noise:
+    """Wiener increments, path ``i`` from its own generator, handed out in blocks of steps.
+
+    Each path's normals are drawn ``_NOISE_STEPS`` at a time (few generator
+    calls); a path's stream does not depend on how steps are blocked.
+    """
+
+    def __init__(self, seeds: list[np.random.SeedSequence], dt: float):
+        self.gens = [np.random.default_rng(s) for s in seeds]
+        self.buf = np.empty((len(seeds), _NOISE_STEPS))
+        self.pos = _NOISE_STEPS
+        self.scale = math.sqrt(dt)
+
+    def take(self, out: np.ndarray) -> None:
+        """Fill ``out`` (b, paths) with the next ``b`` increments of every path."""
+        done, b = 0, out.shape[0]
+        while done < b:
+            if self.pos == _NOISE_STEPS:
+                for row, gen in zip(self.buf, self.gens, strict=True):
+                    gen.standard_normal(out=row)
+                self.pos = 0
+            k = min(b - done, _NOISE_STEPS - self.pos)
+            np.multiply(self.buf[:, self.pos : self.pos + k].T, self.scale,
+                        out=out[done : done + k])
+            self.pos += k
+            done += k
+
+
+def _check_nonlinearity_output(h: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    h = np.asarray(h, dtype=float)
+    if h.shape != shape:
+        raise DimensionError(
+            f"the plant nonlinearity must return shape {shape} for a batch of {shape[0]} "
+            f"states; got {h.shape} (write it with x[..., i] indexing)",
+            argument="nonlinearity",
+        )
+    return h
+
+
+def integrate_blocks(
+    system: LinearDelaySDE,
+    disc: Discretisation,
+    n_steps: int,
+    seeds: list[np.random.SeedSequence],
+    *,
+    on_block: Callable[[int], None] | None = None,
+) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """Integrate one chunk of paths, yielding blocks of consecutive states.
+
+    Yields ``(n0, Z, g)`` with ``Z`` of shape (b+1, N, paths) holding the states
+    at global steps ``n0 .. n0+b`` (``Z[0]`` is the block's initial state) and
+    ``g`` (b+1, ng) the inputs there. ``Z`` is reused: consume it before the
+    next iteration. ``on_block(steps_done)`` is called after each block.
+
+    Layout: each step's slot holds ``[z; z_w ΔW; 1]`` (paths contiguous), so
+    one ``dgemm`` with the step matrix ``[Φ, Ψ, c_n]`` advances every path,
+    noise and held inputs included, writing the next slot in place. What does
+    not depend on the current state (inputs, delayed outputs, Wiener
+    increments) is computed for a whole block at once; the delayed-output
+    forcing is pre-written into the next slots and accumulated (``beta=1``).
+    Two calls per step (a multiply and a ``dgemm``), no allocation.
+    """
+    n_paths, N, dt = len(seeds), system.order, disc.dt
+    cols = disc.noise_cols
+    nw = cols.stop - cols.start
+    K = N + nw + 1  # slot rows: state, noise products, a row of ones
+    block = _BLOCK_ELEMENTS // max(1, n_paths * K)
+    block = max(1, min(n_steps, max(16, block), disc.max_block or n_steps))
+    Z = np.empty((block + 1, K, n_paths))
+    Z[:, -1] = 1.0
+    Z[0, :N] = system.z0[:, None]
+    # W[s].T = [Φ Ψ c_s]' as F-ordered (K, N) matrices; only c_s changes per step
+    W = np.empty((block, N, K))
+    W[:, :, :N] = disc.Phi
+    W[:, :, N : N + nw] = disc.Psi
+    delay = _DelayLine(system, disc, n_paths, n_steps) if system.delay is not None else None
+    if delay is not None:
+        delay.write(0, Z[:1, :N], evaluate(system.inputs, [0.0]))
+    if nw:
+        noise = _Noise(seeds, dt)
+        dW = np.empty((block, n_paths))
+    G0T, G1T = disc.G0.T, disc.G1.T
+    nl = system.nonlinearity
+    if nl is not None:
+        nh = system.Bh.shape[1]
+        H0 = disc.H0
+        hbuf = np.empty((N, n_paths))
+    for n0 in range(0, n_steps, block):
+        b = min(block, n_steps - n0)
+        t = (n0 + np.arange(b + 1)) * dt
+        g = evaluate(system.inputs, t)
+        W[:b, :, -1] = g[:-1] @ G0T + g[1:] @ G1T
+        beta = 1.0 if delay is not None and delay.forcing(n0, b, Z[1 : b + 1, :N]) else 0.0
+        if nw:
+            noise.take(dW[:b])
+        for s in range(b):
+            z = Z[s]
+            if nw:
+                np.multiply(z[cols], dW[s], out=z[N : N + nw])
+            _gemm(z.T, W[s].T, beta, Z[s + 1, :N].T)
+            if nl is not None:
+                h = _check_nonlinearity_output(nl(t[s], z[:nh].T), (n_paths, nh))
+                np.matmul(H0, h.T, out=hbuf)
+                Z[s + 1, :N] += hbuf
+        yield n0, Z[: b + 1, :N], g
+        if delay is not None:
+            delay.write(n0 + 1, Z[1 : b + 1, :N], g[1:])
+        Z[0] = Z[b]
+        if on_block is not None:
+            on_block(n0 + b)
