@@ -1,0 +1,244 @@
+"""Time-response plots of simulated loops (the paper's Figs. 2-7) and Monte Carlo bands.
+
+Every function returns a :class:`matplotlib.figure.Figure` built without
+pyplot (no global figure state); display it in a notebook or ``savefig`` it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..ensemble import EnsembleStatistics
+from ..errors import InputError
+from ..results import SimulationResult, TimeSeriesResult
+from ..sdo import SDOResult
+
+__all__ = [
+    "plot_control",
+    "plot_disturbance_estimates",
+    "plot_ensemble",
+    "plot_estimate_comparison",
+    "plot_tracking",
+    "plot_tracking_error",
+]
+
+_TIME = "Time (s)"
+
+
+def _label(result: SimulationResult) -> str:
+    return "With EID" if result.eid else "Without EID"
+
+
+def _as_mapping(results) -> dict[str, SimulationResult]:
+    """A result, a sequence of results or a mapping label -> result, as an ordered dict."""
+    if isinstance(results, SimulationResult):
+        results = [results]
+    if isinstance(results, Mapping):
+        items = dict(results)
+    elif isinstance(results, Sequence) and not isinstance(results, str):
+        items = {}
+        for res in results:
+            label = _label(res) if isinstance(res, SimulationResult) else repr(res)
+            items[label if label not in items else f"{label} ({len(items)})"] = res
+    else:
+        items = {}
+    if not items or not all(isinstance(r, SimulationResult) for r in items.values()):
+        raise InputError(
+            "results must be a SimulationResult, a sequence of them or a mapping "
+            "label -> SimulationResult",
+            argument="results",
+        )
+    return items
+
+
+def _check_path(result: TimeSeriesResult, path: int) -> int:
+    if isinstance(path, bool) or not isinstance(path, (int, np.integer)) or not (
+        0 <= path < result.n_paths
+    ):
+        raise InputError(
+            f"path must be an integer in [0, {result.n_paths}); got {path!r}", argument="path"
+        )
+    return int(path)
+
+
+def _grid(rows: int, cols: int = 1, *, height: float = 2.2) -> tuple[Figure, np.ndarray]:
+    fig = Figure(figsize=(5.0 * cols, height * rows + 0.6), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=True)
+    for ax in axes[-1]:
+        ax.set_xlabel(_TIME)
+    return fig, axes
+
+
+def plot_tracking(results, *, path: int = 0) -> Figure:
+    """Tracked signal ``T x = r - e`` against the reference, per channel (Figs. 2-3).
+
+    Parameters
+    ----------
+    results : SimulationResult, sequence or mapping label -> SimulationResult
+        One column per result (e.g. with and without EID), one row per
+        reference channel.
+    path : int
+        Which Monte Carlo path to show.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Axes ``[channel, result]``; each holds the lines ``tracked`` and ``reference``.
+    """
+    items = _as_mapping(results)
+    first = next(iter(items.values()))
+    k = first.r.shape[2]
+    sym = "x" if first.tracking == "state" else "y"
+    fig, axes = _grid(k, len(items))
+    for col, (label, res) in enumerate(items.items()):
+        p = _check_path(res, path)
+        for i in range(k):
+            ax = axes[i, col]
+            ax.plot(res.t, res.r[:, p, i] - res.e[:, p, i], label=f"{sym}[{i}]", gid="tracked")
+            ax.plot(res.t, res.r[:, p, i], "--", label=f"r[{i}]", gid="reference")
+            ax.legend(loc="upper right", fontsize="small")
+        axes[0, col].set_title(label)
+    return fig
+
+
+def plot_tracking_error(results, *, path: int = 0) -> Figure:
+    """Tracking error ``e = r - T x`` per channel, one line per result (Fig. 5)."""
+    items = _as_mapping(results)
+    k = next(iter(items.values())).e.shape[2]
+    fig, axes = _grid(k)
+    for label, res in items.items():
+        p = _check_path(res, path)
+        for i in range(k):
+            axes[i, 0].plot(res.t, res.e[:, p, i], label=label)
+    for i in range(k):
+        axes[i, 0].set_ylabel(f"e[{i}]")
+        axes[i, 0].legend(loc="upper right", fontsize="small")
+    return fig
+
+
+def plot_control(results, *, path: int = 0) -> Figure:
+    """Control signals ``u`` per input, one line per result (Fig. 6)."""
+    items = _as_mapping(results)
+    m = next(iter(items.values())).u.shape[2]
+    fig, axes = _grid(m)
+    for label, res in items.items():
+        p = _check_path(res, path)
+        for i in range(m):
+            axes[i, 0].plot(res.t, res.u[:, p, i], label=label)
+    for i in range(m):
+        axes[i, 0].set_ylabel(f"u[{i}]")
+        axes[i, 0].legend(loc="upper right", fontsize="small")
+    return fig
+
+
+def plot_disturbance_estimates(
+    result: SimulationResult, *, path: int = 0, estimates: Sequence[str] = ("w_hat", "ye")
+) -> Figure:
+    """Equivalent input disturbance ``d_eq = B1+ B2 wd`` and its EID estimates (Fig. 4).
+
+    Parameters
+    ----------
+    result : SimulationResult
+    path : int
+    estimates : sequence of {"w_hat", "ye"}
+        The raw estimate (9) and/or the filtered one fed back (10).
+    """
+    if not isinstance(result, SimulationResult):
+        raise InputError("result must be a SimulationResult", argument="result")
+    bad = [e for e in estimates if e not in ("w_hat", "ye")]
+    if bad or isinstance(estimates, str) or not estimates:
+        raise InputError(
+            f"estimates must be a non-empty sequence of 'w_hat', 'ye'; got {estimates!r}",
+            argument="estimates",
+        )
+    p = _check_path(result, path)
+    m = result.d_eq.shape[2]
+    fig, axes = _grid(m)
+    for i in range(m):
+        ax = axes[i, 0]
+        ax.plot(result.t, result.d_eq[:, p, i], "k--", label=f"d_eq[{i}]")
+        for name in estimates:
+            ax.plot(result.t, result.signal(name)[:, p, i], label=f"{name}[{i}]")
+        ax.legend(loc="upper right", fontsize="small")
+    return fig
+
+
+def plot_estimate_comparison(
+    eid_result: SimulationResult, sdo_result: SDOResult, *, path: int = 0,
+    eid_estimate: str = "ye",
+) -> Figure:
+    """EID against SDO disturbance estimates, per input channel (Fig. 7).
+
+    Each axes holds ``d_eq`` (dashed), the EID estimate (``ye`` or ``w_hat``)
+    and the SDO's ``d_hat``.
+    """
+    if not isinstance(eid_result, SimulationResult):
+        raise InputError("eid_result must be a SimulationResult", argument="eid_result")
+    if not isinstance(sdo_result, SDOResult):
+        raise InputError("sdo_result must be an SDOResult", argument="sdo_result")
+    if eid_estimate not in ("ye", "w_hat"):
+        raise InputError(f"eid_estimate must be 'ye' or 'w_hat'; got {eid_estimate!r}",
+                         argument="eid_estimate")
+    p, q = _check_path(eid_result, path), _check_path(sdo_result, path)
+    m = eid_result.d_eq.shape[2]
+    if sdo_result.d_hat.shape[2] != m:
+        raise InputError("the two results have different numbers of input channels",
+                         argument="sdo_result")
+    fig, axes = _grid(m)
+    for i in range(m):
+        ax = axes[i, 0]
+        ax.plot(eid_result.t, eid_result.d_eq[:, p, i], "k--", label=f"d_eq[{i}]")
+        ax.plot(eid_result.t, eid_result.signal(eid_estimate)[:, p, i], label="EID")
+        ax.plot(sdo_result.t, sdo_result.d_hat[:, q, i], label="SDO")
+        ax.legend(loc="upper right", fontsize="small")
+    return fig
+
+
+def plot_ensemble(source, name: str = "e", *, kind: str = "std", k: float = 1.0) -> Figure:
+    """Monte Carlo band per channel: mean ± k std, or outer quantiles around the median.
+
+    Parameters
+    ----------
+    source : EnsembleStatistics or a recorded result with several paths
+    name : str
+        Signal, e.g. ``"e"``, ``"x"``, ``"u"``.
+    kind : {"std", "quantile"}
+        ``"quantile"`` uses the statistics' lowest/highest levels and median
+        (5 %, 50 %, 95 % for a recorded result).
+    k : float
+        Width of the ``"std"`` band in standard deviations.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Per channel one line (mean or median) and one filled band.
+    """
+    if isinstance(source, EnsembleStatistics):
+        lower, centre, upper = source.band(name, kind=kind, k=k)
+        t, n_paths = source.t, source.n_paths
+    elif isinstance(source, TimeSeriesResult):
+        if kind == "std":
+            centre, s = source.mean(name), source.std(name)
+            lower, upper = centre - k * s, centre + k * s
+        elif kind == "quantile":
+            lower, centre, upper = source.quantile([0.05, 0.5, 0.95], name)
+        else:
+            raise InputError(f"kind must be 'std' or 'quantile'; got {kind!r}", argument="kind")
+        t, n_paths = source.t, source.n_paths
+    else:
+        raise InputError("source must be EnsembleStatistics or a simulation result",
+                         argument="source")
+    what = "mean" if kind == "std" else "median"
+    band = f"± {k:g} std" if kind == "std" else "quantile band"
+    fig, axes = _grid(centre.shape[1])
+    for i in range(centre.shape[1]):
+        ax = axes[i, 0]
+        ax.fill_between(t, lower[:, i], upper[:, i], alpha=0.3, label=band)
+        ax.plot(t, centre[:, i], label=what)
+        ax.set_ylabel(f"{name}[{i}]")
+        ax.legend(loc="upper right", fontsize="small")
+    axes[0, 0].set_title(f"{n_paths} paths")
+    return fig

@@ -1,0 +1,123 @@
+"""Time-response plots: the plotted data are the simulated data (headless)."""
+
+import numpy as np
+import pytest
+from matplotlib.collections import PolyCollection
+from matplotlib.figure import Figure
+
+from eidmrc_toolbox import InputError
+from eidmrc_toolbox.examples import f18
+from eidmrc_toolbox.plots.time import (
+    plot_control,
+    plot_disturbance_estimates,
+    plot_ensemble,
+    plot_estimate_comparison,
+    plot_tracking,
+    plot_tracking_error,
+)
+from eidmrc_toolbox.sdo import simulate_sdo
+from eidmrc_toolbox.simulate import simulate, simulate_ensemble
+
+
+@pytest.fixture(scope="module")
+def runs():
+    ex = f18(t_final=0.4)
+    kw = dict(dt=1e-3, n_paths=3, seed=5)
+    return {
+        "with": simulate(ex, ex.paper_gains, eid=True, **kw),
+        "without": simulate(ex, ex.paper_gains, eid=False, **kw),
+        "sdo": simulate_sdo(ex, ex.sdo, **kw),
+        "stats": simulate_ensemble(ex, ex.paper_gains, **kw),
+    }
+
+
+def lines(ax):
+    return {line.get_label(): line for line in ax.get_lines()}
+
+
+def test_tracking_plot_shows_tracked_state_and_reference(runs):
+    fig = plot_tracking({"A": runs["with"], "B": runs["without"]}, path=2)
+    assert isinstance(fig, Figure)
+    axes = np.array(fig.axes).reshape(2, 2)
+    assert [ax.get_title() for ax in axes[0]] == ["A", "B"]
+    for col, key in enumerate(("with", "without")):
+        res = runs[key]
+        for i in range(2):
+            got = lines(axes[i, col])
+            np.testing.assert_allclose(got[f"x[{i}]"].get_ydata(), res.x[:, 2, i], atol=1e-12)
+            np.testing.assert_array_equal(got[f"r[{i}]"].get_ydata(), res.r[:, 2, i])
+            np.testing.assert_array_equal(got[f"x[{i}]"].get_xdata(), res.t)
+    assert axes[1, 0].get_xlabel() == "Time (s)"
+
+
+def test_error_and_control_plots_overlay_the_results(runs):
+    pair = [runs["with"], runs["without"]]
+    for plot, name in ((plot_tracking_error, "e"), (plot_control, "u")):
+        fig = plot(pair)
+        assert len(fig.axes) == 2
+        for i, ax in enumerate(fig.axes):
+            got = lines(ax)
+            assert set(got) == {"With EID", "Without EID"}
+            np.testing.assert_array_equal(got["With EID"].get_ydata(),
+                                          runs["with"].signal(name)[:, 0, i])
+            np.testing.assert_array_equal(got["Without EID"].get_ydata(),
+                                          runs["without"].signal(name)[:, 0, i])
+            assert ax.get_ylabel() == f"{name}[{i}]"
+
+
+def test_disturbance_and_comparison_plots(runs):
+    res, sdo = runs["with"], runs["sdo"]
+    fig = plot_disturbance_estimates(res, path=1)
+    for i, ax in enumerate(fig.axes):
+        got = lines(ax)
+        np.testing.assert_array_equal(got[f"d_eq[{i}]"].get_ydata(), res.d_eq[:, 1, i])
+        np.testing.assert_array_equal(got[f"w_hat[{i}]"].get_ydata(), res.w_hat[:, 1, i])
+        np.testing.assert_array_equal(got[f"ye[{i}]"].get_ydata(), res.ye[:, 1, i])
+    fig = plot_estimate_comparison(res, sdo, eid_estimate="w_hat")
+    for i, ax in enumerate(fig.axes):
+        got = lines(ax)
+        np.testing.assert_array_equal(got["EID"].get_ydata(), res.w_hat[:, 0, i])
+        np.testing.assert_array_equal(got["SDO"].get_ydata(), sdo.d_hat[:, 0, i])
+
+
+@pytest.mark.parametrize("kind", ["std", "quantile"])
+def test_ensemble_bands(runs, kind):
+    st, res = runs["stats"], runs["with"]
+    for source in (st, res):
+        fig = plot_ensemble(source, "e", kind=kind, k=2.0)
+        assert fig.axes[0].get_title() == "3 paths"
+        for i, ax in enumerate(fig.axes):
+            centre = ax.get_lines()[0].get_ydata()
+            band = next(c for c in ax.collections if isinstance(c, PolyCollection))
+            ys = band.get_paths()[0].vertices[:, 1]
+            if kind == "std":
+                m, s = res.mean("e")[:, i], res.std("e")[:, i]
+                lo, hi = m - 2 * s, m + 2 * s
+                np.testing.assert_allclose(centre, m, atol=1e-12)
+            else:
+                q = res.quantile([0.05, 0.5, 0.95])[:, :, i]
+                lo, hi = q[0], q[2]
+                np.testing.assert_allclose(centre, q[1], atol=1e-12)
+            assert ys.min() == pytest.approx(lo.min(), abs=1e-12)
+            assert ys.max() == pytest.approx(hi.max(), abs=1e-12)
+
+
+def test_plot_arguments_are_checked(runs):
+    with pytest.raises(InputError) as err:
+        plot_tracking(runs["with"], path=3)
+    assert err.value.argument == "path"
+    with pytest.raises(InputError) as err:
+        plot_tracking([runs["with"], "nope"])
+    assert err.value.argument == "results"
+    with pytest.raises(InputError) as err:
+        plot_disturbance_estimates(runs["with"], estimates=("d_hat",))
+    assert err.value.argument == "estimates"
+    with pytest.raises(InputError) as err:
+        plot_estimate_comparison(runs["with"], runs["with"])
+    assert err.value.argument == "sdo_result"
+    with pytest.raises(InputError) as err:
+        plot_ensemble(runs["stats"], "e", kind="box")
+    assert err.value.argument == "kind"
+    with pytest.raises(InputError) as err:
+        plot_ensemble(runs["stats"], "x_hat")
+    assert err.value.argument == "name"
