@@ -1,0 +1,173 @@
+"""Throughput and memory of the time-domain simulator on the paper's F-18 loop.
+
+Usage::
+
+    python benchmarks/bench_simulate.py            # full (several minutes)
+    python benchmarks/bench_simulate.py --quick    # a short smoke run
+
+1. Path-steps per second of ``simulate`` (default exponential method) with
+   1, 100 and 1000 paths against a plain NumPy Euler-Maruyama loop written
+   below (the same loop, signal by signal, one Python iteration per step,
+   vectorised over paths), both at the same dt. The F-18 loop with the paper's
+   gains has an eigenvalue near -5.5e4, so Euler-Maruyama is only stable for
+   dt < 3.6e-5: both run at dt = 2e-5 here, on a horizon shorter than the MRC
+   period (the baseline then keeps a short delay buffer; ours skips the empty
+   pre-history).
+2. Wall time per simulated second of one path at each method's usable step:
+   exponential at dt = 1e-4 (delay line active) against Euler-Maruyama at 2e-5.
+3. Peak memory (tracemalloc and ru_maxrss, in a fresh process) of
+   ``simulate_ensemble`` for 1000 paths x 60 s at dt = 1e-4.
+
+Reported: medians over repeats and the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import statistics
+import subprocess
+import sys
+import time
+import tracemalloc
+
+import numpy as np
+
+from eidmrc_toolbox.examples import f18
+from eidmrc_toolbox.simulate import simulate, simulate_ensemble
+
+
+def baseline_euler_maruyama(ex, gains, n_paths: int, n_steps: int, dt: float, seed: int):
+    """The loop (1), (7)-(11) and the MRC, Euler-Maruyama, written plainly with NumPy."""
+    p, e = ex.plant, ex.eid
+    A, B1, B2, C, AS = p.A, p.B1, p.B2, p.C, p.AS
+    Ko, Km, L = gains.Ko, gains.Km, gains.L
+    Ae, Be, Ce, wm = e.Ae, e.Be, e.Ce, ex.mrc.wm
+    EL = p.B1_pinv @ L @ C
+    rng = np.random.default_rng(seed)
+    D = round(ex.mrc.period / dt)
+    hist = np.zeros((min(D, n_steps + 1), n_paths, wm.shape[0]))  # xm(t - P), empty at start
+    x = np.tile(ex.x0, (n_paths, 1))
+    xo = np.tile(ex.xo0, (n_paths, 1))
+    xe = np.zeros((n_paths, Ae.shape[0]))
+    v = np.zeros((n_paths, wm.shape[0]))
+    t = np.arange(n_steps + 1) * dt
+    r, wd = ex.reference(t), ex.disturbance(t)  # signals evaluated once, vectorised
+    sqdt = np.sqrt(dt)
+    for i in range(n_steps):
+        xm = r[i] - x + v
+        xmd = hist[i - D] if i >= D else np.zeros_like(xm)
+        hist[i % hist.shape[0]] = xm
+        ue = xm @ Km.T + xo @ Ko.T
+        ye = xe @ Ce.T
+        u = ue - ye
+        w_hat = (x - xo) @ EL.T + ue - u
+        dx = x @ A.T + u @ B1.T + wd[i] @ B2.T + p.drift_nonlinearity(t[i], x)
+        dxo = xo @ A.T + (x - xo) @ (L @ C).T + ue @ B1.T
+        dxe = xe @ Ae.T + w_hat @ Be.T
+        dv = (xmd - v) @ wm.T
+        dw = rng.standard_normal(n_paths) * sqdt
+        x = x + dx * dt + (x @ AS.T) * dw[:, None]
+        xo = xo + dxo * dt
+        xe = xe + dxe * dt
+        v = v + dv * dt
+    return x
+
+
+def _median_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def throughput(quick: bool) -> list[dict]:
+    dt = 2e-5
+    n_steps = 2000 if quick else 10000
+    repeats = 1 if quick else 3
+    ex = f18()
+    gains = ex.paper_gains
+    rows = []
+    for n_paths in (1, 100, 1000):
+        ours = _median_time(
+            lambda n=n_paths: simulate(ex, gains, dt=dt, t_final=n_steps * dt, n_paths=n,
+                                       seed=1, record_every=n_steps // 10, chunk_size=1000),
+            repeats,
+        )
+        base = _median_time(
+            lambda n=n_paths: baseline_euler_maruyama(ex, gains, n, n_steps, dt, 1), repeats
+        )
+        ours_rate, base_rate = n_paths * n_steps / ours, n_paths * n_steps / base
+        rows.append({"n_paths": n_paths, "steps": n_steps, "ours_path_steps_per_s": ours_rate,
+                     "baseline_path_steps_per_s": base_rate, "ratio": ours_rate / base_rate})
+    return rows
+
+
+def wall_per_simulated_second(quick: bool) -> dict:
+    ex = f18()
+    horizon = 2.5 if quick else 6.0  # beyond P = 2 s, so the delay line works
+    exp = _median_time(lambda: simulate(ex, ex.paper_gains, dt=1e-4, t_final=horizon, seed=1,
+                                        record_every=100), 1 if quick else 3)
+    em_steps = 2000 if quick else 20000
+    em = _median_time(lambda: simulate(ex, ex.paper_gains, dt=2e-5, t_final=em_steps * 2e-5,
+                                       seed=1, method="euler", record_every=100), 1)
+    exp_rate, em_rate = exp / horizon, em / (em_steps * 2e-5)
+    return {"exponential_dt": 1e-4, "euler_dt": 2e-5, "exponential_s_per_sim_s": exp_rate,
+            "euler_s_per_sim_s": em_rate, "ratio": em_rate / exp_rate}
+
+
+def memory_child(n_paths: int, t_final: float, dt: float) -> None:
+    ex = f18()
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    st = simulate_ensemble(ex, ex.paper_gains, dt=dt, t_final=t_final, n_paths=n_paths, seed=7,
+                           windows=[(10, 15), (35, 45), (55, 60)])
+    wall = time.perf_counter() - t0
+    _, peak = tracemalloc.get_traced_memory()
+    rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(json.dumps({"n_paths": n_paths, "t_final": t_final, "dt": dt, "wall_s": wall,
+                      "path_steps_per_s": n_paths * round(t_final / dt) / wall,
+                      "tracemalloc_peak_MB": peak / 2**20, "ru_maxrss_MB": rss_kb / 1024,
+                      "rms_e_mean": [row["rms_mean"] for row in st.window_table()]}))
+
+
+def memory(quick: bool) -> dict:
+    n_paths, t_final = (100, 6.0) if quick else (1000, 60.0)
+    out = subprocess.run(
+        [sys.executable, __file__, "--memory-child", str(n_paths), str(t_final), "1e-4"],
+        check=True, capture_output=True, text=True,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short smoke run")
+    parser.add_argument("--memory-child", nargs=3, metavar=("PATHS", "T", "DT"),
+                        help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.memory_child:
+        n, t, dt = args.memory_child
+        memory_child(int(n), float(t), float(dt))
+        return
+    print("1. throughput at dt = 2e-5 (medians), ours vs plain NumPy Euler-Maruyama")
+    print(f"{'paths':>6} {'ours path-steps/s':>18} {'baseline':>12} {'ratio':>7}")
+    for row in throughput(args.quick):
+        print(f"{row['n_paths']:>6} {row['ours_path_steps_per_s']:>18.3e} "
+              f"{row['baseline_path_steps_per_s']:>12.3e} {row['ratio']:>7.1f}")
+    w = wall_per_simulated_second(args.quick)
+    print("2. one path, wall seconds per simulated second at each method's usable dt")
+    print(f"   exponential dt=1e-4: {w['exponential_s_per_sim_s']:.3f}   "
+          f"euler dt=2e-5: {w['euler_s_per_sim_s']:.3f}   ratio {w['ratio']:.1f}")
+    m = memory(args.quick)
+    print(f"3. simulate_ensemble {m['n_paths']} paths x {m['t_final']:g} s at dt = {m['dt']:g}: "
+          f"{m['wall_s']:.1f} s wall, {m['path_steps_per_s']:.3e} path-steps/s, peak "
+          f"tracemalloc {m['tracemalloc_peak_MB']:.0f} MB, ru_maxrss {m['ru_maxrss_MB']:.0f} MB")
+    print(f"   mean RMS of e per window: {m['rms_e_mean']}")
+
+
+if __name__ == "__main__":
+    main()
