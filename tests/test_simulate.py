@@ -147,7 +147,7 @@ def test_scalar_linear_sde_moments(method):
 
 def test_noise_free_scalar_is_exact_for_exponential():
     sc, gains = scalar_sde_scenario(-2.0, 0.0, 1.5, t_final=1.0)
-    res = simulate(sc, gains, dt=0.05, record_every=1)
+    res = simulate(sc, gains, dt=0.02, record_every=1)
     np.testing.assert_allclose(res.x[:, 0, 0], 1.5 * np.exp(-2.0 * res.t), rtol=1e-12)
 
 

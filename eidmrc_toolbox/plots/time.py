@@ -99,6 +99,7 @@ def plot_tracking(results, *, path: int = 0) -> Figure:
             ax = axes[i, col]
             ax.plot(res.t, res.r[:, p, i] - res.e[:, p, i], label=f"{sym}[{i}]", gid="tracked")
             ax.plot(res.t, res.r[:, p, i], "--", label=f"r[{i}]", gid="reference")
+            ax.set_ylabel(f"{sym}[{i}], r[{i}]")
             ax.legend(loc="upper right", fontsize="small")
         axes[0, col].set_title(label)
     return fig
@@ -162,6 +163,7 @@ def plot_disturbance_estimates(
         ax.plot(result.t, result.d_eq[:, p, i], "k--", label=f"d_eq[{i}]")
         for name in estimates:
             ax.plot(result.t, result.signal(name)[:, p, i], label=f"{name}[{i}]")
+        ax.set_ylabel(f"input channel {i}")
         ax.legend(loc="upper right", fontsize="small")
     return fig
 
@@ -193,6 +195,7 @@ def plot_estimate_comparison(
         ax.plot(eid_result.t, eid_result.d_eq[:, p, i], "k--", label=f"d_eq[{i}]")
         ax.plot(eid_result.t, eid_result.signal(eid_estimate)[:, p, i], label="EID")
         ax.plot(sdo_result.t, sdo_result.d_hat[:, q, i], label="SDO")
+        ax.set_ylabel(f"input channel {i}")
         ax.legend(loc="upper right", fontsize="small")
     return fig
 
