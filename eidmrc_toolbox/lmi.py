@@ -110,6 +110,7 @@ rebuilt closed loop can tell whether the gains work.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -751,8 +752,15 @@ class DesignLMI:
 
     # -- solving -------------------------------------------------------------
     def solve(self, solver: str = "CLARABEL", **options) -> str:
-        """Solve; returns the cvxpy status (exceptions of the solver propagate)."""
-        self.problem.solve(solver=solver, **options)
+        """Solve; returns the cvxpy status (exceptions of the solver propagate).
+
+        cvxpy's "may be inaccurate" warning is silenced: the status says so and
+        the caller decides (:func:`~eidmrc_toolbox.design.design_eid_mrc` never
+        returns an inaccurate solve unverified).
+        """
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            self.problem.solve(solver=solver, **options)
         return self.problem.status
 
     @property
