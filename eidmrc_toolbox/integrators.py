@@ -22,7 +22,10 @@ Methods (``dt = Δ``, ``t_n = n Δ``):
     folded into ``M`` instead, see :func:`linear_coupling_matrix`). The noise is
     the exponential Euler-Maruyama term ``Φ S z ΔW``: strong order 1/2, weak
     order 1, and the mean of a linear SDE is exact. No step-size limit from the
-    stiffness of ``M``.
+    stiffness of ``M``. Where an input jumps between grid points, or the
+    delayed output carries a transient faster than ``Δ`` (the echo, one period
+    later, of a stiff initial transient), the hold is first-order accurate
+    locally.
 ``"euler"`` (reference)
     Euler-Maruyama, ``z[n+1] = z[n] + Δ (M z[n] + Bg g[n] + Bd y_d[n] + Bh h) + S z[n] ΔW[n]``:
     deterministic order 1, strong order 1/2, weak order 1. Mean-square stable
@@ -108,7 +111,8 @@ class LinearDelaySDE:
     Bd, Cy, Dy : ndarray
         Delayed-output input matrix (N, kd) and output maps (kd, N), (kd, ng).
     nonlinearity : callable or None
-        ``h(t, x)`` with ``x = z[:, :nh]`` a batch (paths, nh); returns (paths, nh).
+        ``h(t, x)`` with ``x`` the first ``nh`` states as a batch (paths, nh);
+        returns (paths, nh).
     Bh : ndarray (N, nh) or None
         Where ``h`` enters.
     """
@@ -130,11 +134,6 @@ class LinearDelaySDE:
     def order(self) -> int:
         """State dimension ``N``."""
         return self.M.shape[0]
-
-    @property
-    def has_noise(self) -> bool:
-        """Whether ``S`` is not identically zero."""
-        return bool(np.any(self.S != 0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -293,52 +292,56 @@ class _DelayLine:
         self.Dc = round(D) if self.integer else math.ceil(D)
         self.frac = 0.0 if self.integer else self.Dc - D
         self.Cy, self.Dy = system.Cy, system.Dy
-        self.use_end = bool(np.any(disc.D1 != 0))
-        # one batched product for both hold values: [D0 D1] @ [y_d[n]; y_d[n+1]]
-        self.D01 = np.hstack([disc.D0, disc.D1]) if self.use_end else np.array(disc.D0)
+        self.kd = system.Cy.shape[0]
+        self.use_end = bool(np.any(disc.D1 != 0))  # Euler holds y_d[n] only
         # Until step D the delayed output is the empty pre-history: no buffer needed.
         self.active = n_steps >= D - _INTEGER_TOL
         self.L = self.Dc + 1
-        self.ring = np.zeros((self.L, system.Cy.shape[0], n_paths)) if self.active else None
+        self.ring = np.zeros((self.L, self.kd, n_paths)) if self.active else None
+
+    @property
+    def rows(self) -> int:
+        """Slot rows taken by the held delayed values (``y_d[n]`` and maybe ``y_d[n+1]``)."""
+        return self.kd * (2 if self.use_end else 1)
 
     def write(self, first: int, Z: np.ndarray, g: np.ndarray) -> None:
         """Store ``y`` for global steps ``first, first+1, ...`` from states ``Z`` (b, N, paths)."""
         if not self.active:
             return
-        y = np.matmul(self.Cy, Z)
-        y += (g @ self.Dy.T)[:, :, None]
-        self.ring[(first + np.arange(Z.shape[0])) % self.L] = y
+        start, done = first % self.L, 0
+        while done < Z.shape[0]:  # at most two contiguous pieces of the ring
+            k = min(Z.shape[0] - done, self.L - start)
+            piece = self.ring[start : start + k]
+            np.matmul(self.Cy, Z[done : done + k], out=piece)
+            piece += (g[done : done + k] @ self.Dy.T)[:, :, None]
+            start, done = 0, done + k
 
-    def forcing(self, n0: int, b: int, F: np.ndarray) -> bool:
-        """Write ``D0 y_d[n] + D1 y_d[n+1]`` for steps ``n0 .. n0+b-1`` into ``F`` (b, N, paths).
+    def fill(self, n0: int, b: int, slots: np.ndarray) -> None:
+        """Write ``y_d[n]`` (and ``y_d[n+1]``) for steps ``n0 .. n0+b-1`` into ``slots``.
 
-        Returns ``False`` (and leaves ``F`` alone) when the whole block sees the
+        Rows stay as they are (zero from the start) while the block sees only the
         empty pre-history.
         """
         if not self.active:
-            return False
+            return
         j = n0 + np.arange(b + 1)
         rel = j - self.D
         valid = rel >= -_INTEGER_TOL * self.D  # y(s) = 0 for s < 0
         if not valid.any():
-            return False
+            return
         i0 = j - self.Dc
-        vals = self.ring[i0 % self.L]
+        vals = self.ring.take(i0, axis=0, mode="wrap")
         if self.frac:
             vals *= 1.0 - self.frac
-            vals += self.frac * self.ring[(i0 + 1) % self.L]
+            vals += self.frac * self.ring.take(i0 + 1, axis=0, mode="wrap")
         vals[~valid] = 0.0
+        kd = self.kd
+        slots[:, :kd] = vals[:-1]
         if self.use_end:
-            end = vals[1:]
+            slots[:, kd:] = vals[1:]
             if self.integer:
                 # the hold that ends at s = 0 uses the left limit y(0-) = 0
-                end = end.copy()
-                end[np.abs(rel[1:]) <= _INTEGER_TOL * self.D] = 0.0
-            vals = np.concatenate([vals[:-1], end], axis=1)
-        else:
-            vals = vals[:-1]
-        np.matmul(self.D01, vals, out=F)
-        return True
+                slots[np.abs(rel[1:]) <= _INTEGER_TOL * self.D, kd:] = 0.0
 
 
 def _make_gemm() -> Callable[[np.ndarray, np.ndarray, float, np.ndarray], None]:
@@ -384,8 +387,9 @@ class _Noise:
                     gen.standard_normal(out=row)
                 self.pos = 0
             k = min(b - done, _NOISE_STEPS - self.pos)
-            np.multiply(self.buf[:, self.pos : self.pos + k].T, self.scale,
-                        out=out[done : done + k])
+            # read the buffer contiguously, write strided (the faster order)
+            np.multiply(self.buf[:, self.pos : self.pos + k], self.scale,
+                        out=out[done : done + k].T)
             self.pos += k
             done += k
 
@@ -416,29 +420,31 @@ def integrate_blocks(
     ``g`` (b+1, ng) the inputs there. ``Z`` is reused: consume it before the
     next iteration. ``on_block(steps_done)`` is called after each block.
 
-    Layout: each step's slot holds ``[z; z_w ΔW; 1]`` (paths contiguous), so
-    one ``dgemm`` with the step matrix ``[Φ, Ψ, c_n]`` advances every path,
-    noise and held inputs included, writing the next slot in place. What does
-    not depend on the current state (inputs, delayed outputs, Wiener
-    increments) is computed for a whole block at once; the delayed-output
-    forcing is pre-written into the next slots and accumulated (``beta=1``).
-    Two calls per step (a multiply and a ``dgemm``), no allocation.
+    Layout: each step's slot holds ``[z; z_w ΔW; 1; y_d[n]; y_d[n+1]]`` (paths
+    contiguous), so one ``dgemm`` with the step matrix ``[Φ, Ψ, c_n, D0, D1]``
+    advances every path, noise, held inputs and delayed outputs included,
+    writing the next slot's state in place. What does not depend on the
+    current state (inputs, delayed outputs, Wiener increments) is filled in
+    for a whole block at once. Two calls per step (a multiply and a
+    ``dgemm``), no allocation.
     """
     n_paths, N, dt = len(seeds), system.order, disc.dt
     cols = disc.noise_cols
     nw = cols.stop - cols.start
-    K = N + nw + 1  # slot rows: state, noise products, a row of ones
+    delay = _DelayLine(system, disc, n_paths, n_steps) if system.delay is not None else None
+    nd = 0 if delay is None else delay.rows
+    K = N + nw + 1 + nd  # slot rows: state, noise products, a row of ones, delayed values
     block = _BLOCK_ELEMENTS // max(1, n_paths * K)
     block = max(1, min(n_steps, max(16, block), disc.max_block or n_steps))
-    Z = np.empty((block + 1, K, n_paths))
-    Z[:, -1] = 1.0
+    Z = np.zeros((block + 1, K, n_paths))
+    Z[:, N + nw] = 1.0
     Z[0, :N] = system.z0[:, None]
-    # W[s].T = [Φ Ψ c_s]' as F-ordered (K, N) matrices; only c_s changes per step
+    # W[s].T = [Φ Ψ c_s D0 D1]' as F-ordered (K, N) matrices; only c_s changes per step
     W = np.empty((block, N, K))
     W[:, :, :N] = disc.Phi
     W[:, :, N : N + nw] = disc.Psi
-    delay = _DelayLine(system, disc, n_paths, n_steps) if system.delay is not None else None
     if delay is not None:
+        W[:, :, N + nw + 1 :] = np.hstack([disc.D0, disc.D1] if delay.use_end else [disc.D0])
         delay.write(0, Z[:1, :N], evaluate(system.inputs, [0.0]))
     if nw:
         noise = _Noise(seeds, dt)
@@ -453,15 +459,16 @@ def integrate_blocks(
         b = min(block, n_steps - n0)
         t = (n0 + np.arange(b + 1)) * dt
         g = evaluate(system.inputs, t)
-        W[:b, :, -1] = g[:-1] @ G0T + g[1:] @ G1T
-        beta = 1.0 if delay is not None and delay.forcing(n0, b, Z[1 : b + 1, :N]) else 0.0
+        W[:b, :, N + nw] = g[:-1] @ G0T + g[1:] @ G1T
+        if delay is not None:
+            delay.fill(n0, b, Z[:b, N + nw + 1 :])
         if nw:
             noise.take(dW[:b])
         for s in range(b):
             z = Z[s]
             if nw:
                 np.multiply(z[cols], dW[s], out=z[N : N + nw])
-            _gemm(z.T, W[s].T, beta, Z[s + 1, :N].T)
+            _gemm(z.T, W[s].T, 0.0, Z[s + 1, :N].T)
             if nl is not None:
                 h = _check_nonlinearity_output(nl(t[s], z[:nh].T), (n_paths, nh))
                 np.matmul(H0, h.T, out=hbuf)

@@ -217,6 +217,22 @@ def test_methods_converge_with_their_orders(nonlinearity, expected_order):
     assert errors["exponential"][-1] < errors["euler"][-1] / 10
 
 
+def test_non_integer_delay_steps_interpolate_the_delay_line():
+    """P / dt = 333.3: xm(t - P) interpolated between samples; the jump of the delayed
+    xm at t = P (empty pre-history) then falls inside a step: first order, still small."""
+    sc, gains = three_state_case()
+    x_ref = signal_equation_solution(sc, gains, 3)
+    errors = []
+    for dt in (3e-3, 1.5e-3):
+        res = simulate(sc, gains, dt=dt, noise=False, record_every=10)
+        errors.append(np.abs(res.x[:, 0] - np.array([x_ref(t) for t in res.t])).max())
+    assert errors[0] < 3e-5
+    assert 1.7 < errors[0] / errors[1] < 2.4
+    # P / dt = 3000 up to rounding counts as an integer delay (second order, no smearing)
+    res = simulate(sc, gains, dt=1.0 / 3000, noise=False, record_every=300)
+    assert np.abs(res.x[:, 0] - np.array([x_ref(t) for t in res.t])).max() < 1e-7
+
+
 def test_state_tracking_signals_obey_the_loop_equations():
     """u, w_hat, ye, e and xm satisfy (8), (9), (11) with and without EID."""
     sc, gains = three_state_case(tracking="state")
