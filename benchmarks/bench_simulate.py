@@ -15,8 +15,9 @@ Usage::
    pre-history).
 2. Wall time per simulated second of one path at each method's usable step:
    exponential at dt = 1e-4 (delay line active) against Euler-Maruyama at 2e-5.
-3. Peak memory (tracemalloc and ru_maxrss, in a fresh process) of
-   ``simulate_ensemble`` for 1000 paths x 60 s at dt = 1e-4.
+3. Wall time and peak memory (ru_maxrss; tracemalloc in a second run, since
+   tracing slows allocations) of ``simulate_ensemble`` for 1000 paths x 60 s
+   at dt = 1e-4, each in a fresh process.
 
 Reported: medians over repeats and the ratios.
 """
@@ -31,9 +32,11 @@ import subprocess
 import sys
 import time
 import tracemalloc
+import warnings
 
 import numpy as np
 
+from eidmrc_toolbox import StepSizeWarning
 from eidmrc_toolbox.examples import f18
 from eidmrc_toolbox.simulate import simulate, simulate_ensemble
 
@@ -112,46 +115,59 @@ def wall_per_simulated_second(quick: bool) -> dict:
     exp = _median_time(lambda: simulate(ex, ex.paper_gains, dt=1e-4, t_final=horizon, seed=1,
                                         record_every=100), 1 if quick else 3)
     em_steps = 2000 if quick else 20000
-    em = _median_time(lambda: simulate(ex, ex.paper_gains, dt=2e-5, t_final=em_steps * 2e-5,
-                                       seed=1, method="euler", record_every=100), 1)
+    with warnings.catch_warnings():  # dt = 2e-5 is past half the stability limit, on purpose
+        warnings.simplefilter("ignore", StepSizeWarning)
+        em = _median_time(lambda: simulate(ex, ex.paper_gains, dt=2e-5, t_final=em_steps * 2e-5,
+                                           seed=1, method="euler", record_every=100), 1)
     exp_rate, em_rate = exp / horizon, em / (em_steps * 2e-5)
     return {"exponential_dt": 1e-4, "euler_dt": 2e-5, "exponential_s_per_sim_s": exp_rate,
             "euler_s_per_sim_s": em_rate, "ratio": em_rate / exp_rate}
 
 
-def memory_child(n_paths: int, t_final: float, dt: float) -> None:
+def memory_child(n_paths: int, t_final: float, dt: float, traced: bool) -> None:
+    """One ensemble run in this (fresh) process; prints JSON with time and memory."""
     ex = f18()
-    tracemalloc.start()
+    if traced:
+        tracemalloc.start()
     t0 = time.perf_counter()
+    windows = [(10, 15), (35, 45), (55, 60)] if t_final >= 60 else [(1, 2), (3, 4), (5, 6)]
     st = simulate_ensemble(ex, ex.paper_gains, dt=dt, t_final=t_final, n_paths=n_paths, seed=7,
-                           windows=[(10, 15), (35, 45), (55, 60)])
+                           windows=windows)
     wall = time.perf_counter() - t0
-    _, peak = tracemalloc.get_traced_memory()
+    peak = tracemalloc.get_traced_memory()[1] / 2**20 if traced else None
     rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     print(json.dumps({"n_paths": n_paths, "t_final": t_final, "dt": dt, "wall_s": wall,
                       "path_steps_per_s": n_paths * round(t_final / dt) / wall,
-                      "tracemalloc_peak_MB": peak / 2**20, "ru_maxrss_MB": rss_kb / 1024,
+                      "tracemalloc_peak_MB": peak, "ru_maxrss_MB": rss_kb / 1024,
                       "rms_e_mean": [row["rms_mean"] for row in st.window_table()]}))
 
 
-def memory(quick: bool) -> dict:
+def memory(quick: bool) -> tuple[dict, dict]:
+    """(untraced run: wall time and ru_maxrss, traced run: tracemalloc peak), fresh processes.
+
+    tracemalloc slows every allocation, so the timing comes from the untraced run.
+    """
     n_paths, t_final = (100, 6.0) if quick else (1000, 60.0)
-    out = subprocess.run(
-        [sys.executable, __file__, "--memory-child", str(n_paths), str(t_final), "1e-4"],
-        check=True, capture_output=True, text=True,
-    )
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    runs = []
+    for traced in ("0", "1"):
+        out = subprocess.run(
+            [sys.executable, __file__, "--memory-child", str(n_paths), str(t_final), "1e-4",
+             traced],
+            check=True, capture_output=True, text=True,
+        )
+        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    return runs[0], runs[1]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short smoke run")
-    parser.add_argument("--memory-child", nargs=3, metavar=("PATHS", "T", "DT"),
+    parser.add_argument("--memory-child", nargs=4, metavar=("PATHS", "T", "DT", "TRACED"),
                         help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.memory_child:
-        n, t, dt = args.memory_child
-        memory_child(int(n), float(t), float(dt))
+        n, t, dt, traced = args.memory_child
+        memory_child(int(n), float(t), float(dt), traced == "1")
         return
     print("1. throughput at dt = 2e-5 (medians), ours vs plain NumPy Euler-Maruyama")
     print(f"{'paths':>6} {'ours path-steps/s':>18} {'baseline':>12} {'ratio':>7}")
@@ -162,11 +178,12 @@ def main() -> None:
     print("2. one path, wall seconds per simulated second at each method's usable dt")
     print(f"   exponential dt=1e-4: {w['exponential_s_per_sim_s']:.3f}   "
           f"euler dt=2e-5: {w['euler_s_per_sim_s']:.3f}   ratio {w['ratio']:.1f}")
-    m = memory(args.quick)
+    m, traced = memory(args.quick)
     print(f"3. simulate_ensemble {m['n_paths']} paths x {m['t_final']:g} s at dt = {m['dt']:g}: "
-          f"{m['wall_s']:.1f} s wall, {m['path_steps_per_s']:.3e} path-steps/s, peak "
-          f"tracemalloc {m['tracemalloc_peak_MB']:.0f} MB, ru_maxrss {m['ru_maxrss_MB']:.0f} MB")
-    print(f"   mean RMS of e per window: {m['rms_e_mean']}")
+          f"{m['wall_s']:.1f} s wall, {m['path_steps_per_s']:.3e} path-steps/s, "
+          f"ru_maxrss {m['ru_maxrss_MB']:.0f} MB; traced run: tracemalloc peak "
+          f"{traced['tracemalloc_peak_MB']:.0f} MB, ru_maxrss {traced['ru_maxrss_MB']:.0f} MB")
+    print(f"   mean RMS of e per window: {np.round(m['rms_e_mean'], 4).tolist()}")
 
 
 if __name__ == "__main__":
