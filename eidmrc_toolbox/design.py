@@ -34,6 +34,7 @@ the beta relaxation, which is written in ``X~2 = (rho X~2) / rho``).
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -69,8 +70,11 @@ __all__ = [
     "SolverInfo",
     "Timings",
     "VerificationReport",
+    "build_design_lmi",
     "check_structure",
     "design_eid_mrc",
+    "design_options",
+    "finish_design",
     "sdp_solvers",
     "verify_design",
 ]
@@ -811,26 +815,10 @@ def design_eid_mrc(
     >>> bool(res.verification.lmi_max_eig < 0)
     True
     """
-    opts = _validate(plant, mrc, eid, dict(
-        sigma=sigma, rho=rho, gamma=gamma, eps=eps, beta=beta, tracking=tracking,
-        formulation=formulation, structure=structure, objective=objective,
-        gain_bound=gain_bound, gain_weights=gain_weights, decay_rate=decay_rate, margin=margin,
-        solver=solver, solver_options=solver_options, min_gain_rtol=min_gain_rtol,
-    ))
-    opts.update(verify=bool(verify), raise_on_failure=bool(raise_on_failure),
-                accept_inaccurate=bool(accept_inaccurate), spectrum=bool(spectrum),
-                spectrum_max_nodes=int(spectrum_max_nodes))
-    check_structure(plant, mrc, eid, tracking=opts["tracking"],
-                    formulation=opts["formulation"], decay_rate=opts["decay_rate"])
+    opts = design_options(plant, mrc, eid, **{
+        k: v for k, v in locals().items() if k not in ("plant", "mrc", "eid")})
     t0 = time.perf_counter()
-    bounded = opts["objective"] == "min_gain" or opts["gain_bound"] is not None
-    lmi = DesignLMI(
-        plant, mrc, eid, tracking=opts["tracking"], sigma=opts["sigma"], rho=opts["rho"],
-        gamma=opts["gamma"], eps=opts["eps"], beta=opts["beta"],
-        formulation=opts["formulation"], structure=opts["structure"],
-        gain_bound=opts["gain_bound"] or (1.0 if bounded else None),
-        margin=opts["margin"], decay_rate=opts["decay_rate"],
-    )
+    lmi = build_design_lmi(plant, mrc, eid, opts)
     t1 = time.perf_counter()
     kappa, solves = None, 1
     if opts["objective"] == "min_gain":
@@ -839,6 +827,44 @@ def design_eid_mrc(
         _raise_for(_solve(lmi, opts), opts)
     t2 = time.perf_counter()
     return finish_design(lmi, plant, mrc, eid, opts, (t0, t1, t2), kappa=kappa, solves=solves)
+
+
+def design_options(plant: StochasticPlant, mrc: MRC, eid: EIDFilter, **kwargs) -> dict:
+    """Validated options of :func:`design_eid_mrc` (its defaults for missing keys).
+
+    Also runs :func:`check_structure`. Unknown keys are an :class:`InputError`.
+    """
+    sig = inspect.signature(design_eid_mrc).parameters
+    defaults = {k: p.default for k, p in sig.items() if p.kind is p.KEYWORD_ONLY}
+    unknown = sorted(set(kwargs) - set(defaults))
+    if unknown:
+        raise InputError(f"unknown design option(s) {unknown}; allowed: {sorted(defaults)}",
+                         argument=unknown[0])
+    kw = {**defaults, **kwargs}
+    opts = _validate(plant, mrc, eid, kw)
+    for key in ("verify", "raise_on_failure", "accept_inaccurate", "spectrum"):
+        opts[key] = bool(kw[key])
+    nodes = kw["spectrum_max_nodes"]
+    if isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer)) or nodes < 2:
+        raise InputError(f"spectrum_max_nodes must be an integer >= 2; got {nodes!r}",
+                         argument="spectrum_max_nodes")
+    opts["spectrum_max_nodes"] = int(nodes)
+    check_structure(plant, mrc, eid, tracking=opts["tracking"],
+                    formulation=opts["formulation"], decay_rate=opts["decay_rate"])
+    return opts
+
+
+def build_design_lmi(plant: StochasticPlant, mrc: MRC, eid: EIDFilter, opts: dict, *,
+                     parametric: bool = False) -> DesignLMI:
+    """The :class:`~eidmrc_toolbox.lmi.DesignLMI` for validated ``opts``."""
+    bounded = opts["objective"] == "min_gain" or opts["gain_bound"] is not None
+    return DesignLMI(
+        plant, mrc, eid, tracking=opts["tracking"], sigma=opts["sigma"], rho=opts["rho"],
+        gamma=opts["gamma"], eps=opts["eps"], beta=opts["beta"],
+        formulation=opts["formulation"], structure=opts["structure"],
+        gain_bound=opts["gain_bound"] or (1.0 if bounded else None),
+        margin=opts["margin"], decay_rate=opts["decay_rate"], parametric=parametric,
+    )
 
 
 def finish_design(lmi: DesignLMI, plant, mrc, eid, opts: dict, clock, *,

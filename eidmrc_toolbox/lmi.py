@@ -665,41 +665,47 @@ class DesignLMI:
         self.main_expression = main_expr
         cons = [-main_expr - margin * np.eye(base.shape[0]) >> 0]
         self._numeric_main = parts
-        # normalisation X~ >= I (blockwise)
+        # the auxiliary LMIs, each ">= 0", go to cvxpy as one block-diagonal constraint
+        # (the solver splits it again; cvxpy's per-constraint overhead is paid once)
+        aux = []
         xt_blocks = [v["S1"], v["S2"], v["S3"], v["S4"]]
-        norm = [v["S1"], v["S3"], v["S4"]]
+        norm = [v["S1"], v["S3"], v["S4"]]  # normalisation X~ >= I (blockwise)
         if structure == "svd":
             norm += [v["S21"]] + ([v["S22"]] if d.n > d.q else [])
         else:
             norm += [v["S2"]]
-        cons += [blk.expression(x) - np.eye(blk.shape[0]) >> 0 for blk in norm]
+        aux += [[(None, blk - np.eye(blk.shape[0]))] for blk in norm]
         if x_bound is not None:
-            cons += [float(x_bound) * np.eye(blk.shape[0]) - blk.expression(x) >> 0
-                     for blk in norm]
+            aux += [[(None, float(x_bound) * np.eye(blk.shape[0]) - blk)] for blk in norm]
         if d.r:
-            cons.append(_noise_side(d, v).expression(x) >> 0)
+            aux.append([(None, _noise_side(d, v))])
         if structure == "relaxed":
             # (16) in the unscaled X~2 = S2 / rho, X2 = R2 / rho
             mis = (1.0 / d.rho) * (d.C @ v["S2"] - v["R2"] @ d.C)
             relax = _sym_blocks({(0, 0): -beta * np.eye(d.q), (0, 1): mis,
                                  (1, 1): -np.eye(d.n)}, [d.q, d.n], nv, v.dense)
-            cons.append(-relax.expression(x) - margin * np.eye(d.q + d.n) >> 0)
-        if formulation == "paper":
+            aux.append([(None, -relax - margin * np.eye(d.q + d.n))])
+        if formulation == "paper":  # (15) as printed: Z~ > 0, Z~ <= eps X~
             for i, blk in enumerate(xt_blocks, start=1):
                 Z = v[f"Z{i}"]
-                cons.append((eps * blk - Z).expression(x) >> 0)
-                cons.append(Z.expression(x) - eps * margin * np.eye(Z.shape[0]) >> 0)
+                aux.append([(None, eps * blk - Z)])
+                aux.append([(None, Z - eps * margin * np.eye(Z.shape[0]))])
         self.gain_cap = None
         if bounded:
             self.gain_cap = cp.Parameter(3, nonneg=True, value=_caps(gain_bound),
                                          name="gain_cap")
-            cons += self._gain_constraints(xt_blocks)
+            aux += self._gain_blocks(xt_blocks)
+        cons.append(_block_diagonal(aux, x, self.gain_cap, v.dense) >> 0)
         self.constraints = cons
         self.problem = cp.Problem(cp.Minimize(0), cons)
 
-    def _gain_constraints(self, xt_blocks) -> list:
-        """``||Ko|| <= cap0``, ``||Km|| <= cap1``, ``||L|| <= cap2`` (module docstring)."""
-        d, v, x = self.data, self.vars, self.x
+    def _gain_blocks(self, xt_blocks) -> list:
+        """``||Ko|| <= cap0``, ``||Km|| <= cap1``, ``||L|| <= cap2`` (module docstring).
+
+        Each cap multiplies a variable lower bound ``c`` of a block of ``X~`` in
+        ``||V|| <= cap c`` (parameter times variable: DPP).
+        """
+        d, v = self.data, self.vars
         c = [v["cKo"], v["cKm"], v["cL"]]
         if self.structure == "svd":
             X2_low = v["S21"]
@@ -708,17 +714,16 @@ class DesignLMI:
         else:
             X2_low = 0.5 * (v["R2"] + v["R2"].T)
             W2_eff, c_eff = v["V2"], c[2]
-        cons = []
+        out = []
         lows = [(xt_blocks[0], c[0]), (xt_blocks[3], c[1]), (X2_low, c[2])]
         for Xb, ci in lows:
-            cons.append((Xb - _scalar_eye(ci, Xb.shape[0])).expression(x) >> 0)
+            out.append([(None, Xb - _scalar_eye(ci, Xb.shape[0]))])
         norms = [(v["V1"], c[0]), (v["V3"], c[1]), (W2_eff, c_eff)]
         for i, (Wb, ci) in enumerate(norms):
             r, cc = Wb.shape
             off = _sym_blocks({(0, 1): Wb.T}, [cc, r], Wb.nv, v.dense)
-            diag = _scalar_eye(ci, r + cc)
-            cons.append(off.expression(x) + self.gain_cap[i] * diag.expression(x) >> 0)
-        return cons
+            out.append([(None, off), (i, _scalar_eye(ci, r + cc))])
+        return out
 
     # -- parameters --------------------------------------------------------
     def _set(self, wm_scale: float, decay_rate: float) -> None:
@@ -809,6 +814,26 @@ class DesignLMI:
     def main_lmi_value(self) -> np.ndarray:
         """Solver-side value of the reduced main LMI (should be ``<= -margin I``)."""
         return _evaluate(self._numeric_main, self._x_value())
+
+
+def _block_diagonal(blocks: list, x: cp.Variable, cap: cp.Parameter | None,
+                    dense: bool) -> cp.Expression:
+    """``blockdiag`` of blocks given as parts ``[(None | cap index, _Aff), ...]``."""
+    sizes = [parts[0][1].shape[0] for parts in blocks]
+    keys = sorted({key for parts in blocks for key, _ in parts}, key=lambda k: -1 if k is None
+                  else k)
+    nv = blocks[0][0][1].nv
+    expr = None
+    for key in keys:
+        grid = [[None] * len(blocks) for _ in blocks]
+        for i, parts in enumerate(blocks):
+            for k, aff in parts:
+                if k == key:
+                    grid[i][i] = aff
+        term = _bmat(grid, sizes, sizes, nv, dense).expression(x)
+        term = term if key is None else cap[key] * term
+        expr = term if expr is None else expr + term
+    return expr
 
 
 def _caps(caps) -> np.ndarray:

@@ -1,0 +1,289 @@
+"""Cutoff selection: the largest MRC cutoff ``s wm`` for which a verified design exists.
+
+A larger cutoff of ``Mrc(s) = wm (sI + wm)^{-1}`` tracks more harmonics of the
+reference, but the ``xm`` row of ``Ahat`` couples to the plant through ``wm``,
+so certified designs need larger gains (or lose feasibility under a gain cap
+or a decay rate). :func:`select_cutoff` bisects on the scale ``s`` of
+``wm -> s wm``. The LMI problem is compiled once: ``s`` enters linearly as a
+cvxpy Parameter multiplying variables, which is DPP (``problem.is_dpp()``), so
+every bisection step is a re-solve without recompilation.
+
+Without a gain cap or a decay rate the exact LMIs stay feasible for every cutoff
+(with ever larger gains), and the search returns the top of the range; the
+useful questions are "the largest cutoff with gains below ``gain_bound``" and
+"the largest cutoff with decay rate ``decay_rate``".
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validation import as_positive_scalar
+from .closed_loop import closed_loop
+from .design import (
+    DesignResult,
+    _solve,
+    build_design_lmi,
+    design_options,
+    finish_design,
+)
+from .eid import EIDFilter
+from .errors import InfeasibleDesignError, InputError, VerificationError
+from .lmi import DesignLMI, lmi_matrix, reduced_indices
+from .mrc import MRC
+from .plant import StochasticPlant
+
+__all__ = ["CutoffPoint", "CutoffSelection", "CutoffSweep", "select_cutoff", "sweep_cutoff"]
+
+
+@dataclass(frozen=True)
+class CutoffPoint:
+    """One solve of the cutoff search.
+
+    Attributes
+    ----------
+    scale : float
+        ``s`` in ``wm -> s wm``.
+    feasible : bool
+        The solver found a certificate and the LMI rebuilt from the closed loop
+        of its gains holds (``<= -margin / 2``).
+    status : str
+        cvxpy status.
+    solve_time : float or None
+        Solver-reported time (s).
+    wall_time : float
+        Wall-clock time of the re-solve (parameter update + solve + the check).
+    gain_norms : tuple of float or None
+        ``(||Ko||, ||Km||, ||L||)`` of a feasible point.
+    """
+
+    scale: float
+    feasible: bool
+    status: str
+    solve_time: float | None
+    wall_time: float
+    gain_norms: tuple | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class CutoffSelection:
+    """Result of :func:`select_cutoff`.
+
+    Attributes
+    ----------
+    scale : float
+        The selected scale ``s``.
+    mrc : MRC
+        ``mrc.with_cutoff_scale(scale)``.
+    design : DesignResult
+        The verified design at that cutoff.
+    bracket : (float, float or None)
+        Largest feasible and smallest infeasible scale found (``None`` when the
+        top of the range is feasible).
+    history : tuple of CutoffPoint
+        Every solve, in order.
+    """
+
+    scale: float
+    mrc: MRC
+    design: DesignResult
+    bracket: tuple
+    history: tuple
+
+
+@dataclass(frozen=True, eq=False)
+class CutoffSweep:
+    """Result of :func:`sweep_cutoff`: feasibility and gains over a grid of scales."""
+
+    points: tuple
+
+    @property
+    def scales(self) -> np.ndarray:
+        return np.array([p.scale for p in self.points])
+
+    @property
+    def feasible(self) -> np.ndarray:
+        return np.array([p.feasible for p in self.points])
+
+    @property
+    def solve_times(self) -> np.ndarray:
+        return np.array([np.nan if p.solve_time is None else p.solve_time for p in self.points])
+
+    @property
+    def wall_times(self) -> np.ndarray:
+        return np.array([p.wall_time for p in self.points])
+
+
+def _evaluate(lmi: DesignLMI, plant, mrc, eid, opts, scale: float) -> CutoffPoint:
+    t0 = time.perf_counter()
+    lmi.set_parameters(wm_scale=scale)
+    status = _solve(lmi, opts)
+    stats = lmi.problem.solver_stats
+    solve_time = None if stats is None else stats.solve_time
+    feasible, norms = False, None
+    if status == "optimal":
+        gains = lmi.gains()
+        cl = closed_loop(plant, mrc.with_cutoff_scale(scale), eid, gains,
+                         tracking=opts["tracking"])
+        Y = np.eye(cl.order)
+        xm = cl.partition["xm"]
+        Y[xm, xm] = lmi.value("Y4")
+        M = lmi_matrix(cl, lmi.x_tilde(), Y, formulation=lmi.formulation,
+                       decay_rate=lmi.decay_rate)
+        idx = reduced_indices(cl, lmi.formulation)
+        feasible = bool(np.linalg.eigvalsh(M[np.ix_(idx, idx)])[-1] <= -0.5 * lmi.margin)
+        norms = tuple(float(np.linalg.norm(K, 2)) for K in (gains.Ko, gains.Km, gains.L))
+    return CutoffPoint(scale=float(scale), feasible=feasible, status=status,
+                       solve_time=solve_time, wall_time=time.perf_counter() - t0,
+                       gain_norms=norms)
+
+
+def _prepare(plant, mrc, eid, design_kw) -> tuple[dict, DesignLMI]:
+    opts = design_options(plant, mrc, eid, **design_kw)
+    if opts["objective"] != "feasibility":
+        raise InputError(
+            "the cutoff search solves feasibility problems; pass objective='feasibility' "
+            "(and a gain_bound or decay_rate to make the cutoff matter)", argument="objective")
+    return opts, build_design_lmi(plant, mrc, eid, opts, parametric=True)
+
+
+def sweep_cutoff(
+    plant: StochasticPlant,
+    mrc: MRC,
+    eid: EIDFilter,
+    scales,
+    **design_kw,
+) -> CutoffSweep:
+    """Feasibility of the design LMIs on a grid of cutoff scales (one compiled problem).
+
+    Parameters
+    ----------
+    plant, mrc, eid : specifications
+    scales : array_like of float
+        Positive scales ``s`` (``wm -> s wm``).
+    **design_kw
+        Options of :func:`~eidmrc_toolbox.design.design_eid_mrc` (feasibility only).
+
+    Returns
+    -------
+    CutoffSweep
+
+    Examples
+    --------
+    >>> from eidmrc_toolbox.examples import f18
+    >>> ex = f18()
+    >>> sw = sweep_cutoff(ex.plant, ex.mrc, ex.eid, [0.01, 1.0], gain_bound=100.0,
+    ...                   decay_rate=1e-3)
+    >>> sw.feasible.tolist()
+    [True, False]
+    """
+    grid = np.asarray(scales, dtype=float).reshape(-1)
+    if grid.size == 0 or not np.all(np.isfinite(grid)) or np.any(grid <= 0):
+        raise InputError(f"scales must be positive and finite; got {scales}", argument="scales")
+    opts, lmi = _prepare(plant, mrc, eid, design_kw)
+    return CutoffSweep(points=tuple(_evaluate(lmi, plant, mrc, eid, opts, s) for s in grid))
+
+
+def select_cutoff(
+    plant: StochasticPlant,
+    mrc: MRC,
+    eid: EIDFilter,
+    *,
+    scales: tuple[float, float] = (0.01, 1.0),
+    tol: float = 0.02,
+    **design_kw,
+) -> CutoffSelection:
+    """Largest cutoff scale in ``scales`` at which the design is feasible and verified.
+
+    Bisection in ``log s`` until the bracket's ratio is below ``1 + tol``,
+    assuming feasibility is monotone in ``s`` (true when the cap or decay rate
+    binds harder as ``wm`` grows; :attr:`CutoffSelection.history` shows every
+    point). The design at the selected scale is then verified in full
+    (:func:`~eidmrc_toolbox.design.verify_design`); if it fails, the next
+    feasible scale below it is tried.
+
+    Parameters
+    ----------
+    plant, mrc, eid : specifications
+        ``mrc`` gives the shape of ``wm``; its cutoff is scaled.
+    scales : (float, float)
+        Search range ``(lo, hi)``, ``0 < lo < hi``.
+    tol : float
+        Relative width of the final bracket.
+    **design_kw
+        Options of :func:`~eidmrc_toolbox.design.design_eid_mrc` (``objective``
+        must be ``"feasibility"``); typically ``gain_bound`` and/or ``decay_rate``.
+
+    Returns
+    -------
+    CutoffSelection
+
+    Raises
+    ------
+    InfeasibleDesignError
+        Already the smallest scale is infeasible.
+    VerificationError
+        No feasible scale passes the full verification.
+
+    Examples
+    --------
+    >>> from eidmrc_toolbox.examples import f18
+    >>> ex = f18()
+    >>> sel = select_cutoff(ex.plant, ex.mrc, ex.eid, gain_bound=100.0, decay_rate=1e-3)
+    >>> sel.design.success, bool(0.01 < sel.scale < 1.0)
+    (True, True)
+    """
+    lo, hi = (as_positive_scalar("scales", s) for s in np.asarray(scales, dtype=float).ravel()[:2])
+    if np.size(scales) != 2 or not lo < hi:
+        raise InputError(f"scales must be (lo, hi) with 0 < lo < hi; got {scales}",
+                         argument="scales")
+    tol = as_positive_scalar("tol", tol)
+    t0 = time.perf_counter()
+    opts, lmi = _prepare(plant, mrc, eid, design_kw)
+    t1 = time.perf_counter()
+    history = []
+
+    def probe(s: float) -> bool:
+        point = _evaluate(lmi, plant, mrc, eid, opts, s)
+        history.append(point)
+        return point.feasible
+
+    if probe(hi):
+        good, bad = hi, None
+    elif not probe(lo):
+        raise InfeasibleDesignError(
+            f"no verified design even at the smallest cutoff scale {lo:g} "
+            f"(status {history[-1].status}).", status=history[-1].status,
+            hint="lower scales[0], raise gain_bound or lower decay_rate")
+    else:
+        good, bad = lo, hi
+        while bad / good > 1.0 + tol:
+            mid = float(np.sqrt(good * bad))
+            if probe(mid):
+                good = mid
+            else:
+                bad = mid
+    candidates = sorted({p.scale for p in history if p.feasible and p.scale <= good},
+                        reverse=True)
+    failures = []
+    for s in candidates:
+        lmi.set_parameters(wm_scale=s)
+        if _solve(lmi, opts) != "optimal":
+            failures.append(f"s={s:g}: {lmi.problem.status}")
+            continue
+        mrc_s = mrc.with_cutoff_scale(s)
+        try:  # timings: build = compile, solve = the whole search
+            design = finish_design(lmi, plant, mrc_s, eid, opts, (t0, t1, time.perf_counter()))
+        except VerificationError as exc:
+            failures.append(f"s={s:g}: {exc}")
+            continue
+        if design.status == "failed":
+            failures.append(f"s={s:g}: " + "; ".join(design.verification.reasons))
+            continue
+        return CutoffSelection(scale=s, mrc=mrc_s, design=design, bracket=(s, bad),
+                               history=tuple(history))
+    raise VerificationError("no feasible cutoff scale passed verification: " + " | ".join(failures))
+
