@@ -391,6 +391,13 @@ class EnsembleStatistics:
     seed_entropy: object
     eid: bool | None = None
 
+    def __post_init__(self):
+        self.t.setflags(write=False)
+        self.window_samples.setflags(write=False)
+        for group in (self.mean, self.std, self.quantiles, self.rms, self.peak):
+            for arr in group.values():
+                arr.setflags(write=False)
+
     def band(self, name: str = "e", *, kind: str = "std", k: float = 1.0):
         """``(lower, centre, upper)``, each (T, dim): ``mean ± k std`` or outer quantiles/median.
 

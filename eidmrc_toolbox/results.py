@@ -23,6 +23,11 @@ class TimeSeriesResult:
     fields: ClassVar[tuple[str, ...]] = ()
     t: np.ndarray
 
+    def __post_init__(self):
+        # results are immutable like the specifications: freeze the arrays too
+        for name in ("t", *self.fields):
+            getattr(self, name).setflags(write=False)
+
     def signal(self, name: str) -> np.ndarray:
         """The recorded array ``name`` (T, paths, dim)."""
         if name not in self.fields:

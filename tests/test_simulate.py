@@ -373,15 +373,16 @@ def test_explicit_nonlinearity_matches_the_folded_linear_one():
     assert not np.array_equal(a.x, b.x)
 
 
-def test_result_metadata_and_read_only_inputs():
+def test_result_metadata_and_read_only_arrays():
     ex = f18(t_final=0.5)
     res = simulate(ex, ex.paper_gains, dt=1e-3, seed=9, n_paths=2)
     assert (res.dt, res.method, res.n_steps, res.record_every) == (1e-3, "exponential", 500, 1)
     assert res.eid and res.tracking == "state" and res.noise and res.n_paths == 2
     np.testing.assert_allclose(res.r[:, 1], ex.reference(res.t))
     np.testing.assert_allclose(res.d_eq, res.wd)  # B2 = B1 in the F-18 example
-    with pytest.raises(ValueError):
-        res.r[0, 0, 0] = 1.0
+    for frozen in (res.r, res.x, res.t):
+        with pytest.raises(ValueError):
+            frozen[0] = 1.0
     pickle.loads(pickle.dumps(res))
     with pytest.raises(InputError):
         res.signal("nope")
