@@ -81,6 +81,7 @@ __all__ = [
 
 OBJECTIVES = ("feasibility", "min_gain")
 _OK = ("optimal",)
+_AUTO_SPECTRUM = 400  # largest generator size N + k M that spectrum="auto" computes
 
 
 # ---------------------------------------------------------------------------
@@ -642,7 +643,8 @@ def verify_design(
     di = delay_independent_check_matrices(cl.A + alpha * np.eye(cl.order),
                                           np.exp(alpha * cl.delay) * cl.Ad)
     absc, converged = None, False
-    if opts["spectrum"]:
+    size = cl.order + (cl.order - cl.partition["xm"].start) * opts["spectrum_max_nodes"]
+    if opts["spectrum"] is True or (opts["spectrum"] == "auto" and size <= _AUTO_SPECTRUM):
         try:
             sp = delay_spectrum(cl, count=2, strict=False, max_nodes=opts["spectrum_max_nodes"])
             absc, converged = float(sp.abscissa), bool(sp.converged)
@@ -655,6 +657,9 @@ def verify_design(
         if absc is not None:
             notes.append(f"delay spectrum not converged within spectrum_max_nodes="
                          f"{opts['spectrum_max_nodes']} (estimate {absc:.4g}); the "
+                         "delay-independent check decides")
+        else:
+            notes.append("delay spectrum skipped (spectrum='auto' and a large loop); the "
                          "delay-independent check decides")
         if not di.stable_for_all_delays:
             reasons.append("no stability evidence: the delay spectrum did not converge and the "
@@ -725,8 +730,8 @@ def design_eid_mrc(
     verify: bool = True,
     raise_on_failure: bool = True,
     accept_inaccurate: bool = False,
-    spectrum: bool = True,
-    spectrum_max_nodes: int = 64,
+    spectrum: bool | str = "auto",
+    spectrum_max_nodes: int = 48,
     min_gain_rtol: float = 0.05,
 ) -> DesignResult:
     """Design ``Ko``, ``Km``, ``L`` from the LMIs of Theorem 3.1 and verify them.
@@ -783,8 +788,12 @@ def design_eid_mrc(
     accept_inaccurate : bool
         Treat ``optimal_inaccurate`` as a candidate for verification instead of
         raising.
-    spectrum : bool
-        Compute the delay spectrum during verification.
+    spectrum : bool or "auto"
+        Compute the rightmost roots at the actual period during verification.
+        ``"auto"`` (default) does so while the discretised generator stays
+        small (``N + k spectrum_max_nodes <= 400``: F-18-sized loops); for larger
+        loops the spectrum costs seconds to minutes and the delay-independent
+        check, implied by the exact certificate, decides alone.
     spectrum_max_nodes : int
         Node budget of the spectrum (loops with very large gains need more;
         when it does not converge the delay-independent check decides).
@@ -842,8 +851,12 @@ def design_options(plant: StochasticPlant, mrc: MRC, eid: EIDFilter, **kwargs) -
                          argument=unknown[0])
     kw = {**defaults, **kwargs}
     opts = _validate(plant, mrc, eid, kw)
-    for key in ("verify", "raise_on_failure", "accept_inaccurate", "spectrum"):
+    for key in ("verify", "raise_on_failure", "accept_inaccurate"):
         opts[key] = bool(kw[key])
+    if kw["spectrum"] not in (True, False, "auto"):
+        raise InputError(f"spectrum must be True, False or 'auto'; got {kw['spectrum']!r}",
+                         argument="spectrum")
+    opts["spectrum"] = kw["spectrum"]
     nodes = kw["spectrum_max_nodes"]
     if isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer)) or nodes < 2:
         raise InputError(f"spectrum_max_nodes must be an integer >= 2; got {nodes!r}",

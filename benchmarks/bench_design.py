@@ -1,0 +1,186 @@
+"""Speed of the LMI designer: F-18 design, re-solves of the compiled problem, scaling, sweeps.
+
+Usage::
+
+    python benchmarks/bench_design.py            # full (about 5 minutes: Clarabel at n = 24)
+    python benchmarks/bench_design.py --quick    # sizes 2, 4, 8 only, fewer repeats
+
+1. ``design_eid_mrc`` on F-18 (exact, feasibility; then min_gain with a decay
+   rate; then the paper formulation): build / solve / verify wall times,
+   medians over repeats. Target: total under 150 ms for the default design.
+2. Re-solves of one compiled (DPP) problem over cutoff scales: median wall time
+   per solve against the solver's own ``solver_stats.solve_time``. Target: 1.5x.
+3. Scaling on random state-tracking plants with ``m = n`` (so rank(B1) = n),
+   ``q = n``, full-rank ``AS``, ``ne = m``, ``k = n``: the reduced main LMI is
+   ``7n x 7n`` (N = 4n, plus delayed xm, n noise rows, Q row). Each case runs
+   in a fresh process (peak RSS from ``ru_maxrss``, minus the process's RSS after
+   imports). Targets: n = 16 under 10 s, n = 24 under 60 s.
+4. A 50-point cutoff sweep (``sweep_cutoff``) and a ``select_cutoff`` on F-18.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import statistics
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from eidmrc_toolbox import MRC, EIDFilter, StochasticPlant
+from eidmrc_toolbox.cutoff import select_cutoff, sweep_cutoff
+from eidmrc_toolbox.design import build_design_lmi, design_eid_mrc, design_options
+from eidmrc_toolbox.examples import f18
+
+
+def random_plant(n: int, seed: int):
+    """A random state-tracking problem meeting the structural condition (m = n)."""
+    rng = np.random.default_rng(seed)
+    plant = StochasticPlant(
+        A=rng.normal(size=(n, n)) / np.sqrt(n) - 0.5 * np.eye(n),
+        B1=rng.normal(size=(n, n)),
+        C=rng.normal(size=(n, n)),
+        AS=0.1 * rng.normal(size=(n, n)) / np.sqrt(n),
+    )
+    mrc = MRC(2.0, rng.uniform(1.0, 10.0, n))
+    eid = EIDFilter.first_order(rng.uniform(20.0, 50.0, n), gain=0.98)
+    return plant, mrc, eid
+
+
+def rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def child(n: int, solver: str) -> None:
+    """One scaling case in this (fresh) process; prints a JSON line."""
+    base = rss_mb()
+    plant, mrc, eid = random_plant(n, seed=n)
+    res = design_eid_mrc(plant, mrc, eid, solver=solver, raise_on_failure=False)
+    t = res.timings
+    print(json.dumps({
+        "n": n, "solver": solver, "status": res.status, "lmi": res.solver.lmi_dimension,
+        "nv": res.solver.num_variables, "build": t.build, "solve": t.solve,
+        "solver_time": res.solver.solve_time, "iters": res.solver.num_iters,
+        "verify": t.verify, "total": t.total, "rss": rss_mb(), "rss_base": base,
+        "lmi_max_eig": res.verification.lmi_max_eig,
+    }))
+
+
+def median_timings(fn, repeats: int) -> dict:
+    rows = [fn() for _ in range(repeats)]
+    keys = ("build", "solve", "verify", "total", "solver")
+    return {k: statistics.median(r[k] for r in rows) for k in keys} | {"status": rows[-1]["status"]}
+
+
+def f18_designs(repeats: int) -> None:
+    ex = f18()
+    cases = [
+        ("exact, feasibility (default)", {}),
+        ("exact, min_gain, decay 0.01", dict(objective="min_gain", decay_rate=0.01)),
+        ("paper (as printed), svd", dict(ex.paper_parameters.as_kwargs(), formulation="paper",
+                                          structure="svd", raise_on_failure=False)),
+    ]
+    design_eid_mrc(ex.plant, ex.mrc, ex.eid)  # warm imports and caches
+    print(f"\n1. F-18 design (medians of {repeats}; ms)")
+    print(f"{'case':32s} {'build':>7s} {'solve':>7s} {'(solver)':>9s} {'verify':>7s} "
+          f"{'total':>7s}  status")
+    for name, kw in cases:
+        def run(kw=kw):
+            r = design_eid_mrc(ex.plant, ex.mrc, ex.eid, **kw)
+            t = r.timings
+            return dict(build=t.build, solve=t.solve, verify=t.verify, total=t.total,
+                        solver=r.solver.solve_time, status=r.status)
+        m = median_timings(run, repeats)
+        print(f"{name:32s} {1e3 * m['build']:7.1f} {1e3 * m['solve']:7.1f} "
+              f"{1e3 * m['solver']:9.1f} {1e3 * m['verify']:7.1f} {1e3 * m['total']:7.1f}  "
+              f"{m['status']}")
+    print("   target: default design total < 150 ms (min_gain is a bisection of ~12 solves)")
+
+
+def resolve_ratio(count: int) -> None:
+    ex = f18()
+    opts = design_options(ex.plant, ex.mrc, ex.eid, gain_bound=100.0, decay_rate=1e-3)
+    t0 = time.perf_counter()
+    lmi = build_design_lmi(ex.plant, ex.mrc, ex.eid, opts, parametric=True)
+    lmi.solve()  # compiles
+    first = time.perf_counter() - t0
+    walls, solver = [], []
+    for s in np.geomspace(0.01, 0.4, count):
+        lmi.set_parameters(wm_scale=float(s))
+        t1 = time.perf_counter()
+        lmi.solve()
+        walls.append(time.perf_counter() - t1)
+        solver.append(lmi.problem.solver_stats.solve_time)
+    ratio = np.array(walls) / np.array(solver)
+    print(f"\n2. Re-solves of one compiled F-18 problem ({count} cutoff scales, DPP: "
+          f"{lmi.problem.is_dpp()})")
+    print(f"   build + first solve {1e3 * first:.1f} ms; per re-solve: wall "
+          f"{1e3 * np.median(walls):.2f} ms, solver {1e3 * np.median(solver):.2f} ms, "
+          f"median ratio {np.median(ratio):.2f} (target <= 1.5)")
+
+
+def scaling(sizes, solvers) -> None:
+    print("\n3. Scaling, random plants, state tracking, m = q = ne = k = n (fresh process each)")
+    print(f"{'n':>3s} {'solver':>8s} {'LMI':>5s} {'vars':>6s} {'build':>7s} {'solve':>8s} "
+          f"{'(solver)':>9s} {'iters':>5s} {'verify':>7s} {'total':>8s} {'peak RSS':>9s} "
+          f"{'(+)':>7s}  status")
+    for n in sizes:
+        for solver in solvers:
+            out = subprocess.run([sys.executable, __file__, "--child", str(n), solver],
+                                 capture_output=True, text=True, check=False)
+            try:
+                r = json.loads(out.stdout.strip().splitlines()[-1])
+            except (IndexError, json.JSONDecodeError):
+                print(f"{n:3d} {solver:>8s}  failed: {out.stderr.strip().splitlines()[-1:]}")
+                continue
+            print(f"{n:3d} {solver:>8s} {r['lmi']:5d} {r['nv']:6d} {r['build']:7.3f} "
+                  f"{r['solve']:8.3f} {r['solver_time']:9.3f} {r['iters']:5d} "
+                  f"{r['verify']:7.3f} {r['total']:8.3f} {r['rss']:7.0f}MB "
+                  f"{r['rss'] - r['rss_base']:5.0f}MB  {r['status']}", flush=True)
+    print("   seconds; targets: n = 16 total < 10 s, n = 24 < 60 s; (+) = RSS above the "
+          "process after imports")
+
+
+def sweeps(points: int) -> None:
+    ex = f18()
+    kw = dict(gain_bound=100.0, decay_rate=1e-3)
+    t0 = time.perf_counter()
+    sw = sweep_cutoff(ex.plant, ex.mrc, ex.eid, np.geomspace(0.01, 1.0, points), **kw)
+    total = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    sel = select_cutoff(ex.plant, ex.mrc, ex.eid, **kw)
+    t_sel = time.perf_counter() - t1
+    print(f"\n4. F-18 cutoff sweep, {points} scales in [0.01, 1], gain_bound = 100, "
+          "decay_rate = 1e-3")
+    print(f"   total {total:.2f} s ({1e3 * total / points:.1f} ms/point incl. the compile); "
+          f"per point: wall {1e3 * np.median(sw.wall_times):.1f} ms (solve + closed-loop LMI "
+          f"check), solver {1e3 * np.nanmedian(sw.solve_times):.1f} ms; "
+          f"{int(sw.feasible.sum())} feasible")
+    print(f"   select_cutoff: s = {sel.scale:.4f} (bracket {sel.bracket[0]:.4f}-"
+          f"{sel.bracket[1]:.4f}) in {len(sel.history)} solves, {t_sel:.2f} s with the "
+          f"final verification; status {sel.design.status}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small sizes and few repeats")
+    ap.add_argument("--solvers", default="CLARABEL,SCS")
+    ap.add_argument("--sizes", default=None, help="comma-separated n for the scaling table")
+    ap.add_argument("--child", nargs=2, metavar=("N", "SOLVER"), help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        child(int(args.child[0]), args.child[1])
+        return
+    sizes = ([2, 4, 8] if args.quick else [2, 4, 8, 12, 16, 24]) if args.sizes is None else [
+        int(s) for s in args.sizes.split(",")]
+    f18_designs(3 if args.quick else 15)
+    resolve_ratio(10 if args.quick else 40)
+    sweeps(50)
+    scaling(sizes, args.solvers.split(","))
+
+
+if __name__ == "__main__":
+    main()
