@@ -50,6 +50,16 @@ def test_tracking_plot_shows_tracked_state_and_reference(runs):
     assert axes[1, 0].get_xlabel() == "Time (s)"
 
 
+def test_tracking_plot_selects_channels(runs):
+    fig = plot_tracking({"A": runs["with"], "B": runs["without"]}, channels=[1])
+    axes = np.array(fig.axes).reshape(1, 2)
+    got = lines(axes[0, 1])
+    np.testing.assert_allclose(got["x[1]"].get_ydata(), runs["without"].x[:, 0, 1], atol=1e-12)
+    for bad in ([], [2], [0.5], "x"):
+        with pytest.raises(InputError, match="channels"):
+            plot_tracking(runs["with"], channels=bad)
+
+
 def test_error_and_control_plots_overlay_the_results(runs):
     pair = [runs["with"], runs["without"]]
     for plot, name in ((plot_tracking_error, "e"), (plot_control, "u")):

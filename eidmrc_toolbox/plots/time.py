@@ -64,6 +64,22 @@ def _check_path(result: TimeSeriesResult, path: int) -> int:
     return int(path)
 
 
+def _check_channels(channels, k: int) -> list[int]:
+    if channels is None:
+        return list(range(k))
+    try:
+        shown = [int(c) for c in channels]
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"channels must be a sequence of ints; got {channels!r}",
+                         argument="channels") from exc
+    if not shown or any(not 0 <= c < k for c in shown) or any(
+        c != orig for c, orig in zip(shown, channels, strict=True)
+    ):
+        raise InputError(f"channels must be non-empty indices in [0, {k}); got {channels!r}",
+                         argument="channels")
+    return shown
+
+
 def _grid(rows: int, cols: int = 1, *, height: float = 2.2) -> tuple[Figure, np.ndarray]:
     fig = Figure(figsize=(5.0 * cols, height * rows + 0.6), layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False, sharex=True)
@@ -72,7 +88,7 @@ def _grid(rows: int, cols: int = 1, *, height: float = 2.2) -> tuple[Figure, np.
     return fig, axes
 
 
-def plot_tracking(results, *, path: int = 0) -> Figure:
+def plot_tracking(results, *, path: int = 0, channels=None) -> Figure:
     """Tracked signal ``T x = r - e`` against the reference, per channel (Figs. 2-3).
 
     Parameters
@@ -82,21 +98,26 @@ def plot_tracking(results, *, path: int = 0) -> Figure:
         reference channel.
     path : int
         Which Monte Carlo path to show.
+    channels : sequence of int, optional
+        Reference channels to show (default: all), e.g. ``[0]`` for the
+        paper's Fig. 2 and ``[1]`` for Fig. 3.
 
     Returns
     -------
     matplotlib.figure.Figure
-        Axes ``[channel, result]``; each holds the lines ``tracked`` and ``reference``.
+        Axes ``[row, result]``, one row per shown channel; each holds the lines
+        ``tracked`` and ``reference``.
     """
     items = _as_mapping(results)
     first = next(iter(items.values()))
     k = first.r.shape[2]
+    shown = _check_channels(channels, k)
     sym = "x" if first.tracking == "state" else "y"
-    fig, axes = _grid(k, len(items))
+    fig, axes = _grid(len(shown), len(items))
     for col, (label, res) in enumerate(items.items()):
         p = _check_path(res, path)
-        for i in range(k):
-            ax = axes[i, col]
+        for row, i in enumerate(shown):
+            ax = axes[row, col]
             ax.plot(res.t, res.r[:, p, i] - res.e[:, p, i], label=f"{sym}[{i}]", gid="tracked")
             ax.plot(res.t, res.r[:, p, i], "--", label=f"r[{i}]", gid="reference")
             ax.set_ylabel(f"{sym}[{i}], r[{i}]")
