@@ -101,9 +101,13 @@ _CHANNEL_KINDS = {
     "constant": (Constant, {"value"}),
     "zero": (None, set()),
 }
+#: Keyword arguments of ``design_eid_mrc`` a [design] table may set (``tracking`` lives in
+#: [scenario]); a test keeps this in step with the designer's signature.
 DESIGN_KEYS = {
     "sigma", "rho", "gamma", "eps", "beta", "formulation", "structure", "objective",
-    "margin", "solver", "solver_options",
+    "gain_bound", "gain_weights", "decay_rate", "margin", "solver", "solver_options",
+    "verify", "raise_on_failure", "accept_inaccurate", "spectrum", "spectrum_max_nodes",
+    "min_gain_rtol",
 }
 
 

@@ -113,3 +113,14 @@ def test_module_docstring_example_parses():
     assert cfg.design == {"gamma": 1e-6}
     assert cfg.scenario.mrc.channels == 2
     np.testing.assert_allclose(cfg.scenario.reference(0.5), [0.5, 0.0], atol=1e-12)
+
+
+def test_design_keys_follow_the_designer_signature():
+    import inspect
+
+    from eidmrc_toolbox.config import DESIGN_KEYS
+    from eidmrc_toolbox.design import design_eid_mrc
+
+    params = inspect.signature(design_eid_mrc).parameters
+    keyword_only = {k for k, p in params.items() if p.kind is p.KEYWORD_ONLY}
+    assert keyword_only - {"tracking"} == DESIGN_KEYS

@@ -1,0 +1,227 @@
+"""Reproduce the paper's F-18 results (Figs. 2-7) and a JSON summary.
+
+``reproduce_f18(out_dir)`` designs the gains with :func:`design_eid_mrc` (and/or
+uses the paper's), simulates the loop with and without EID and the SDO
+baseline on the same Wiener paths, writes the figures as PNG and returns (and
+writes) a summary: RMS and peak tracking errors per window, estimation errors
+of EID and SDO, and the stability figures of each gain set.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .closed_loop import closed_loop
+from .errors import InputError
+from .examples import f18
+from .gains import Gains
+from .plots.time import (
+    plot_control,
+    plot_disturbance_estimates,
+    plot_estimate_comparison,
+    plot_tracking,
+    plot_tracking_error,
+)
+from .results import TimeSeriesResult
+from .sdo import simulate_sdo
+from .simulate import simulate
+from .spectrum import delay_independent_check, delay_spectrum
+
+__all__ = ["GAIN_SETS", "WINDOWS", "reproduce_f18", "window_summary"]
+
+#: Windows of the summary: before the disturbance, late in it, after it.
+WINDOWS = ((10.0, 15.0), (35.0, 45.0), (55.0, 60.0))
+GAIN_SETS = ("paper", "design", "both")
+#: The estimation-error window: while the ramp disturbances act (15 < t <= 45).
+ESTIMATION_WINDOW = (16.0, 45.0)
+
+
+def window_summary(result: TimeSeriesResult, windows, name: str = "e") -> list[dict[str, Any]]:
+    """RMS and peak of ``name`` per window and channel (path-averaged RMS, worst-path peak).
+
+    Windows that contain no recorded sample are skipped. The last window is
+    closed when it ends at the final recorded time.
+    """
+    rows = []
+    t_end = float(result.t[-1])
+    for a, b in windows:
+        if a >= t_end:
+            continue
+        stop = np.inf if b >= t_end else b
+        rms = np.sqrt(np.mean(result.rms((a, stop), name) ** 2, axis=0))
+        peak = result.peak((a, stop), name).max(axis=0)
+        rows.append({"window": [a, min(b, t_end)], "rms": rms.tolist(), "peak": peak.tolist()})
+    return rows
+
+
+def _estimation_error(result, estimate: str, window) -> list[float]:
+    mask = result.window_mask(window)
+    err = result.signal(estimate)[mask] - result.d_eq[mask]
+    return np.sqrt(np.mean(err**2, axis=(0, 1))).tolist()
+
+
+def _stability(ex, gains: Gains) -> dict[str, Any]:
+    cl = closed_loop(ex.plant, ex.mrc, ex.eid, gains, tracking=ex.tracking)
+    spec = delay_spectrum(cl, count=4, strict=False)
+    di = delay_independent_check(cl)
+    return {
+        "spectral_abscissa": float(spec.abscissa),
+        "rightmost_roots": [[float(z.real), float(z.imag)] for z in spec.roots[:4]],
+        "spectrum_converged": bool(spec.converged),
+        "stable_for_all_delays": bool(di.stable_for_all_delays),
+        "delay_independent_peak": float(di.peak),
+        "fastest_mode": float(np.min(np.linalg.eigvals(cl.A).real)),
+    }
+
+
+def _design(ex, design_kwargs: dict[str, Any]) -> tuple[Gains, dict[str, Any]]:
+    from .design import design_eid_mrc  # the designer pulls in cvxpy: import on use
+
+    kwargs = {**ex.paper_parameters.as_kwargs(), **design_kwargs}
+    res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, tracking=ex.tracking, **kwargs)
+    info = {"parameters": {k: v for k, v in kwargs.items() if _jsonable(v)}}
+    info.update(res.summary() if hasattr(res, "summary") else {})
+    return res.gains, info
+
+
+def _jsonable(v) -> bool:
+    try:
+        json.dumps(v)
+    except TypeError:
+        return False
+    return True
+
+
+def _save(fig, path: Path, title: str) -> str:
+    fig.suptitle(title)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    return path.name
+
+
+def reproduce_f18(
+    out_dir: str | Path,
+    *,
+    gains: str = "both",
+    quick: bool = False,
+    dt: float | None = None,
+    seed: int = 2019,
+    design_kwargs: dict[str, Any] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Run the F-18 reproduction and write figures and ``summary.json`` to ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Created if missing. Per gain set a folder (``paper/``, ``design/``) with
+        ``fig2_tracking_r1.png`` ... ``fig7_eid_vs_sdo.png``.
+    gains : {"both", "paper", "design"}
+        The paper's printed gains, the toolbox's own design, or both.
+    quick : bool
+        A 20 s horizon with ``dt = 1e-3`` (the disturbance starts at 15 s),
+        for smoke tests; the full run is 60 s.
+    dt : float, optional
+        Integration step (default ``1e-4``, ``1e-3`` in quick mode). The
+        default exponential integrator is stable at any step.
+    seed : int
+        Root seed; every run (with and without EID, SDO) sees the same Wiener path.
+    design_kwargs : dict, optional
+        Extra keyword arguments of :func:`design_eid_mrc` (the paper's sigma,
+        rho, gamma, eps, beta are the defaults).
+    progress : callable(str), optional
+        Receives one line per stage.
+
+    Returns
+    -------
+    dict
+        The summary that is also written to ``out_dir/summary.json``.
+
+    Raises
+    ------
+    InputError
+        Unknown ``gains`` value.
+    InfeasibleDesignError, VerificationError
+        When the toolbox's design fails (only if ``gains`` includes ``"design"``).
+    """
+    if gains not in GAIN_SETS:
+        raise InputError(f"gains must be one of {GAIN_SETS}; got {gains!r}", argument="gains")
+    say = progress or (lambda line: None)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_final = 20.0 if quick else 60.0
+    dt = (1e-3 if quick else 1e-4) if dt is None else dt
+    ex = f18(t_final=t_final)
+    sets: dict[str, tuple[Gains, dict[str, Any]]] = {}
+    if gains in ("paper", "both"):
+        sets["paper"] = (ex.paper_gains, {"source": "printed in Section IV of the paper"})
+    if gains in ("design", "both"):
+        say("designing gains (Theorem 3.1, exact formulation)")
+        t0 = time.perf_counter()
+        g, info = _design(ex, dict(design_kwargs or {}))
+        info["source"] = "design_eid_mrc"
+        info["wall_time_s"] = time.perf_counter() - t0
+        sets["design"] = (g, info)
+
+    common = dict(dt=dt, seed=seed, n_paths=1)
+    say(f"simulating the SDO baseline ({t_final:g} s, dt = {dt:g})")
+    sdo = simulate_sdo(ex, ex.sdo, **common)
+    summary: dict[str, Any] = {
+        "scenario": ex.name,
+        "t_final": t_final,
+        "dt": dt,
+        "seed": seed,
+        "windows": [list(w) for w in WINDOWS if w[0] < t_final],
+        "sdo": {
+            "estimation_rms": _estimation_error(sdo, "d_hat", _clip(ESTIMATION_WINDOW, t_final)),
+        },
+        "gain_sets": {},
+    }
+    for label, (g, info) in sets.items():
+        folder = out / label
+        folder.mkdir(exist_ok=True)
+        say(f"[{label}] simulating with and without EID")
+        with_eid = simulate(ex, g, eid=True, **common)
+        without = simulate(ex, g, eid=False, **common)
+        runs = {"With EID": with_eid, "Without EID": without}
+        files = [
+            _save(plot_tracking(runs, channels=[0]), folder / "fig2_tracking_r1.png",
+                  "Fig. 2: tracking of r1 (angle of attack)"),
+            _save(plot_tracking(runs, channels=[1]), folder / "fig3_tracking_r2.png",
+                  "Fig. 3: tracking of r2 (pitch rate)"),
+            _save(plot_disturbance_estimates(with_eid), folder / "fig4_disturbance_estimates.png",
+                  "Fig. 4: disturbances and EID estimates"),
+            _save(plot_tracking_error(runs), folder / "fig5_tracking_error.png",
+                  "Fig. 5: tracking error"),
+            _save(plot_control(runs), folder / "fig6_control.png", "Fig. 6: control signals"),
+            _save(plot_estimate_comparison(with_eid, sdo), folder / "fig7_eid_vs_sdo.png",
+                  "Fig. 7: EID vs SDO disturbance estimates"),
+        ]
+        say(f"[{label}] stability analysis")
+        est_window = _clip(ESTIMATION_WINDOW, t_final)
+        summary["gain_sets"][label] = {
+            **info,
+            "gains": g.as_dict(),
+            "stability": _stability(ex, g),
+            "tracking_error": {
+                "with_eid": window_summary(with_eid, WINDOWS),
+                "without_eid": window_summary(without, WINDOWS),
+            },
+            "estimation_rms": {
+                "eid_ye": _estimation_error(with_eid, "ye", est_window),
+                "eid_w_hat": _estimation_error(with_eid, "w_hat", est_window),
+            },
+            "figures": [f"{label}/{f}" for f in files],
+        }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return summary
+
+
+def _clip(window, t_final):
+    a, b = window
+    return (a, min(b, t_final))
