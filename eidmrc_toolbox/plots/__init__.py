@@ -1,1 +1,39 @@
-"""Plots: frequency responses, loop shaping and time responses (matplotlib / python-control)."""
+"""Plots: frequency responses, loop shaping and time responses.
+
+Frequency and loop-shaping plots return python-control ``ControlPlot`` objects
+(or matplotlib Figures for tables); time plots return matplotlib Figures built
+without pyplot.
+"""
+
+from .frequency import plot_cutoff_tradeoff, plot_eid_filter, plot_internal_model, plot_lowpass
+from .loopshape import (
+    plot_harmonic_tracking,
+    plot_loop_gains,
+    plot_loop_response,
+    plot_sensitivities,
+)
+from .time import (
+    plot_control,
+    plot_disturbance_estimates,
+    plot_ensemble,
+    plot_estimate_comparison,
+    plot_tracking,
+    plot_tracking_error,
+)
+
+__all__ = [
+    "plot_control",
+    "plot_cutoff_tradeoff",
+    "plot_disturbance_estimates",
+    "plot_eid_filter",
+    "plot_ensemble",
+    "plot_estimate_comparison",
+    "plot_harmonic_tracking",
+    "plot_internal_model",
+    "plot_loop_gains",
+    "plot_loop_response",
+    "plot_lowpass",
+    "plot_sensitivities",
+    "plot_tracking",
+    "plot_tracking_error",
+]
