@@ -60,9 +60,17 @@ def window_summary(result: TimeSeriesResult, windows, name: str = "e") -> list[d
     return rows
 
 
-def _estimation_error(result, estimate: str, window) -> list[float]:
+def _estimation_error(result, estimate: str, window, B1=None) -> list[float]:
+    """RMS of ``estimate - d_eq`` per input channel, or of ``B1 (estimate - d_eq)`` per state.
+
+    An *equivalent* input disturbance need only have the disturbance's effect on
+    the state: with an ill-conditioned ``B1`` two very different input signals can
+    have nearly the same ``B1 w``, so the state-effect error is the fair measure.
+    """
     mask = result.window_mask(window)
     err = result.signal(estimate)[mask] - result.d_eq[mask]
+    if B1 is not None:
+        err = err @ np.asarray(B1).T
     return np.sqrt(np.mean(err**2, axis=(0, 1))).tolist()
 
 
@@ -169,6 +177,7 @@ def reproduce_f18(
         sets["design"] = (g, info)
 
     common = dict(dt=dt, seed=seed, n_paths=1)
+    est_window, B1 = _clip(ESTIMATION_WINDOW, t_final), ex.plant.B1
     say(f"simulating the SDO baseline ({t_final:g} s, dt = {dt:g})")
     sdo = simulate_sdo(ex, ex.sdo, **common)
     summary: dict[str, Any] = {
@@ -178,7 +187,8 @@ def reproduce_f18(
         "seed": seed,
         "windows": [list(w) for w in WINDOWS if w[0] < t_final],
         "sdo": {
-            "estimation_rms": _estimation_error(sdo, "d_hat", _clip(ESTIMATION_WINDOW, t_final)),
+            "estimation_rms": _estimation_error(sdo, "d_hat", est_window),
+            "state_effect_rms": _estimation_error(sdo, "d_hat", est_window, B1),
         },
         "gain_sets": {},
     }
@@ -203,7 +213,6 @@ def reproduce_f18(
                   "Fig. 7: EID vs SDO disturbance estimates"),
         ]
         say(f"[{label}] stability analysis")
-        est_window = _clip(ESTIMATION_WINDOW, t_final)
         summary["gain_sets"][label] = {
             **info,
             "gains": g.as_dict(),
@@ -215,6 +224,10 @@ def reproduce_f18(
             "estimation_rms": {
                 "eid_ye": _estimation_error(with_eid, "ye", est_window),
                 "eid_w_hat": _estimation_error(with_eid, "w_hat", est_window),
+            },
+            "state_effect_rms": {
+                "eid_ye": _estimation_error(with_eid, "ye", est_window, B1),
+                "eid_w_hat": _estimation_error(with_eid, "w_hat", est_window, B1),
             },
             "figures": [f"{label}/{f}" for f in files],
         }

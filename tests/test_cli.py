@@ -77,6 +77,10 @@ def test_reproduce_quick_writes_figures_and_summary(tmp_path):
     rms = np.array(paper["tracking_error"]["with_eid"][0]["rms"])
     assert np.all(rms < 0.05)
     assert paper["stability"]["stable_for_all_delays"] is True
+    # Fig. 7 in input coordinates: the SDO's nearly rank-one gain misses the second channel.
+    sdo, eid = summary["sdo"]["estimation_rms"], paper["estimation_rms"]["eid_w_hat"]
+    assert eid[1] < 0.1 * sdo[1]
+    assert set(paper["state_effect_rms"]) == {"eid_ye", "eid_w_hat"}
 
 
 @pytest.mark.parametrize(
