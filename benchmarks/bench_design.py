@@ -16,9 +16,19 @@ Usage::
    in a fresh process (peak RSS from ``ru_maxrss``, minus the process's RSS after
    imports). Targets: n = 16 under 10 s, n = 24 under 60 s.
 4. A 50-point cutoff sweep (``sweep_cutoff``) and a ``select_cutoff`` on F-18.
+
+Runs with ``OPENBLAS_NUM_THREADS=1`` unless set otherwise (see below).
 """
 
 from __future__ import annotations
+
+import os
+
+# Small dense LAPACK calls (the verification's eigenvalue problems) are fastest on
+# one thread, and on a shared machine a multi-threaded OpenBLAS spinning against
+# other processes can make them 10-100 times slower. Set before numpy loads; an
+# explicit user setting wins. (Clarabel's own threads are not affected.)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import json

@@ -35,9 +35,16 @@ what the structure constraint (16) ``C X~2 = X2 C`` is for, ``W2 = L X2``).
 ``Ahat X~ + X~ Ahat' = Mhat + Mhat'``; its blocks are the paper's
 ``Xi(1,1) ... Xi(4,4)`` with three typos fixed (NOTES.md): ``B`` is ``B1`` in
 ``Xi(1,1)``, ``-gamma^2 wm X4`` is ``-gamma (wm X4 + X4 wm')`` in ``Xi(4,4)`` and
-``Y4`` is ``Y~4`` in ``Xi(4,8)``. Two more order slips, harmless for the
-paper's diagonal ``wm``: ``Xi(1,4)`` has ``-sigma X1 wm'`` (printed
-``-sigma wm X1'``) and ``Xi(2,4)`` ``-rho X~2 wm'`` (printed ``-rho wm X~2``).
+``Y4`` is ``Y~4`` in ``Xi(4,8)``. Two more order slips, not in NOTES.md:
+``Xi(1,4)`` has ``-sigma X1 wm'`` (printed ``-sigma wm X1'``) and ``Xi(2,4)``
+``-rho X~2 wm'`` (printed ``-rho wm X~2``); they agree only when ``wm``
+commutes with ``X1`` and ``X~2`` (``wm = w I``), not for ``diag(250, 100)``.
+
+Output tracking (``e = r - C x``, ``k = q``) changes only ``T = C``: the ``xm``
+row of ``Ahat`` is ``[-(wm C + C A + C B1 Ko), -(wm C + C A), C B1 Ce,
+-wm - C B1 Km]`` and that of ``AShat`` is ``-[C AS, C AS, 0, 0]``
+(:mod:`eidmrc_toolbox.closed_loop`), which is what the blocks above say with
+``T = C``; the derivation is otherwise unchanged.
 
 Lossless reductions (what is actually solved)
 ---------------------------------------------
@@ -89,15 +96,31 @@ definite. Hence state tracking needs ``rank(B1) = n`` and output tracking
 ``rank(C B1) = q``. (A full ``Y~`` does not help: ``(Y~^{-1})_44 >= Y~44^{-1}``.)
 The paper formulation drops the ``|b|^2`` term and escapes the argument.
 
-Normalisation and gain bounds
------------------------------
-All LMIs are homogeneous in the variables, so the scale is fixed by
-``X~ >= I`` blockwise (``sigma X1, rho X~2, X3, gamma X4 >= I``); ``margin``
-is measured in these units. With it, ``||Ko||_2 = ||sigma W1 (sigma X1)^{-1}||
-<= ||sigma W1||``, ``||Km||_2 <= ||gamma W3||`` and, for the SVD structure,
-``||L||_2 <= ||rho W2 U S|| / s_min(C)``; the gain bounds
-``[[t I, Z'], [Z, t I]] >= 0`` on these matrices therefore bound the gains
-themselves (for the relaxed structure only ``||rho W2||`` is bounded).
+Scaling, normalisation and gain bounds
+--------------------------------------
+``sigma, rho, gamma`` multiply free positive definite blocks, so they do not
+change the feasible set: with ``S1 = sigma X1``, ``S2 = rho X~2``,
+``S4 = gamma X4``, ``V1 = sigma W1``, ``V2 = rho W2``, ``V3 = gamma W3`` every
+block above loses its factors (``Xi(4,4) = -(wm S4 + S4 wm') - (T B1 V3 + ...)``)
+and the gains are ``Ko = V1 S1^{-1}``, ``Km = V3 S4^{-1}``, ``L = V2 (rho X2)^{-1}``.
+The solver works in these scaled blocks (with ``gamma = 1e-6`` the unscaled
+``X4`` would be of order 1e6 and Clarabel would stall); ``sigma, rho, gamma``
+only enter the beta relaxation (written in the unscaled ``X~2``, ``X2``) and
+the reported ``X_i, W_i``.
+
+All LMIs are homogeneous, so the scale is fixed by ``X~ >= I`` blockwise
+(``S1, S2, X3, S4 >= I``); ``margin`` is measured in these units.
+
+Gain caps ``||Ko||_2 <= c_o``, ``||Km||_2 <= c_m``, ``||L||_2 <= c_L`` use a
+scalar variable per gain: ``S1 >= t1 I`` and ``||V1|| <= c_o t1`` give
+``||Ko|| <= ||V1|| ||S1^{-1}|| <= c_o``; likewise ``S4 >= t4 I``,
+``||V3|| <= c_m t4``; for the SVD structure ``S21 >= t2 I`` and
+``||V2 U S|| <= c_L s_min(C) t2`` (because ``L = V2 U S S21^{-1} S^{-1} U'``);
+for the relaxed structure ``(R2 + R2') / 2 >= t2 I`` (so ``s_min(R2) >= t2``,
+``R2 = rho X2``) and ``||V2|| <= c_L t2``. These are sufficient conditions:
+a certificate whose ``X~`` blocks are far from multiples of ``I`` may exist
+with smaller gains than the caps admit. The caps are a cvxpy Parameter
+(times a variable: DPP), so bisection on them re-solves without recompiling.
 
 Structure ``C X~2 = X2 C``
 --------------------------
@@ -619,7 +642,6 @@ class DesignLMI:
         gain_bound=None,
         margin: float = 1e-6,
         decay_rate: float = 0.0,
-        x_bound: float | None = None,
         parametric: bool = False,
     ):
         for name, value, allowed in (("formulation", formulation, FORMULATIONS),
@@ -675,8 +697,6 @@ class DesignLMI:
         else:
             norm += [v["S2"]]
         aux += [[(None, blk - np.eye(blk.shape[0]))] for blk in norm]
-        if x_bound is not None:
-            aux += [[(None, float(x_bound) * np.eye(blk.shape[0]) - blk)] for blk in norm]
         if d.r:
             aux.append([(None, _noise_side(d, v))])
         if structure == "relaxed":

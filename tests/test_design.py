@@ -185,9 +185,11 @@ def test_scs_agrees_with_clarabel_on_feasibility():
         res = design_eid_mrc(plant, mrc, eid, tracking="output", solver=solver)
         assert res.success and res.solver.solver == solver
         results[solver] = res
+        # (SCS only reaches "infeasible_inaccurate"; it would iterate 1e5 times for it)
+        options = {"max_iters": 2000} if solver == "SCS" else {}
         with pytest.raises(InfeasibleDesignError) as err:
             design_eid_mrc(plant, mrc, eid, tracking="output", solver=solver, gain_bound=0.1,
-                           decay_rate=0.05)
+                           decay_rate=0.05, solver_options=options)
         assert err.value.status.startswith("infeasible")
     # SCS's looser solution still passes the solver-independent LMI check by a wide margin
     assert results["SCS"].verification.lmi_max_eig < -1e-3
