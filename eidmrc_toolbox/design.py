@@ -487,8 +487,7 @@ def _raise_for(status: str, opts: dict, where: str = "") -> None:
                 "accept_inaccurate=True to let verification decide")
     else:
         msg = f"the solver failed ({status}){where}."
-        hint = ("try another solver (sdp_solvers()), rescale the problem (sigma, rho, "
-                "gamma) or relax margin; " + _hint(opts))
+        hint = "try another solver (sdp_solvers()) or a larger margin; " + _hint(opts)
     raise InfeasibleDesignError(msg, status=status, hint=hint)
 
 
@@ -515,7 +514,7 @@ def _min_gain(lmi: DesignLMI, opts: dict) -> tuple[float, int]:
     # bracket
     if feasible(hi):
         best = hi
-        for _ in range(40):
+        for _ in range(12):
             trial = best / 10.0
             if not feasible(trial):
                 lo = trial

@@ -262,3 +262,27 @@ def test_unverified_result_is_labelled(f18_example):
     ex = f18_example
     res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, verify=False)
     assert res.status == "unverified" and not res.success and res.verification is None
+
+
+@pytest.mark.parametrize(("status", "words"), [("optimal_inaccurate", "accept_inaccurate"),
+                                               ("solver_error", "another solver"),
+                                               ("unbounded", "another solver")])
+def test_bad_solver_statuses_never_return_gains(f18_example, monkeypatch, status, words):
+    import eidmrc_toolbox.design as design
+
+    monkeypatch.setattr(design, "_solve", lambda lmi, opts: status)
+    ex = f18_example
+    with pytest.raises(InfeasibleDesignError) as err:
+        design.design_eid_mrc(ex.plant, ex.mrc, ex.eid)
+    assert err.value.status == status and words in err.value.hint
+
+
+def test_accepted_inaccurate_solve_still_goes_through_verification(f18_example, monkeypatch):
+    import eidmrc_toolbox.design as design
+
+    real = design._solve
+    monkeypatch.setattr(design, "_solve", lambda lmi, opts: real(lmi, opts) and
+                        "optimal_inaccurate")
+    ex = f18_example
+    res = design.design_eid_mrc(ex.plant, ex.mrc, ex.eid, accept_inaccurate=True)
+    assert res.success and res.verification.passed
