@@ -16,6 +16,13 @@ paper's state tracking, ``T = C`` output tracking) and the MRC realisation
 
 which gives the block matrices below; for ``T = I`` they are NOTES.md's
 corrected reading of the paper's garbled (14).
+
+Like the paper, (14) takes ``Hf = 0``: the nonlinearity is part of the lumped
+disturbance the EID compensates. When ``Hf(t, x) = H x`` is linear (a
+:class:`~eidmrc_toolbox.plant.LinearStateCoupling`), ``hf="linear"`` builds the
+loop that is really simulated: the plant drifts with ``A + H`` while the
+observer keeps its model ``A``, so ``H`` enters the ``xd`` row (``H`` on ``xo``
+and ``xd``) and the ``xm`` row (``-T H`` on both).
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ import numpy as np
 
 from ._validation import frozen_array
 from .eid import EIDFilter
+from .errors import InputError
 from .gains import Gains
 from .mrc import MRC
 from .plant import StochasticPlant
@@ -74,14 +82,57 @@ class ClosedLoop:
         ]
 
 
+HF_MODES = ("ignore", "linear")
+
+
+def _check_specs(plant, mrc, eid, gains, hf) -> None:
+    for name, value, cls in (("plant", plant, StochasticPlant), ("mrc", mrc, MRC),
+                             ("eid", eid, EIDFilter), ("gains", gains, Gains)):
+        if not isinstance(value, cls):
+            raise InputError(
+                f"{name} must be a {cls.__name__}; got {type(value).__name__}", argument=name
+            )
+    if hf not in HF_MODES:
+        raise InputError(f"hf must be one of {HF_MODES}; got {hf!r}", argument="hf")
+    if hf == "linear" and plant.nonlinearity is not None and plant.linear_nonlinearity is None:
+        raise InputError(
+            "hf='linear' needs a linear nonlinearity (a LinearStateCoupling); this plant's "
+            "Hf is a general callable, which (14) cannot represent",
+            argument="hf",
+        )
+
+
 def augmented_matrices(
     plant: StochasticPlant,
     mrc: MRC,
     eid: EIDFilter,
     gains: Gains,
     tracking: str = "state",
+    hf: str = "ignore",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(Ahat, Bhat, AShat)`` of (14) as plain arrays (see module docstring)."""
+    """The matrices of the augmented delay system (14) as plain arrays.
+
+    Parameters
+    ----------
+    plant, mrc, eid, gains, tracking
+        As for :func:`closed_loop`.
+    hf : {"ignore", "linear"}
+        ``"ignore"``: ``Hf = 0`` (the paper's (14)); ``"linear"``: include a
+        linear ``Hf = H x`` (see the module docstring).
+
+    Returns
+    -------
+    Ahat, Bhat, AShat : ndarray (N, N)
+        Drift on ``psi(t)``, drift on ``psi(t - P)``, diffusion.
+
+    Raises
+    ------
+    InputError
+        Arguments of the wrong type, or ``hf="linear"`` with a general ``Hf``.
+    DimensionError
+        Non-conformable specifications or gains.
+    """
+    _check_specs(plant, mrc, eid, gains, hf)
     T = tracking_matrix(plant, tracking)
     check_loop_dimensions(plant, mrc, eid, tracking)
     n, q, k, ne = plant.n, plant.q, T.shape[0], eid.order
@@ -89,14 +140,17 @@ def augmented_matrices(
     A, B1, C, AS = plant.A, plant.B1, plant.C, plant.AS
     Ko, Km, L = gains.Ko, gains.Km, gains.L
     wm, Ae, Be, Ce = mrc.wm, eid.Ae, eid.Be, eid.Ce
+    H = plant.linear_nonlinearity if hf == "linear" else None
+    H = np.zeros((n, n)) if H is None else H
     LC = L @ C
-    zn, zne, znk = np.zeros((n, n)), np.zeros((n, ne)), np.zeros((n, k))
+    zne, znk = np.zeros((n, ne)), np.zeros((n, k))
     Ahat = np.block(
         [
             [A + B1 @ Ko, LC, zne, B1 @ Km],
-            [zn, A - LC, -B1 @ Ce, znk],
+            [H, A + H - LC, -B1 @ Ce, znk],
             [np.zeros((ne, n)), Be @ plant.B1_pinv @ LC, Ae + Be @ Ce, np.zeros((ne, k))],
-            [-(wm @ T + T @ A + T @ B1 @ Ko), -(wm @ T + T @ A), T @ B1 @ Ce, -wm - T @ B1 @ Km],
+            [-(wm @ T + T @ (A + H) + T @ B1 @ Ko), -(wm @ T + T @ (A + H)), T @ B1 @ Ce,
+             -wm - T @ B1 @ Km],
         ]
     )
     N = Ahat.shape[0]
@@ -115,6 +169,7 @@ def closed_loop(
     gains: Gains,
     *,
     tracking: str = "state",
+    hf: str = "ignore",
 ) -> ClosedLoop:
     """Build the augmented closed loop (14) for given gains, any dimensions.
 
@@ -125,6 +180,10 @@ def closed_loop(
     gains : Gains
         ``Ko`` (m x n), ``Km`` (m x k), ``L`` (n x q).
     tracking : {"state", "output"}
+    hf : {"ignore", "linear"}
+        ``"ignore"`` (default) is the paper's (14) with ``Hf = 0``, the loop
+        Theorem 3.1 certifies; ``"linear"`` includes a linear ``Hf = H x``, the
+        loop the simulator integrates.
 
     Returns
     -------
@@ -132,6 +191,8 @@ def closed_loop(
 
     Raises
     ------
+    InputError
+        Arguments of the wrong type, or ``hf="linear"`` with a general ``Hf``.
     DimensionError
         Gains or specifications of non-conformable sizes.
 
@@ -143,7 +204,7 @@ def closed_loop(
     >>> cl.order
     8
     """
-    Ahat, Bhat, AShat = augmented_matrices(plant, mrc, eid, gains, tracking)
+    Ahat, Bhat, AShat = augmented_matrices(plant, mrc, eid, gains, tracking, hf)
     n, ne, k = plant.n, eid.order, mrc.channels
     bounds = np.cumsum([0, n, n, ne, k])
     names = ("xo", "xd", "xe", "xm")

@@ -84,9 +84,7 @@ def linear_coupling_matrix(nonlinearity, n: int) -> np.ndarray | None:
     and is integrated explicitly.
     """
     if isinstance(nonlinearity, LinearStateCoupling) and nonlinearity.direction.size == n:
-        H = np.zeros((n, n))
-        H[:, nonlinearity.source] = nonlinearity.gain * nonlinearity.direction
-        return H
+        return nonlinearity.matrix(n)
     return None
 
 

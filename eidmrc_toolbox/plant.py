@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
-from ._validation import as_matrix, check_callable, frozen_array
+from ._validation import as_matrix, as_vector, check_callable, frozen_array
 from .errors import InputError
 
 __all__ = ["LinearStateCoupling", "StochasticPlant", "signal_names"]
@@ -47,18 +47,29 @@ class LinearStateCoupling:
     direction: np.ndarray
 
     def __post_init__(self):
-        direction = np.asarray(self.direction, dtype=float).reshape(-1)
-        if not np.all(np.isfinite(direction)):
-            raise InputError("direction must be finite", argument="direction")
-        if not 0 <= int(self.source) < direction.size:
+        direction = as_vector("direction", self.direction)
+        source = self.source
+        if isinstance(source, bool) or not isinstance(source, (int, np.integer)) or not (
+            0 <= source < direction.size
+        ):
             raise InputError(
-                f"source must index a state (0 <= source < {direction.size}); "
-                f"got {self.source}",
+                f"source must be an integer index of a state (0 <= source < {direction.size}); "
+                f"got {source!r}",
                 argument="source",
             )
-        object.__setattr__(self, "gain", float(self.gain))
+        object.__setattr__(self, "gain", _finite_scalar("gain", self.gain))
         object.__setattr__(self, "source", int(self.source))
         object.__setattr__(self, "direction", frozen_array(direction))
+
+    def matrix(self, n: int) -> np.ndarray:
+        """``H`` (n x n) with ``Hf(t, x) = H x``."""
+        if n != self.direction.size:
+            raise InputError(
+                f"this coupling acts on {self.direction.size} states, not {n}", argument="n"
+            )
+        H = np.zeros((n, n))
+        H[:, self.source] = self.gain * self.direction
+        return H
 
     def __call__(self, t, x):
         """Evaluate ``Hf(t, x)``; ``x`` may be a batch of shape ``(..., n)``."""
@@ -175,6 +186,16 @@ class StochasticPlant:
         """Whether ``(C, A)`` is observable."""
         return _full_rank(control.obsv(self.A, self.C))
 
+    @property
+    def linear_nonlinearity(self) -> np.ndarray | None:
+        """``H`` when ``Hf(t, x) = H x`` is known to be linear (a :class:`LinearStateCoupling`).
+
+        ``None`` for no nonlinearity or a general callable.
+        """
+        if isinstance(self.nonlinearity, LinearStateCoupling):
+            return frozen_array(self.nonlinearity.matrix(self.n))
+        return None
+
     def drift_nonlinearity(self, t: float, x: np.ndarray) -> np.ndarray:
         """Evaluate ``Hf(t, x)``, returning zeros when the plant has none."""
         if self.nonlinearity is None:
@@ -197,6 +218,16 @@ class StochasticPlant:
             states=signal_names("x", self.n),
             name=self.name,
         )
+
+
+def _finite_scalar(name: str, value) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be a real number; got {value!r}", argument=name) from exc
+    if not np.isfinite(x):
+        raise InputError(f"{name} must be finite; got {x}", argument=name)
+    return x
 
 
 def _full_rank(M: np.ndarray) -> bool:

@@ -85,3 +85,54 @@ def test_gain_shape_errors(f18_example):
     bad = Gains(Ko=np.ones((2, 2)), Km=np.ones((2, 2)), L=np.ones((2, 3)))
     with pytest.raises(DimensionError, match="L"):
         closed_loop(ex.plant, ex.mrc, ex.eid, bad)
+
+
+def test_linear_hf_matches_the_simulator_loop(rng):
+    """hf='linear' is the loop the simulator integrates: same spectrum as eid_mrc_system."""
+    import dataclasses
+
+    from eidmrc_toolbox import LinearStateCoupling, Scenario
+    from eidmrc_toolbox.simulate import eid_mrc_system
+
+    n, m, q = 3, 1, 2
+    plant = StochasticPlant(rng.normal(size=(n, n)), rng.normal(size=(n, m)),
+                            rng.normal(size=(q, n)),
+                            nonlinearity=LinearStateCoupling(2.5, 1, [1.0, -1.0, 0.5]))
+    eid = EIDFilter.first_order([8.0])
+    for tracking, k in (("state", n), ("output", q)):
+        mrc = MRC(1.5, rng.uniform(1, 5, size=k))
+        g = Gains(rng.normal(size=(m, n)), rng.normal(size=(m, k)), rng.normal(size=(n, q)))
+        sc = Scenario(plant=plant, mrc=mrc, eid=eid, tracking=tracking)
+        sysm = eid_mrc_system(sc, g)
+        with_h = closed_loop(plant, mrc, eid, g, tracking=tracking, hf="linear")
+        without = closed_loop(plant, mrc, eid, g, tracking=tracking)
+        eig_sim = np.sort_complex(np.linalg.eigvals(sysm.M + sysm.Bd @ sysm.Cy))
+        np.testing.assert_allclose(
+            np.sort_complex(np.linalg.eigvals(with_h.A + with_h.Ad)), eig_sim, atol=1e-9)
+        assert not np.allclose(
+            np.sort_complex(np.linalg.eigvals(without.A + without.Ad)), eig_sim, atol=1e-3)
+        # Without a nonlinearity the two modes agree.
+        bare = dataclasses.replace(plant, nonlinearity=None)
+        np.testing.assert_array_equal(closed_loop(bare, mrc, eid, g, tracking=tracking,
+                                                  hf="linear").A,
+                                      closed_loop(bare, mrc, eid, g, tracking=tracking).A)
+
+
+def test_closed_loop_rejects_wrong_types_and_general_hf(f18_example):
+    import dataclasses
+
+    from eidmrc_toolbox import InputError
+
+    ex = f18_example
+    for args, name in (((ex.plant.A, ex.mrc, ex.eid, ex.paper_gains), "plant"),
+                       ((ex.plant, None, ex.eid, ex.paper_gains), "mrc"),
+                       ((ex.plant, ex.mrc, "eid", ex.paper_gains), "eid"),
+                       ((ex.plant, ex.mrc, ex.eid, ex.paper_gains.as_dict()), "gains")):
+        with pytest.raises(InputError) as info:
+            closed_loop(*args)
+        assert info.value.argument == name
+    with pytest.raises(InputError, match="hf must be"):
+        closed_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains, hf="yes")
+    general = dataclasses.replace(ex.plant, nonlinearity=lambda t, x: x**3)
+    with pytest.raises(InputError, match="general callable"):
+        closed_loop(general, ex.mrc, ex.eid, ex.paper_gains, hf="linear")

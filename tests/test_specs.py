@@ -131,6 +131,13 @@ def test_linear_state_coupling_batches():
     np.testing.assert_allclose(hf(0.0, batch), [[0.1, 0.1], [0.3, 0.3]])
     with pytest.raises(InputError):
         LinearStateCoupling(0.1, 2, [1.0, 1.0])
+    for kwargs, name in ((dict(gain="a", source=0, direction=[1.0]), "gain"),
+                         (dict(gain=1.0, source=0.5, direction=[1.0, 1.0]), "source"),
+                         (dict(gain=1.0, source=0, direction=[np.nan]), "direction")):
+        with pytest.raises(InputError) as info:
+            LinearStateCoupling(**kwargs)
+        assert info.value.argument == name
+    np.testing.assert_array_equal(hf.matrix(2), [[0.1, 0.0], [0.1, 0.0]])
 
 
 def test_f18_scenario_matches_paper_and_pickles():
