@@ -74,9 +74,10 @@ def _estimation_error(result, estimate: str, window, B1=None) -> list[float]:
     return np.sqrt(np.mean(err**2, axis=(0, 1))).tolist()
 
 
-def _stability(ex, gains: Gains) -> dict[str, Any]:
-    cl = closed_loop(ex.plant, ex.mrc, ex.eid, gains, tracking=ex.tracking)
-    spec = delay_spectrum(cl, count=4, strict=False)
+def _stability(ex, gains: Gains, max_nodes: int) -> dict[str, Any]:
+    # hf="linear": the loop as simulated, with Hf = 0.1 x1 in the plant's drift
+    cl = closed_loop(ex.plant, ex.mrc, ex.eid, gains, tracking=ex.tracking, hf="linear")
+    spec = delay_spectrum(cl, count=4, strict=False, max_nodes=max_nodes)
     di = delay_independent_check(cl)
     return {
         "spectral_abscissa": float(spec.abscissa),
@@ -216,7 +217,7 @@ def reproduce_f18(
         summary["gain_sets"][label] = {
             **info,
             "gains": g.as_dict(),
-            "stability": _stability(ex, g),
+            "stability": _stability(ex, g, max_nodes=200 if quick else 1200),
             "tracking_error": {
                 "with_eid": window_summary(with_eid, WINDOWS),
                 "without_eid": window_summary(without, WINDOWS),

@@ -10,7 +10,12 @@ TUTORIALS = sorted((Path(__file__).parent.parent / "tutorials").glob("[0-9]*.py"
 
 
 def test_tutorials_exist():
-    assert len(TUTORIALS) >= 1
+    assert [p.stem for p in TUTORIALS] == [
+        "01_frequency_design",
+        "02_lmi_design",
+        "03_simulation_monte_carlo",
+        "04_reproduce_paper",
+    ]
 
 
 @pytest.mark.parametrize("path", TUTORIALS, ids=[p.stem for p in TUTORIALS])
