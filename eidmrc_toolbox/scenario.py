@@ -69,6 +69,7 @@ class Scenario:
     tracking : {"state", "output"}
         ``e = r - x`` (the paper) or ``e = r - y``.
     name : str
+        A label (must be a string).
     """
 
     plant: StochasticPlant
@@ -89,6 +90,8 @@ class Scenario:
                     f"{key} must be a {cls.__name__}; got {type(getattr(self, key)).__name__}",
                     argument=key,
                 )
+        if not isinstance(self.name, str):
+            raise InputError(f"name must be a str; got {type(self.name).__name__}", argument="name")
         plant = self.plant
         check_loop_dimensions(plant, self.mrc, self.eid, self.tracking)
         k = self.mrc.channels

@@ -2,8 +2,12 @@
 
 Every signal ``s`` has a dimension ``s.dim`` and evaluates at a scalar time to
 an array of shape ``(dim,)`` or at an array of times of shape ``(N,)`` to an
-array of shape ``(N, dim)``. They are frozen dataclasses (not lambdas), so
-scenarios can be pickled to process pools and compared by value.
+array of shape ``(N, dim)``; a non-numeric or non-finite time raises
+:class:`~eidmrc_toolbox.errors.InputError` (argument ``t``). They are frozen
+dataclasses (not lambdas), so scenarios can be pickled to process pools and
+compared by value. The scalar channels :class:`Constant`, :class:`Sinusoid`
+and :class:`Ramp` have ``dim = 1`` (any other ``dim`` is an error); stack
+them with :class:`Stack` for vector signals.
 """
 
 from __future__ import annotations
@@ -33,12 +37,35 @@ class Signal:
     dim: int
 
     def __call__(self, t):
-        t_arr = np.asarray(t, dtype=float)
+        t_arr = _times(t)
         out = self._evaluate(np.atleast_1d(t_arr))
         return out[0] if t_arr.ndim == 0 else out
 
     def _evaluate(self, t: np.ndarray) -> np.ndarray:  # (N,) -> (N, dim)
         raise NotImplementedError
+
+
+def _times(t) -> np.ndarray:
+    """``t`` as a float array of finite times, else :class:`InputError` naming ``t``."""
+    try:
+        t_arr = np.asarray(t, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(
+            f"t must be a real time or an array of times; got {type(t).__name__}", argument="t"
+        ) from exc
+    if not np.all(np.isfinite(t_arr)):
+        raise InputError("t must be finite (no NaN or inf)", argument="t")
+    return t_arr
+
+
+def _scalar_dim(dim) -> int:
+    """The ``dim`` of a scalar channel: only 1 is allowed (use :class:`Stack` for vectors)."""
+    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim != 1:
+        raise InputError(
+            f"dim of a scalar signal must be 1; got {dim!r} (stack channels with Stack)",
+            argument="dim",
+        )
+    return 1
 
 
 def _finite(name, value) -> float:
@@ -77,7 +104,7 @@ class Constant(Signal):
 
     def __post_init__(self):
         object.__setattr__(self, "value", _finite("value", self.value))
-        object.__setattr__(self, "dim", 1)
+        object.__setattr__(self, "dim", _scalar_dim(self.dim))
 
     def _evaluate(self, t):
         return np.full((t.size, 1), self.value)
@@ -100,7 +127,7 @@ class Sinusoid(Signal):
     def __post_init__(self):
         for key in ("amplitude", "omega", "phase", "offset"):
             object.__setattr__(self, key, _finite(key, getattr(self, key)))
-        object.__setattr__(self, "dim", 1)
+        object.__setattr__(self, "dim", _scalar_dim(self.dim))
 
     @property
     def period(self) -> float:
@@ -133,7 +160,7 @@ class Ramp(Signal):
             raise InputError(f"need start < stop; got start={start}, stop={stop}", argument="stop")
         object.__setattr__(self, "start", start)
         object.__setattr__(self, "stop", stop)
-        object.__setattr__(self, "dim", 1)
+        object.__setattr__(self, "dim", _scalar_dim(self.dim))
 
     def _evaluate(self, t):
         on = (t > self.start) & (t <= self.stop)
@@ -166,19 +193,35 @@ class Stack(Signal):
 
 @dataclass(frozen=True, eq=False)
 class _Callable(Signal):
-    """Adapter for a user callable ``f(t) -> (dim,)``; evaluated point by point."""
+    """Adapter for a user callable ``f(t) -> (dim,)``; evaluated point by point.
+
+    ``name`` is the argument the callable was given as (e.g. ``"reference"``);
+    errors about its values name it.
+    """
 
     func: object
     dim: int
+    name: str = "signal"
 
     def _evaluate(self, t):
         out = np.empty((t.size, self.dim))
         for i, ti in enumerate(t):
-            val = np.asarray(self.func(float(ti)), dtype=float).reshape(-1)
+            try:
+                val = np.asarray(self.func(float(ti)), dtype=float).reshape(-1)
+            except (TypeError, ValueError) as exc:
+                raise InputError(
+                    f"{self.name}(t) must return numbers; at t={ti} it did not ({exc})",
+                    argument=self.name,
+                ) from exc
             if val.size != self.dim:
                 raise DimensionError(
-                    f"signal returned {val.size} values at t={ti}; expected {self.dim}",
-                    argument="signal",
+                    f"{self.name}(t) returned {val.size} values at t={ti}; expected {self.dim}",
+                    argument=self.name,
+                )
+            if not np.all(np.isfinite(val)):
+                raise InputError(
+                    f"{self.name}(t) returned non-finite values at t={ti}: {val}",
+                    argument=self.name,
                 )
             out[i] = val
         return out
@@ -190,20 +233,25 @@ def as_signal(name: str, value, dim: int) -> Signal:
     Accepts a :class:`Signal`, ``None`` or ``0`` (zero), a constant vector, a
     sequence of per-channel signals, or a callable ``f(t) -> (dim,)``.
 
+    A callable is checked at ``t = 0`` and at every later evaluation: a
+    value of the wrong size raises :class:`DimensionError`, a non-numeric or
+    non-finite one :class:`InputError`, both naming ``name``.
+
     Raises
     ------
     DimensionError
         The signal's dimension is not ``dim``.
     InputError
-        ``value`` is none of the accepted kinds.
+        ``value`` is none of the accepted kinds, or a callable returns
+        non-finite values.
     """
     if value is None or (np.isscalar(value) and not isinstance(value, str) and value == 0):
         return Zero(dim)
     if isinstance(value, Signal):
         sig = value
     elif callable(value):
-        sig = _Callable(value, dim)
-        sig(0.0)  # fail early with a clear message if the callable does not fit
+        sig = _Callable(value, dim, name)
+        sig(0.0)  # fail early (size, finiteness) with a message naming the argument
     elif isinstance(value, Sequence) and value and all(isinstance(v, Signal) for v in value):
         sig = Stack(tuple(value))
     else:
@@ -224,6 +272,6 @@ def as_signal(name: str, value, dim: int) -> Signal:
 
 def evaluate(signal: Signal, timepts) -> np.ndarray:
     """Evaluate ``signal`` on ``timepts`` (shape (N,)) -> array (N, dim)."""
-    t = np.asarray(timepts, dtype=float).reshape(-1)
+    t = _times(timepts).reshape(-1)
     return signal._evaluate(t)
 

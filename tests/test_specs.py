@@ -17,6 +17,7 @@ from eidmrc_toolbox import (
     StochasticPlant,
 )
 from eidmrc_toolbox.examples import f18
+from eidmrc_toolbox.signals import Constant, Ramp, Sinusoid, Stack, Zero, as_signal
 
 
 def test_plant_dimensions_defaults_and_pinv():
@@ -105,7 +106,19 @@ def test_eid_filter_values_and_validation():
     np.testing.assert_allclose(f.effective_A, -np.eye(2))
     g = EIDFilter.first_order([10.0, 20.0, 30.0])
     assert g.order == 3 and g.m == 3
-    np.testing.assert_allclose(g.dc_gain, np.eye(3))
+    np.testing.assert_allclose(g.dc_gain, np.diag([10 / 11, 20 / 21, 30 / 31]))
+    np.testing.assert_allclose(g.effective_A, -np.eye(3))
+    paper = EIDFilter.first_order([100.0, 50.0])
+    np.testing.assert_array_equal(paper.Ae, f.Ae)
+    np.testing.assert_array_equal(paper.Be, f.Be)
+    h = EIDFilter.first_order(10.0, leak=0.0, gain=0.9)
+    np.testing.assert_allclose(h.effective_A, [[-1.0]])
+    np.testing.assert_allclose(h.dc_gain, [[0.9]])
+    for kwargs, name in ((dict(leak=-1.0), "leak"), (dict(gain=0.0), "gain"),
+                         (dict(leak=[1.0, 2.0]), "leak")):
+        with pytest.raises(InputError) as info:
+            EIDFilter.first_order(5.0, **kwargs)
+        assert info.value.argument == name
     with pytest.raises(InputError, match="Hurwitz"):
         EIDFilter(Ae=[[0.0]], Be=[[1.0]], Ce=[[1.0]])
     with pytest.raises(DimensionError) as info:
@@ -165,3 +178,58 @@ def test_scenario_checks_loop_dimensions(f18_example):
     s = Scenario(plant=ex.plant, mrc=MRC(2.0, [1.0, 2.0]), eid=ex.eid, tracking="output")
     np.testing.assert_array_equal(s.T, ex.plant.C)
     np.testing.assert_array_equal(s.xo0, np.zeros(2))
+
+
+def test_scenario_name_must_be_a_string(f18_example):
+    ex = f18_example
+    with pytest.raises(InputError) as err:
+        Scenario(plant=ex.plant, mrc=ex.mrc, eid=ex.eid, name=3)
+    assert err.value.argument == "name"
+    assert Scenario(plant=ex.plant, mrc=ex.mrc, eid=ex.eid, name="hover").name == "hover"
+
+
+@pytest.mark.parametrize("key", ["reference", "disturbance"])
+def test_scenario_callable_signals_are_checked_under_their_own_name(f18_example, key):
+    ex = f18_example
+    base = dict(plant=ex.plant, mrc=ex.mrc, eid=ex.eid)
+    with pytest.raises(DimensionError) as err:
+        Scenario(**base, **{key: lambda t: np.zeros(3)})
+    assert err.value.argument == key
+    for bad in (lambda t: np.full(2, np.nan), lambda t: [0.0, np.inf], lambda t: ["a", "b"]):
+        with pytest.raises(InputError) as err:
+            Scenario(**base, **{key: bad})
+        assert err.value.argument == key
+    # a callable that turns non-finite later is reported when it is evaluated there
+    sc = Scenario(**base, **{key: lambda t: np.array([1.0, 2.0 if t < 1.0 else np.nan])})
+    np.testing.assert_allclose(getattr(sc, key)(0.5), [1.0, 2.0])
+    with pytest.raises(InputError) as err:
+        getattr(sc, key)(np.array([0.0, 1.0]))
+    assert err.value.argument == key and "t=1.0" in str(err.value)
+
+
+@pytest.mark.parametrize("time", ["a", None, [0.0, "b"], np.nan, [0.0, np.inf]])
+@pytest.mark.parametrize("signal", [Sinusoid(1.0, 1.0), Zero(2), as_signal("r", lambda t: [t], 1)])
+def test_signals_refuse_non_numeric_or_non_finite_times(signal, time):
+    with pytest.raises(InputError) as err:
+        signal(time)
+    assert err.value.argument == "t"
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda dim: Constant(1.0, dim=dim),
+        lambda dim: Sinusoid(1.0, 1.0, dim=dim),
+        lambda dim: Ramp(1.0, dim=dim),
+    ],
+)
+def test_scalar_channels_have_dimension_one(make):
+    for dim in (2, 0, -1, True, 1.0, "1"):
+        with pytest.raises(InputError) as err:
+            make(dim)
+        assert err.value.argument == "dim"
+    sig = make(np.int64(1))
+    assert sig.dim == 1 and type(sig.dim) is int and sig(0.5).shape == (1,)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        sig.dim = 2
+    assert Stack((sig, make(1), Zero(3))).dim == 5
