@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._validation import as_positive_scalar
-from .errors import InputError
+from .errors import ConvergenceError, InputError
 from .integrators import METHODS, Discretisation, LinearDelaySDE, integrate_blocks
 
 __all__ = [
@@ -242,6 +242,8 @@ def _run_chunk(job: _Job, start: int, stop: int, on_block=None) -> dict:
     count = np.zeros(nw, dtype=np.int64)
     seeds = _path_seeds(job, start, stop)
     for n0, Z, g in integrate_blocks(job.system, job.disc, job.n_steps, seeds, on_block=on_block):
+        if not np.isfinite(Z[-1]).all():  # once per block: NaN / inf persist once they appear
+            _diverged(Z, n0, dt)
         first = 0 if n0 == 0 else 1  # each step once: Z[0] is the previous block's last
         j = n0 + np.arange(first, Z.shape[0])
         rows = j[j % every == 0]
@@ -268,6 +270,16 @@ def _run_chunk(job: _Job, start: int, stop: int, on_block=None) -> dict:
     return {"record": rec, "mean": mean, "m2": m2, "count": count, "n": n_paths,
             "sumsq": {k: v.transpose(0, 2, 1) for k, v in sumsq.items()},
             "peak": {k: v.transpose(0, 2, 1) for k, v in peak.items()}}
+
+
+def _diverged(Z: np.ndarray, n0: int, dt: float):
+    """Raise :class:`ConvergenceError` at the first non-finite step of the block ``Z``."""
+    s = int(np.argmax(~np.isfinite(Z).all(axis=(1, 2))))
+    raise ConvergenceError(
+        f"the simulated loop diverged: its state is not finite at t = {(n0 + s) * dt:.6g} s. "
+        "The loop is unstable (check delay_spectrum(closed_loop(...)) for the gains) or dt "
+        "is too large for the method or an explicit nonlinearity."
+    )
 
 
 def _bounds(n_paths: int, chunk_size: int) -> list[tuple[int, int]]:
@@ -333,8 +345,29 @@ def concatenate_records(chunks: list[dict], names) -> dict[str, np.ndarray]:
     return {k: np.concatenate([c["record"][k] for c in chunks], axis=1) for k in names}
 
 
-def check_windows(windows) -> tuple[tuple[float, float], ...]:
-    """Validate ``[(start, stop), ...]`` with ``start < stop``; returns a tuple of float pairs."""
+def _first_step_at_or_after(a: float, dt: float) -> int:
+    """Smallest ``j >= 0`` with ``j * dt >= a`` in floating point (as the chunks compute ``t``)."""
+    if a <= 0:
+        return 0
+    j = math.ceil(a / dt)
+    while j > 0 and (j - 1) * dt >= a:
+        j -= 1
+    while j * dt < a:
+        j += 1
+    return j
+
+
+def check_windows(windows, opts: RunOptions) -> tuple[tuple[float, float], ...]:
+    """Validate ``[(start, stop), ...]`` against the run's grid; returns float pairs.
+
+    Each window needs ``start < stop`` and at least one grid time ``j dt``
+    (``j = 0 .. n_steps``) in ``[start, stop)``; beyond that it is clipped to
+    the grid (the statistics use the steps inside).
+    """
+    if isinstance(windows, str):
+        raise InputError(f"windows must be (start, stop) pairs; got {windows!r}",
+                         argument="windows")
+    grid_end = opts.n_steps * opts.dt
     out = []
     for w in windows:
         try:
@@ -345,6 +378,13 @@ def check_windows(windows) -> tuple[tuple[float, float], ...]:
             ) from exc
         if not (a < b) or math.isnan(a) or math.isnan(b):
             raise InputError(f"a window needs start < stop; got {w!r}", argument="windows")
+        j0 = _first_step_at_or_after(a, opts.dt)
+        if j0 > opts.n_steps or not j0 * opts.dt < b:
+            raise InputError(
+                f"window {w!r} contains no time step of the run (t = 0 .. {grid_end:g} in "
+                f"steps of {opts.dt:g})",
+                argument="windows",
+            )
         out.append((a, b))
     return tuple(out)
 
@@ -366,7 +406,7 @@ class EnsembleStatistics:
     quantiles : dict of str -> ndarray (len(quantile_levels), T, dim)
         Exact quantiles over paths at each recorded time.
     windows : tuple of (float, float)
-        Half-open windows ``[start, stop)``.
+        Half-open windows ``[start, stop)``, clipped to the run's grid.
     rms, peak : dict of str -> ndarray (n_windows, n_paths, dim)
         Per path: RMS and peak ``|.|`` over the window at full resolution
         (every integration step, not only the recorded ones).
@@ -477,13 +517,10 @@ def merge_statistics(
     for k in quantile_fields:
         values = np.concatenate([c["record"][k] for c in chunks], axis=1)
         quantiles[k] = np.quantile(values, quantile_levels, axis=1)
-    count = chunks[0]["count"]
-    empty = (count == 0)[:, None, None]  # a window outside the horizon has no statistics
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rms = {k: np.sqrt(np.concatenate([c["sumsq"][k] for c in chunks], axis=1)
-                          / count[:, None, None]) for k in window_fields}
-    peak = {k: np.where(empty, np.nan, np.concatenate([c["peak"][k] for c in chunks], axis=1))
-            for k in window_fields}
+    count = chunks[0]["count"]  # > 0: check_windows refuses windows without a step
+    rms = {k: np.sqrt(np.concatenate([c["sumsq"][k] for c in chunks], axis=1)
+                      / count[:, None, None]) for k in window_fields}
+    peak = {k: np.concatenate([c["peak"][k] for c in chunks], axis=1) for k in window_fields}
     return EnsembleStatistics(
         t=opts.recorded_times,
         n_paths=opts.n_paths,

@@ -16,8 +16,11 @@ class TimeSeriesResult:
     """Helpers shared by recorded results (``t`` plus arrays of shape (T, paths, dim)).
 
     Windows are half-open, ``[start, stop)``, on the recorded samples; pass
-    ``stop=np.inf`` to include the last sample. (For full-resolution window
-    statistics of large ensembles use :func:`~eidmrc_toolbox.simulate.simulate_ensemble`.)
+    ``stop=np.inf`` to include the last sample. A window reaching beyond the
+    recorded times uses the samples inside it; one holding no sample raises
+    :class:`~eidmrc_toolbox.errors.InputError` (argument ``window``). (For
+    full-resolution window statistics of large ensembles use
+    :func:`~eidmrc_toolbox.simulate.simulate_ensemble`.)
     """
 
     fields: ClassVar[tuple[str, ...]] = ()

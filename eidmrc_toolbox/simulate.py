@@ -228,6 +228,11 @@ def simulate(
     InputError, DimensionError
         Invalid arguments (named in the error), including an unstable
         Euler-Maruyama step.
+    ConvergenceError
+        The state became non-finite: the loop is unstable (check
+        :func:`~eidmrc_toolbox.spectrum.delay_spectrum` of the closed loop) or
+        the step is too large for an explicit nonlinearity. Checked once per
+        block of steps, so a diverging run stops early instead of returning NaN.
 
     Examples
     --------
@@ -249,6 +254,18 @@ def simulate(
         t=opts.recorded_times, **recorded, **_metadata(opts), eid=bool(eid),
         tracking=sc.tracking,
     )
+
+
+def _quantile_levels(value) -> np.ndarray:
+    message = f"quantile_levels must be increasing values in [0, 1]; got {value!r}"
+    try:
+        levels = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InputError(message, argument="quantile_levels") from exc
+    if (levels.size == 0 or not np.all(np.isfinite(levels))
+            or np.any((levels < 0) | (levels > 1)) or np.any(np.diff(levels) <= 0)):
+        raise InputError(message, argument="quantile_levels")
+    return levels
 
 
 def _metadata(opts: RunOptions) -> dict:
@@ -300,7 +317,11 @@ def simulate_ensemble(
     chunk_size, executor, progress
         As for :func:`simulate`.
     windows : sequence of (start, stop)
-        Time windows for RMS / peak statistics, e.g. ``[(10, 15), (35, 45), (55, 60)]``.
+        Half-open time windows ``[start, stop)`` for RMS / peak statistics, e.g.
+        ``[(10, 15), (35, 45), (55, 60)]``. A window reaching beyond the run is
+        clipped to the integration grid ``0, dt, ..., n_steps dt`` (``stop=np.inf``
+        runs to the end; ``window_samples`` counts the steps used); a window
+        holding no step of the grid is an error.
     fields, quantile_fields, window_fields : sequence of str
         Signals among ``x, x_hat, xe, xm, u, w_hat, ye, e``.
     quantile_levels : sequence of float in [0, 1]
@@ -308,6 +329,14 @@ def simulate_ensemble(
     Returns
     -------
     EnsembleStatistics
+
+    Raises
+    ------
+    InputError, DimensionError
+        Invalid arguments (named in the error), as for :func:`simulate`, and
+        windows outside the run or quantile levels outside ``[0, 1]``.
+    ConvergenceError
+        The loop diverged (the state became non-finite), as for :func:`simulate`.
 
     Examples
     --------
@@ -326,18 +355,13 @@ def simulate_ensemble(
                 f"{name} must be a sequence of names among {_PATH_FIELDS}; got {group!r}",
                 argument=name,
             )
-    levels = np.asarray(quantile_levels, dtype=float).reshape(-1)
-    if levels.size == 0 or np.any((levels < 0) | (levels > 1)) or np.any(np.diff(levels) <= 0):
-        raise InputError(
-            f"quantile_levels must be increasing values in [0, 1]; got {quantile_levels!r}",
-            argument="quantile_levels",
-        )
-    wins = check_windows(windows)
+    levels = _quantile_levels(quantile_levels)
     _sc, system, opts, disc = _prepare(
         scenario, gains, eid, t_final,
         dict(dt=dt, method=method, n_paths=n_paths, seed=seed, record_every=record_every,
              chunk_size=chunk_size, noise=noise, executor=executor, progress=progress),
     )
+    wins = check_windows(windows, opts)
     job = make_job(system, disc, opts, record=tuple(quantile_fields), moments=tuple(fields),
                    windows=wins, window_fields=tuple(window_fields))
     chunks = run_chunks(job, opts)

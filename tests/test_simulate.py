@@ -13,6 +13,7 @@ from scipy.integrate import solve_ivp
 
 from eidmrc_toolbox import (
     MRC,
+    ConvergenceError,
     DimensionError,
     EIDFilter,
     Gains,
@@ -316,7 +317,7 @@ def test_ensemble_statistics_equal_those_of_the_kept_paths():
     ex = f18(t_final=0.6)
     kw = dict(dt=1e-3, n_paths=9, seed=8, record_every=1, chunk_size=4)
     full = simulate(ex, ex.paper_gains, **kw)
-    windows = [(0.1, 0.3), (0.3, np.inf), (5.0, 6.0)]
+    windows = [(0.1, 0.3), (0.3, np.inf), (0.5, 6.0)]  # the last two are clipped at 0.6
     st = simulate_ensemble(ex, ex.paper_gains, windows=windows, quantile_levels=(0.1, 0.5, 0.9),
                            **kw)
     np.testing.assert_allclose(st.t, full.t)
@@ -324,11 +325,11 @@ def test_ensemble_statistics_equal_those_of_the_kept_paths():
         np.testing.assert_allclose(st.mean[name], full.mean(name), rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(st.std[name], full.std(name), rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(st.quantiles["e"], full.quantile([0.1, 0.5, 0.9]), atol=1e-14)
-    for w, window in enumerate(windows[:2]):
+    for w, window in enumerate(windows):
         np.testing.assert_allclose(st.rms["e"][w], full.rms(window), rtol=1e-12)
         np.testing.assert_allclose(st.peak["e"][w], full.peak(window), rtol=1e-12)
         assert st.window_samples[w] == full.window_mask(window).sum()
-    assert st.window_samples[2] == 0 and np.all(np.isnan(st.rms["e"][2]))
+    assert st.window_samples.tolist() == [200, 301, 101]
     row = st.window_table()[0]
     assert row["window"] == [0.1, 0.3] and row["samples"] == 200
     np.testing.assert_allclose(row["rms_mean"], full.rms(windows[0]).mean(axis=0))
@@ -386,8 +387,12 @@ def test_result_metadata_and_read_only_arrays():
     pickle.loads(pickle.dumps(res))
     with pytest.raises(InputError):
         res.signal("nope")
-    with pytest.raises(InputError):
-        res.rms((2.0, 3.0))  # no sample inside
+    for stat in (res.rms, res.peak):
+        for window in ((2.0, 3.0), (0.2001, 0.2009), (np.nan, 1.0), (0.3, 0.1), "ab"):
+            with pytest.raises(InputError) as err:
+                stat(window)  # no sample inside, or not a window
+            assert err.value.argument == "window"
+    np.testing.assert_array_equal(res.rms((0.25, 7.0)), res.rms((0.25, np.inf)))  # clipped
 
 
 # -------------------------------------------------------------- validation --
@@ -439,9 +444,59 @@ def test_bad_gains_and_scenario(f18_example):
     with pytest.raises(InputError) as err:
         simulate_ensemble(f18_example, g, dt=1e-3, t_final=0.1, windows=[(2.0, 1.0)])
     assert err.value.argument == "windows"
+    for levels in ((0.9, 0.1), "a", [np.nan], [0.5, np.inf], [], [[0.1, "b"]], [-0.1, 0.5]):
+        with pytest.raises(InputError) as err:
+            simulate_ensemble(f18_example, g, dt=1e-3, t_final=0.1, quantile_levels=levels)
+        assert err.value.argument == "quantile_levels"
+
+
+@pytest.mark.parametrize(
+    "windows", [[(5.0, 6.0)], [(0.2001, 1.0)], [(-2.0, -1.0)], [(0.1, 0.2), (0.1005, 0.1009)],
+                [(0.0, "b")], [(np.nan, 1.0)], "ab", [(0.1,)]],
+)
+def test_windows_without_a_step_of_the_run_are_refused(f18_example, windows):
     with pytest.raises(InputError) as err:
-        simulate_ensemble(f18_example, g, dt=1e-3, t_final=0.1, quantile_levels=(0.9, 0.1))
-    assert err.value.argument == "quantile_levels"
+        simulate_ensemble(f18_example, f18_example.paper_gains, dt=1e-3, t_final=0.2,
+                          n_paths=2, windows=windows)
+    assert err.value.argument == "windows"
+
+
+def test_windows_are_clipped_to_the_run():
+    """Parts of a window beyond [0, t_final] hold no step: the statistics are the clipped ones."""
+    ex = f18(t_final=0.2)
+    kw = dict(dt=1e-3, n_paths=2, seed=5)
+    st = simulate_ensemble(ex, ex.paper_gains, windows=[(-1.0, 0.05), (0.15, 9.0), (0.2, 0.3)],
+                           **kw)
+    ref = simulate_ensemble(ex, ex.paper_gains, windows=[(0.0, 0.05), (0.15, np.inf),
+                                                          (0.2, np.inf)], **kw)
+    assert st.window_samples.tolist() == ref.window_samples.tolist() == [50, 51, 1]
+    np.testing.assert_array_equal(st.rms["e"], ref.rms["e"])
+    np.testing.assert_array_equal(st.peak["e"], ref.peak["e"])
+    assert np.all(np.isfinite(st.rms["e"])) and np.all(st.peak["e"] > 0)
+    np.testing.assert_allclose(st.rms["e"][2], st.peak["e"][2])  # one sample: RMS = peak
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # squares near 1e308
+@pytest.mark.parametrize("method, dt", [("exponential", 1e-3), ("euler", 1e-4)])
+def test_a_diverging_loop_raises_instead_of_returning_nan(method, dt):
+    """dx = 1000 x dt from x0 = 1 overflows at t = ln(max float) / 1000 = 0.7098 s."""
+    plant = StochasticPlant(A=[[1000.0]], B1=[[1.0]], C=[[1.0]])
+    sc = Scenario(plant=plant, mrc=MRC(period=0.5, cutoff=5.0),
+                  eid=EIDFilter(Ae=[[-3.0]], Be=[[1.0]], Ce=[[1.0]]), x0=[1.0], t_final=2.0)
+    gains = Gains(Ko=[[0.0]], Km=[[0.0]], L=[[0.0]])
+    with pytest.raises(ConvergenceError, match="diverged") as err:
+        simulate(sc, gains, dt=dt, method=method, noise=False, record_every=10)
+    t_bad = float(str(err.value).split("t = ")[1].split(" s")[0])
+    # the exact solution overflows at 0.7098 s (exponential); Euler's (1 + 1000 dt)^j a bit later
+    t_exact = np.log(np.finfo(float).max) / 1000.0
+    t_euler = np.log(np.finfo(float).max) / np.log1p(1000.0 * dt) * dt
+    expected = t_exact if method == "exponential" else t_euler
+    assert abs(t_bad - expected) <= 2 * dt
+    with pytest.raises(ConvergenceError):
+        simulate_ensemble(sc, gains, dt=1e-3, n_paths=3, seed=1, windows=[(0.0, 1.0)])
+    # the stable scalar loop (a < 0) runs to the end
+    stable = dataclasses.replace(sc, plant=StochasticPlant(A=[[-1000.0]], B1=[[1.0]], C=[[1.0]]))
+    assert np.all(np.isfinite(simulate(stable, gains, dt=1e-3, noise=False).x))
 
 
 def test_nonlinearity_of_the_wrong_shape_is_reported():
