@@ -171,8 +171,9 @@ def test_f18_delay_loop_matches_method_of_steps_on_the_augmented_system():
         res = simulate(sc, ex.paper_gains, dt=dt, noise=False, record_every=4)
         ref = np.array([psi(t) for t in res.t])
         x_err = np.abs(res.x[:, 0] - ref[:, 0:2] - ref[:, 2:4]).max(axis=1)
-        np.testing.assert_allclose(res.x_hat[:, 0], ref[:, 0:2], atol=5e-3)
-        np.testing.assert_allclose(res.xm[:, 0], ref[:, 6:8], atol=1e-3)
+        # the echo's hold error is first order: 7.3 dt in x_hat (3.6e-3 and 1.8e-3), 1.2e-4 in xm
+        np.testing.assert_allclose(res.x_hat[:, 0], ref[:, 0:2], atol=8 * dt)
+        np.testing.assert_allclose(res.xm[:, 0], ref[:, 6:8], atol=2e-4)
         assert x_err[res.t < 1.99].max() < 1e-9  # exact discretisation before the echo
         errors.append(x_err.max())
     assert errors[1] < 2.5e-3
