@@ -21,7 +21,7 @@ keys are errors, so a typo never silently falls back to a default::
     period = 2.0
     cutoff = [250.0, 100.0]
 
-    [eid]                       # or: cutoff = [100.0, 50.0] for first-order low-passes
+    [eid]                       # or: cutoff = [100.0, 50.0] (EIDFilter.first_order)
     Ae = [[-101.0, 0.0], [0.0, -51.0]]
     Be = [[100.0, 0.0], [0.0, 50.0]]
     Ce = [[1.0, 0.0], [0.0, 1.0]]
@@ -92,7 +92,7 @@ __all__ = [
 _TABLES = {"plant", "mrc", "eid", "scenario", "signals", "design"}
 _PLANT_KEYS = {"A", "B1", "C", "B2", "AS", "nonlinearity", "name"}
 _MRC_KEYS = {"period", "cutoff"}
-_EID_KEYS = {"Ae", "Be", "Ce", "cutoff", "gain"}
+_EID_KEYS = {"Ae", "Be", "Ce", "cutoff", "leak", "gain"}
 _SCENARIO_KEYS = {"x0", "xo0", "t_final", "tracking", "name"}
 _SIGNAL_KEYS = {"reference", "disturbance"}
 _CHANNEL_KINDS = {
@@ -203,10 +203,11 @@ def parse_config(data: dict[str, Any]) -> ScenarioConfig:
 
     e = data["eid"]
     _check_keys("eid", e, _EID_KEYS)
-    if "cutoff" in e:
+    if "cutoff" in e or {"leak", "gain"} & set(e):
         if {"Ae", "Be", "Ce"} & set(e):
-            raise ConfigError("[eid] takes either cutoff (and gain) or Ae, Be, Ce", argument="eid")
-        eid = _wrap("eid", EIDFilter.first_order, e["cutoff"], e.get("gain", 1.0))
+            raise ConfigError("[eid] takes either cutoff (with leak, gain) or Ae, Be, Ce",
+                              argument="eid")
+        eid = _wrap("eid", EIDFilter.first_order, **e)
     else:
         _check_keys("eid", e, {"Ae", "Be", "Ce"}, {"Ae", "Be", "Ce"})
         eid = _wrap("eid", EIDFilter, **e)

@@ -68,28 +68,52 @@ class EIDFilter:
             object.__setattr__(self, key, val)
 
     @classmethod
-    def first_order(cls, cutoff, gain=1.0) -> EIDFilter:
-        """A first-order low-pass per channel: ``Fe_i(s) = gain_i wc_i / (s + wc_i)``.
+    def first_order(cls, cutoff, leak=1.0, gain=1.0) -> EIDFilter:
+        """A first-order low-pass per channel, ``Fe_i(s) = gain_i wc_i / (s + wc_i + leak_i)``.
+
+        Inside the EID loop the estimate (9) contains ``ye`` itself, so the filter
+        state evolves with ``Ae + Be Ce = -diag(leak + (1 - gain) wc)``: with
+        ``leak = 0`` and ``gain = 1`` that is zero, a marginal integrator that no
+        design can stabilise. The default ``leak = 1`` is the paper's choice:
+        ``first_order([100, 50])`` gives ``Ae = diag(-101, -51)``,
+        ``Be = diag(100, 50)``, ``Ce = I``, so ``Ae + Be Ce = -I``.
 
         Parameters
         ----------
         cutoff : float or array_like (m,)
             Cutoff frequencies ``wc_i`` (rad/s), positive.
+        leak : float or array_like (m,)
+            Decay rate ``-(Ae + Be Ce)`` of the filter inside the EID loop (for
+            ``gain = 1``); non-negative, default 1.
         gain : float or array_like (m,)
-            DC gains; default 1.
+            Scale of ``Be``; positive, default 1.
 
         Returns
         -------
         EIDFilter
-            With ``Ae = -diag(wc)``, ``Be = diag(gain * wc)``, ``Ce = I``.
+            With ``Ae = -diag(wc + leak)``, ``Be = diag(gain * wc)``, ``Ce = I``.
+
+        Raises
+        ------
+        InputError
+            Non-positive cutoff or gain, negative leak, or mismatched sizes.
+
+        Examples
+        --------
+        >>> f = EIDFilter.first_order([100.0, 50.0])
+        >>> np.diag(f.Ae), np.diag(f.effective_A)
+        (array([-101.,  -51.]), array([-1., -1.]))
         """
         wc = as_vector("cutoff", cutoff)
         if np.any(wc <= 0):
             raise InputError(f"cutoff entries must be positive; got {wc}", argument="cutoff")
-        g = np.broadcast_to(as_vector("gain", gain), wc.shape) if np.ndim(gain) == 0 else (
-            as_vector("gain", gain, size=wc.size)
-        )
-        return cls(Ae=-np.diag(wc), Be=np.diag(g * wc), Ce=np.eye(wc.size))
+        lk = _per_channel("leak", leak, wc.size)
+        g = _per_channel("gain", gain, wc.size)
+        if np.any(lk < 0):
+            raise InputError(f"leak must be non-negative; got {lk}", argument="leak")
+        if np.any(g <= 0):
+            raise InputError(f"gain must be positive; got {g}", argument="gain")
+        return cls(Ae=-np.diag(wc + lk), Be=np.diag(g * wc), Ce=np.eye(wc.size))
 
     @property
     def order(self) -> int:
@@ -138,6 +162,12 @@ class EIDFilter:
         )
 
 
+def _per_channel(name: str, value, size: int) -> np.ndarray:
+    if np.ndim(value) == 0:
+        return np.full(size, as_vector(name, value)[0])
+    return as_vector(name, value, size=size)
+
+
 def eid_estimator(plant: StochasticPlant, eid: EIDFilter, L) -> control.StateSpace:
     """The EID estimator: observer (7), disturbance estimate (9) and filter (10).
 
@@ -176,7 +206,7 @@ def eid_estimator(plant: StochasticPlant, eid: EIDFilter, L) -> control.StateSpa
     ``Fe(0) = I``:
 
     >>> plant = StochasticPlant(A=[[-1.0]], B1=[[1.0]], C=[[1.0]])
-    >>> est = eid_estimator(plant, EIDFilter.first_order(10.0), L=[[4.0]])
+    >>> est = eid_estimator(plant, EIDFilter.first_order(10.0, leak=0.0), L=[[4.0]])
     >>> loop = control.interconnect(
     ...     [plant.to_statespace(), est], inputs=["u[0]", "wd[0]"], outputs=["w_hat[0]"],
     ...     check_unused=False)

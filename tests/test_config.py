@@ -56,7 +56,7 @@ def test_minimal_file_and_first_order_filter():
     )
     s = cfg.scenario
     assert s.mrc.channels == 1 and s.tracking == "output"
-    np.testing.assert_allclose(s.eid.dc_gain, [[1.0]])
+    np.testing.assert_allclose(s.eid.dc_gain, [[20.0 / 21.0]])  # first_order, leak 1
     np.testing.assert_allclose(s.reference(1.0), [0.0])
     assert cfg.design == {}
 

@@ -59,7 +59,7 @@ def test_filter_system_non_diagonal_three_states_two_channels():
 
 
 def test_estimator_signals_and_dimensions():
-    est = eid_estimator(PLANT3, EIDFilter.first_order(20.0), L3)
+    est = eid_estimator(PLANT3, EIDFilter.first_order(20.0, leak=0.0), L3)
     assert isinstance(est, control.StateSpace)
     assert est.input_labels == ["u[0]", "y[0]", "y[1]"]
     assert est.output_labels == ["xo[0]", "xo[1]", "xo[2]", "w_hat[0]", "ye[0]"]
@@ -95,7 +95,7 @@ def test_estimator_matches_an_interconnection_of_its_parts():
 
 
 def test_constant_input_disturbance_is_estimated_exactly_with_unit_dc_filter():
-    est = eid_estimator(PLANT3, EIDFilter.first_order(20.0), L3)
+    est = eid_estimator(PLANT3, EIDFilter.first_order(20.0, leak=0.0), L3)
     closed = loop(PLANT3, est)
     dc = closed.dcgain()  # rows: xo[0..2], w_hat, ye; columns: u, wd
     np.testing.assert_allclose(dc[3:, :], [[0.0, 1.0], [0.0, 1.0]], atol=1e-12)
@@ -145,7 +145,7 @@ def test_estimator_rejects_bad_arguments():
         ((PLANT3, EIDFilter.first_order(20.0), "abc"), "L", InputError),
         ((PLANT3, EIDFilter.first_order(20.0), np.full((3, 2), np.nan)), "L", InputError),
         ((PLANT3, EIDFilter.first_order([1.0, 2.0]), L3), "eid", DimensionError),
-        (("plant", EIDFilter.first_order(20.0), L3), "plant", InputError),
+        (("plant", EIDFilter.first_order(20.0, leak=0.0), L3), "plant", InputError),
         ((PLANT3, np.eye(1), L3), "eid", InputError),
     ]:
         with pytest.raises(error) as info:

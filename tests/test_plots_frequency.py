@@ -70,7 +70,7 @@ def test_eid_filter_bode_data(f18_example):
     mag = cplt.lines[0, 0]
     np.testing.assert_allclose(mag[0].get_ydata(), 100.0 / np.abs(1j * W + 101.0), rtol=1e-12)
     np.testing.assert_allclose(mag[1].get_ydata(), 50.0 / np.abs(1j * W + 51.0), rtol=1e-12)
-    default = plot_eid_filter(EIDFilter.first_order([1.0, 2.0, 3.0]))
+    default = plot_eid_filter(EIDFilter.first_order([1.0, 2.0, 3.0], leak=0.0))
     assert len(default.lines[0, 0]) == 3
     assert default.lines[0, 0][0].get_xdata()[0] == pytest.approx(0.01)
 
