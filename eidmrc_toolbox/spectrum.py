@@ -421,7 +421,8 @@ def delay_spectrum_matrices(
     Raises
     ------
     InputError, DimensionError
-        Bad matrices, delay, ``count``, ``nodes`` or ``tol``.
+        Bad matrices, delay, ``count``, ``nodes``, ``tol``, ``strict`` (not a
+        bool) or ``max_nodes``.
     ConvergenceError
         ``strict`` and the discretisations disagree, Newton fails, or the
         window needs more than ``max_nodes`` nodes.
@@ -437,6 +438,8 @@ def delay_spectrum_matrices(
     A, Ad, tau = _check_system(A, Ad, tau)
     count = _positive_int("count", count)
     tol = as_positive_scalar("tol", tol)
+    if not isinstance(strict, (bool, np.bool_)):
+        raise InputError(f"strict must be a bool; got {strict!r}", argument="strict")
     max_nodes = _positive_int("max_nodes", max_nodes, minimum=2)
     if nodes is not None:
         nodes = _positive_int("nodes", nodes, minimum=2)
@@ -553,8 +556,27 @@ def delay_spectrum(
     )
 
 
-def spectral_abscissa(cl, **kwargs) -> float:
-    """``max Re s`` over the characteristic roots of ``cl`` (keywords as :func:`delay_spectrum`).
+def spectral_abscissa(
+    cl,
+    *,
+    count: int = 10,
+    nodes: int | None = None,
+    tol: float = 1e-6,
+    strict: bool = True,
+    max_nodes: int = 1200,
+) -> float:
+    """``max Re s`` over the characteristic roots of ``cl``: ``delay_spectrum(cl, ...).abscissa``.
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+    count, nodes, tol, strict, max_nodes
+        As for :func:`delay_spectrum_matrices`.
+
+    Returns
+    -------
+    float
+        Negative iff the loop is exponentially stable.
 
     Examples
     --------
@@ -564,7 +586,9 @@ def spectral_abscissa(cl, **kwargs) -> float:
     >>> round(spectral_abscissa(closed_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains)), 4)
     -1.0495
     """
-    return delay_spectrum(cl, **kwargs).abscissa
+    return delay_spectrum(
+        cl, count=count, nodes=nodes, tol=tol, strict=strict, max_nodes=max_nodes
+    ).abscissa
 
 
 # ---------------------------------------------------------------------------
@@ -582,7 +606,13 @@ def delay_independent_check_matrices(A, Ad, omega=None) -> DelayIndependentResul
     if omega is None:
         omega = _frequency_grid(A, 10 * max(np.abs(eigA).max(), 1.0), 1.0)[1:]
     else:
-        omega = np.unique(np.abs(np.asarray(omega, dtype=float).reshape(-1)))
+        try:
+            omega = np.unique(np.abs(np.asarray(omega, dtype=float).reshape(-1)))
+        except (TypeError, ValueError) as exc:
+            raise InputError(
+                f"omega must be a grid of frequencies; got {type(omega).__name__}",
+                argument="omega",
+            ) from exc
         if omega.size == 0 or not np.all(np.isfinite(omega)):
             raise InputError("omega must be a non-empty finite grid", argument="omega")
         omega = omega[omega > 0] if np.any(omega > 0) else omega

@@ -1,5 +1,7 @@
 """Delay spectrum: Lambert-W roots, decoupled and transformed systems, limits, failures."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from scipy.special import lambertw
@@ -142,6 +144,9 @@ def test_max_nodes_cap_is_reported():
         ((np.eye(2), np.eye(2), 1.0), {"nodes": 1}, InputError, "nodes"),
         ((np.eye(2), np.eye(2), 1.0), {"tol": -1.0}, InputError, "tol"),
         (([[np.nan]], [[1.0]], 1.0), {}, InputError, "A"),
+        ((np.eye(2), np.eye(2), 1.0), {"strict": "yes"}, InputError, "strict"),
+        ((np.eye(2), np.eye(2), 1.0), {"strict": 1}, InputError, "strict"),
+        ((np.eye(2), np.eye(2), 1.0), {"max_nodes": 1}, InputError, "max_nodes"),
     ],
 )
 def test_bad_input(args, kwargs, error, argument):
@@ -153,6 +158,23 @@ def test_bad_input(args, kwargs, error, argument):
 def test_closed_loop_argument_is_checked():
     with pytest.raises(InputError, match="ClosedLoop"):
         delay_spectrum(np.eye(2))
+
+
+def test_closed_loop_wrappers_check_their_keywords():
+    cl = SimpleNamespace(A=np.array([[-2.0]]), Ad=np.array([[1.0]]), delay=1.0)
+    with pytest.raises(InputError) as info:
+        delay_spectrum(cl, strict="yes")
+    assert info.value.argument == "strict"
+    with pytest.raises(InputError) as info:
+        spectral_abscissa(cl, count=0)
+    assert info.value.argument == "count"
+    with pytest.raises(TypeError, match="bogus"):  # an explicit signature, no **kwargs
+        spectral_abscissa(cl, bogus=1)
+    # numpy bools are bools; both wrappers pass every keyword through
+    sp = delay_spectrum(cl, count=2, strict=np.True_, tol=1e-8, max_nodes=400)
+    assert spectral_abscissa(cl, count=2, strict=np.False_, tol=1e-8, max_nodes=400) == sp.abscissa
+    r = lambert_roots(-2.0, 1.0, 1.0)
+    assert sp.abscissa == pytest.approx(r.real.max(), abs=1e-10)
 
 
 # --- the F-18 example with the paper's gains ---------------------------------------------
@@ -231,8 +253,11 @@ def test_unstable_A_is_not_delay_independent():
 def test_omega_grid_argument():
     r = delay_independent_check_matrices([[-2.0]], [[1.0]], omega=[0.5, 1.0, 2.0])
     np.testing.assert_allclose(r.rho, 1 / np.abs(1j * np.array([0.5, 1.0, 2.0]) + 2))
-    with pytest.raises(InputError):
-        delay_independent_check_matrices([[-2.0]], [[1.0]], omega=[])
+    cl = SimpleNamespace(A=np.array([[-2.0]]), Ad=np.array([[1.0]]), delay=1.0)
+    for bad in ([], "a", [1.0, "b"], [np.nan], {"w": 1.0}):
+        with pytest.raises(InputError) as info:
+            delay_independent_check(cl, omega=bad)
+        assert info.value.argument == "omega"
 
 
 def test_a_pole_on_the_sampled_line_does_not_spoil_the_bound():
