@@ -109,6 +109,12 @@ def cut_loop(
         (and ``up[0..m-1]`` when broken); outputs ``xm[0..k-1]``, ``e[0..k-1]``,
         ``u[0..m-1]``. Closing ``xmd = e^{-sP} xm`` gives the loop.
 
+    Raises
+    ------
+    InputError, DimensionError
+        Specifications of the wrong types or sizes, an unknown ``tracking``,
+        or flags that are not bools (numpy bools are accepted).
+
     Examples
     --------
     >>> from eidmrc_toolbox.examples import f18
@@ -118,6 +124,9 @@ def cut_loop(
     (6, 6, 8)
     """
     k = _check(plant, mrc, eid, gains, tracking)
+    for key, flag in (("with_eid", with_eid), ("break_at_input", break_at_input)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise InputError(f"{key} must be a bool; got {flag!r}", argument=key)
     n, m, p, q = plant.n, plant.m, plant.p, plant.q
     T = tracking_matrix(plant, tracking)
     drive = "up" if break_at_input else "u"
