@@ -27,7 +27,7 @@ from eidmrc_toolbox.plots.loopshape import (
     plot_loop_response,
     plot_sensitivities,
 )
-from eidmrc_toolbox.spectrum import delay_spectrum_matrices
+from eidmrc_toolbox.spectrum import _newton, _residuals, delay_spectrum, delay_spectrum_matrices
 
 
 def resolvent_response(plant, mrc, eid, gains, omega, tracking="state"):
@@ -152,30 +152,72 @@ def paper_shape(f18_example):
     return loop_shape(ex.plant, ex.mrc, ex.eid, ex.paper_gains)
 
 
-def abscissa_with_input_gain(ex, kappa):
-    """Spectral abscissa with the plant inputs scaled by diag(kappa), via the spectrum."""
-    sys = cut_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains, break_at_input=True)
-    m = ex.plant.m
+def input_gain_loop(plant, mrc, eid, gains, kappa):
+    """``(A, Ad)`` of ``psi' = A psi + Ad psi(t - P)``, plant inputs scaled by diag(kappa)."""
+    sys = cut_loop(plant, mrc, eid, gains, break_at_input=True)
+    m, k = plant.m, mrc.channels
     gain = control.ss(np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0)), np.diag(kappa),
                       inputs=[f"u[{i}]" for i in range(m)],
                       outputs=[f"up[{i}]" for i in range(m)])
-    k = ex.mrc.channels
     loop = control.interconnect([sys, gain], inputs=[f"xmd[{i}]" for i in range(k)],
                                 outputs=[f"xm[{i}]" for i in range(k)], check_unused=False)
     assert np.all(loop.D == 0)
-    return delay_spectrum_matrices(loop.A, loop.B @ loop.C, ex.mrc.period, count=4).abscissa
+    return np.asarray(loop.A), np.asarray(loop.B @ loop.C)
 
 
-def test_input_gain_margins_are_where_the_spectrum_crosses_the_axis(f18_example, paper_shape):
-    ex = f18_example
-    assert abscissa_with_input_gain(ex, [1.0, 1.0]) == pytest.approx(-1.0495, abs=1e-4)
-    for ch in paper_shape.channels:
+def scaled(channel, factor, m=2):
+    kappa = np.ones(m)
+    kappa[channel] = factor
+    return kappa
+
+
+# two coupled channels, both with finite input gain margins (gain reductions destabilise)
+TWO_CHANNEL_LOOP = (
+    StochasticPlant([[-1.0, 0.5], [0.2, -2.0]], np.eye(2), np.eye(2)),
+    MRC(2.0, 50.0, channels=2),
+    EIDFilter.first_order([10.0, 10.0]),
+    Gains(-np.eye(2), 20.0 * np.array([[1.0, 0.2], [0.1, 1.0]]), 3.0 * np.eye(2)),
+)
+
+
+def test_input_gain_margins_are_where_the_spectrum_crosses_the_axis():
+    """Full delay spectra: stable just inside each loop-at-a-time gain margin, unstable outside,
+    and a root exactly on the axis at the phase crossover when the gain is the margin."""
+    spec, period = TWO_CHANNEL_LOOP, TWO_CHANNEL_LOOP[1].period
+    nominal = delay_spectrum(closed_loop(*spec), count=4)
+    A, Ad = input_gain_loop(*spec, np.ones(2))  # the cut loop closed again is the same loop
+    assert delay_spectrum_matrices(A, Ad, period, count=4).abscissa == pytest.approx(
+        nominal.abscissa, abs=1e-9)
+    assert nominal.abscissa < -0.1
+    for ch in loop_shape(*spec).channels:
         gm = ch.gain_margin
-        assert abs(np.log(gm)) < 0.02  # the paper's gains: about 1.5 % of input gain
-        inside, outside = np.ones(2), np.ones(2)
-        inside[ch.channel] = 1 + 0.9 * (gm - 1)
-        outside[ch.channel] = 1 + 1.1 * (gm - 1)
-        assert abscissa_with_input_gain(ex, inside) < 0 < abscissa_with_input_gain(ex, outside)
+        assert 0.1 < gm < 0.3 and ch.phase_crossover > 0
+        inside = input_gain_loop(*spec, scaled(ch.channel, 1 + 0.9 * (gm - 1)))
+        outside = input_gain_loop(*spec, scaled(ch.channel, 1 + 1.1 * (gm - 1)))
+        assert (delay_spectrum_matrices(*inside, period, count=4).abscissa < 0
+                < delay_spectrum_matrices(*outside, period, count=4).abscissa)
+        at_margin = input_gain_loop(*spec, scaled(ch.channel, gm))
+        backward, _ = _residuals(*at_margin, period, np.array([1j * ch.phase_crossover]))
+        assert backward[0] < 1e-12
+
+
+def test_f18_input_gain_margins_put_a_root_on_the_axis(f18_example, paper_shape):
+    """The paper's gains (margins about 1.5 %): at kappa_i = gm_i, det D(j w_pc) = 0, and the
+    root through j w_pc (followed by Newton on det D) moves from Re s < 0 to Re s > 0."""
+    ex = f18_example
+    spec, period = (ex.plant, ex.mrc, ex.eid, ex.paper_gains), ex.mrc.period
+    for ch in paper_shape.channels:
+        gm, w = ch.gain_margin, ch.phase_crossover
+        assert abs(np.log(gm)) < 0.02 and 150 < w < 160
+        backward, _ = _residuals(*input_gain_loop(*spec, np.ones(2)), period, np.array([1j * w]))
+        assert backward[0] > 1e-4  # the nominal loop has no root there
+        real = []
+        for factor in (0.9, 1.0, 1.1):
+            A, Ad = input_gain_loop(*spec, scaled(ch.channel, 1 + factor * (gm - 1)))
+            root, ok = _newton(A, Ad, period, 1j * w, radius=1.0)
+            assert ok and abs(root.imag - w) < 0.2
+            real.append(root.real)
+        assert real[0] < -0.05 and abs(real[1]) < 1e-8 and real[2] > 0.05
 
 
 def test_sensitivities_are_consistent(paper_shape):
@@ -218,6 +260,8 @@ def test_default_grid_is_fine_below_twice_the_cutoff(f18_example):
 
 
 # --- input errors -----------------------------------------------------------------------
+SCALAR_LOOP = (StochasticPlant([[-1.0]], [[1.0]], [[1.0]]), MRC(2.0, 2.0),
+               EIDFilter.first_order(3.0), Gains([[-0.5]], [[0.8]], [[2.0]]))
 
 
 def test_bad_arguments(f18_example):
@@ -239,6 +283,27 @@ def test_bad_arguments(f18_example):
         harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, harmonics=0)
     with pytest.raises(InputError, match="epsilon"):
         harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, epsilon=-1.0)
+
+
+@pytest.mark.parametrize("flag", [2, "no", None, 0])
+@pytest.mark.parametrize("func", [loop_response, harmonic_tracking, loop_shape, cut_loop])
+def test_with_eid_must_be_a_bool(func, flag):
+    plant, mrc, eid, gains = SCALAR_LOOP
+    with pytest.raises(InputError) as err:
+        func(plant, mrc, eid, gains, with_eid=flag)
+    assert err.value.argument == "with_eid"
+
+
+def test_flags_accept_numpy_bools():
+    plant, mrc, eid, gains = SCALAR_LOOP
+    a = loop_response(plant, mrc, eid, gains, omega=[1.0, 3.0], with_eid=np.False_)
+    b = loop_response(plant, mrc, eid, gains, omega=[1.0, 3.0], with_eid=False)
+    assert a.with_eid is False
+    np.testing.assert_array_equal(a.wd_to_e.frdata, b.wd_to_e.frdata)
+    assert cut_loop(plant, mrc, eid, gains, break_at_input=np.True_).ninputs == 4
+    with pytest.raises(InputError) as err:
+        cut_loop(plant, mrc, eid, gains, break_at_input="yes")
+    assert err.value.argument == "break_at_input"
 
 
 def test_bad_channel(paper_shape):
