@@ -272,6 +272,7 @@ class MRC:
             Admissible complex error ``|R_N(jw) - e^{-jwP}|``, ``0 < tol < 1``.
         strict : bool
             Raise instead of warn when ``order`` cannot cover ``omega``.
+            ``order``, ``tol`` and ``strict`` are checked for either method.
 
         Returns
         -------
@@ -298,6 +299,7 @@ class MRC:
         k = self.channels
         method = _choice("method", method, ("pade", "exact"))
         if method == "exact":
+            _pade_args(order, tol, strict)
             w = self.frequency_grid() if omega is None else as_omega(omega)
             data = np.exp(-1j * w * self.period)[None, None, :] * np.eye(k)[:, :, None]
             return control.frd(
@@ -330,7 +332,8 @@ class MRC:
             pole at ``w = 0``), default :meth:`frequency_grid`. ``"pade"``: the
             frequencies the approximation must represent, as in :meth:`delay`.
         order, tol, strict
-            Padé order, tolerance and strictness, as in :meth:`delay`.
+            Padé order, tolerance and strictness, as in :meth:`delay`; checked
+            for either method.
 
         Returns
         -------
@@ -360,6 +363,7 @@ class MRC:
                 outputs=signal_names("xm", k),
                 name="internal_model",
             )
+        _pade_args(order, tol, strict)
         w = self.frequency_grid() if omega is None else as_omega(omega)
         loop = self._lowpass_stack(w) * np.exp(-1j * w * self.period)[:, None, None]
         eye = np.eye(k)
@@ -431,8 +435,7 @@ class MRC:
         )
 
     def _check_pade_range(self, order, omega, tol, strict) -> None:
-        order = _pade_order_arg(order)
-        tol = _open_unit("tol", tol)
+        order, tol, strict = _pade_args(order, tol, strict)
         if omega is None:
             needed, source = self.cutoff_max, "the MRC cutoff max|eig(wm)|"
         else:
@@ -573,6 +576,13 @@ def _pade_order_arg(order) -> int:
             argument="order",
         )
     return order
+
+
+def _pade_args(order, tol, strict) -> tuple[int, float, bool]:
+    """Validate the Padé keywords (also for ``method="exact"``, where they are unused)."""
+    if not isinstance(strict, (bool, np.bool_)):
+        raise InputError(f"strict must be a bool; got {strict!r}", argument="strict")
+    return _pade_order_arg(order), _open_unit("tol", tol), bool(strict)
 
 
 def _open_unit(name: str, value) -> float:

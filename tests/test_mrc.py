@@ -225,6 +225,35 @@ def test_internal_model_rejects_bad_omega(omega):
     assert info.value.argument == "omega"
 
 
+@pytest.mark.parametrize("method", ["exact", "pade"])
+@pytest.mark.parametrize(
+    "kwargs, argument",
+    [
+        (dict(order="a"), "order"),
+        (dict(order=0), "order"),
+        (dict(order=2.5), "order"),
+        (dict(order=99), "order"),
+        (dict(tol=2.0), "tol"),
+        (dict(tol="x"), "tol"),
+        (dict(strict="yes"), "strict"),
+        (dict(strict=1), "strict"),
+    ],
+)
+def test_pade_keywords_are_checked_for_either_method(method, kwargs, argument):
+    mrc = MRC(0.1, 5.0)
+    for func in (mrc.internal_model, mrc.delay):
+        with pytest.raises(InputError) as info:
+            func(method=method, **kwargs)
+        assert info.value.argument == argument
+
+
+def test_pade_keywords_accept_numpy_types():
+    mrc = MRC(0.1, 5.0)
+    exact = mrc.internal_model(omega=[1.0, 2.0], order=np.int64(3), strict=np.False_)
+    np.testing.assert_array_equal(exact.frdata, mrc.internal_model(omega=[1.0, 2.0]).frdata)
+    assert mrc.delay(order=np.int64(4), strict=np.True_).nstates == 4
+
+
 def test_internal_model_rejects_bad_method():
     with pytest.raises(InputError) as info:
         F18_MRC.internal_model(method="approx")
