@@ -8,6 +8,11 @@ formulation's LMI in numpy with the solver's certificate, and computes the
 delay spectrum. A design that fails verification is never returned as a
 success.
 
+Like the paper, the LMIs take ``Hf = 0`` (the nonlinearity is part of the
+lumped disturbance). When the plant's ``Hf`` is linear, verification also checks
+the loop as simulated, ``closed_loop(..., hf="linear")``, and fails if it is
+unstable; a general ``Hf`` is only noted (:func:`design_eid_mrc`, Notes).
+
 What each formulation guarantees
 --------------------------------
 ``exact``
@@ -67,6 +72,7 @@ __all__ = [
     "OBJECTIVES",
     "Certificate",
     "DesignResult",
+    "LoopStability",
     "SolverInfo",
     "Timings",
     "VerificationReport",
@@ -165,6 +171,34 @@ class Certificate:
 
 
 @dataclass(frozen=True)
+class LoopStability:
+    """Deterministic stability evidence for one delay loop (see :func:`verify_design`).
+
+    Attributes
+    ----------
+    spectral_abscissa : float or None
+        Rightmost root at the actual period when the spectrum converged, else ``None``.
+    spectral_abscissa_estimate : float or None
+        Rightmost root of the computed discretisation, converged or not
+        (``None`` when the spectrum was skipped).
+    spectrum_converged : bool
+    delay_independent : bool
+        Stable for every delay (:func:`~eidmrc_toolbox.spectrum.delay_independent_check`
+        on the loop shifted by ``shift``).
+    delay_independent_peak : float
+    shift : float
+        The decay rate the delay-independent check was shifted by.
+    """
+
+    spectral_abscissa: float | None
+    spectral_abscissa_estimate: float | None
+    spectrum_converged: bool
+    delay_independent: bool
+    delay_independent_peak: float
+    shift: float = 0.0
+
+
+@dataclass(frozen=True)
 class VerificationReport:
     """Solver-independent checks of a design (see :func:`verify_design`).
 
@@ -194,8 +228,13 @@ class VerificationReport:
     decoupled_residual : float
         Coupling of the rows the reductions drop (zero by structure).
     spectral_abscissa : float or None
-        Rightmost root of the delay loop at the actual period (``None`` when
-        the spectrum was not computed).
+        Rightmost root of the delay loop at the actual period, only when the
+        spectrum converged (``None`` when it was not computed or did not
+        converge within ``spectrum_max_nodes``).
+    spectral_abscissa_estimate : float or None
+        The rightmost root of the discretisation that was computed, converged
+        or not (``None`` when the spectrum was skipped). Unconverged, it can
+        miss roots at high frequency and is *not* an upper bound.
     spectrum_converged : bool
     delay_independent : bool
         :func:`~eidmrc_toolbox.spectrum.delay_independent_check` on the loop
@@ -205,6 +244,14 @@ class VerificationReport:
     mean_square_source : str
         ``"design certificate"``, ``"analysis LMI"`` or ``"none"``.
     decay_rate : float
+    hf_model : {"none", "linear", "general"}
+        The plant's nonlinearity: none, a linear ``Hf = H x``
+        (:class:`~eidmrc_toolbox.plant.LinearStateCoupling`, checked in
+        ``hf_loop``), or a general callable (not checked: the certificate
+        assumes ``Hf = 0``, noted in ``notes``).
+    hf_loop : LoopStability or None
+        Stability of the loop as simulated with the linear ``Hf``
+        (``closed_loop(..., hf="linear")``); ``None`` unless ``hf_model="linear"``.
     """
 
     passed: bool
@@ -219,12 +266,15 @@ class VerificationReport:
     structure_residual: float
     decoupled_residual: float
     spectral_abscissa: float | None
+    spectral_abscissa_estimate: float | None
     spectrum_converged: bool
     delay_independent: bool
     delay_independent_peak: float
     mean_square_certified: bool
     mean_square_source: str
     decay_rate: float
+    hf_model: str = "none"
+    hf_loop: LoopStability | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -274,22 +324,37 @@ class DesignResult:
         return self.status == "verified"
 
     def summary(self) -> dict:
-        """JSON-ready digest: status, gains, gain norms, solver, timings, verification."""
+        """JSON-ready digest: status, gains, gain norms, solver, timings, verification.
+
+        Strict JSON (``json.dumps(..., allow_nan=False)`` works): non-finite
+        numbers, e.g. the delay-independent peak of a loop whose ``A`` is not
+        Hurwitz, become the strings ``"inf"``, ``"-inf"``, ``"nan"``. The
+        verification's ``spectral_abscissa`` is ``None`` unless the spectrum
+        converged; ``spectral_abscissa_estimate`` holds the computed value.
+        """
         out = {
             "status": self.status,
             "gains": self.gains.as_dict(),
             "gain_norms": {k: float(np.linalg.norm(getattr(self, k), 2))
                            for k in ("Ko", "Km", "L")},
-            "options": {k: (list(v) if isinstance(v, tuple) else v)
-                        for k, v in self.options.items()},
+            "options": dict(self.options),
             "solver": dataclasses.asdict(self.solver),
             "timings": {**dataclasses.asdict(self.timings), "total": self.timings.total},
         }
         if self.verification is not None:
-            v = dataclasses.asdict(self.verification)
-            out["verification"] = {k: (list(x) if isinstance(x, tuple) else x)
-                                   for k, x in v.items()}
-        return out
+            out["verification"] = dataclasses.asdict(self.verification)
+        return _json_ready(out)
+
+
+def _json_ready(value):
+    """Tuples to lists, non-finite floats to strings, recursively."""
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return str(value)
+    return value
 
 
 # ---------------------------------------------------------------------------
@@ -352,7 +417,7 @@ def check_structure(
     >>> from eidmrc_toolbox import MRC, EIDFilter, StochasticPlant
     >>> plant = StochasticPlant(A=[[0.0, 1.0], [-1.0, -1.0]], B1=[[0.0], [1.0]],
     ...                         C=[[1.0, 0.0]])
-    >>> eid = EIDFilter.first_order(20.0, gain=0.95)
+    >>> eid = EIDFilter.first_order(20.0)
     >>> try:
     ...     check_structure(plant, MRC(1.0, 5.0, channels=2), eid)
     ... except InfeasibleDesignError as err:
@@ -367,9 +432,9 @@ def check_structure(
             f"the EID loop matrix Ae + Be Ce has an eigenvalue with real part {worst:.4g}; "
             f"the LMI needs all below -decay_rate = {-decay_rate:.4g} (that block has no gain).",
             status="structural",
-            hint="use a filter whose DC gain is below one (e.g. "
-            "EIDFilter.first_order(cutoff, gain=0.99): Ae + Be Ce = -(1 - gain) cutoff) "
-            "or lower decay_rate",
+            hint="use a filter that decays inside the EID loop (e.g. "
+            "EIDFilter.first_order(cutoff, leak=1.0): Ae + Be Ce = -leak I, so leak must "
+            "exceed decay_rate) or lower decay_rate",
         )
     bad = _uncontrollable_modes(plant.A, plant.B1, -decay_rate)
     if bad.size:
@@ -403,6 +468,28 @@ def check_structure(
             )
 
 
+def _positive_triple(name: str, value, sizes: tuple) -> tuple[float, float, float]:
+    """Positive finite numbers, as many as one of ``sizes``; broadcast to three."""
+    arr = np.asarray(value) if not isinstance(value, (str, bytes)) else None
+    if arr is None or arr.dtype == bool or arr.dtype.kind not in "iuf" or arr.ndim > 1 or (
+        arr.size not in sizes
+    ):
+        count = " or ".join(str(k) for k in sizes)
+        raise InputError(f"{name} must be {count} positive number(s); got {value!r}",
+                         argument=name)
+    arr = np.broadcast_to(arr.astype(float).reshape(-1), (3,))
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InputError(f"{name} must be positive and finite; got {value!r}", argument=name)
+    return tuple(float(b) for b in arr)
+
+
+def _flag(name: str, value) -> bool:
+    """A real bool (``numpy.bool_`` too): ``"no"`` or ``0`` must not pass as a flag."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise InputError(f"{name} must be True or False; got {value!r}", argument=name)
+    return bool(value)
+
+
 def _validate(plant, mrc, eid, kw) -> dict:
     for key, cls in (("plant", StochasticPlant), ("mrc", MRC), ("eid", EIDFilter)):
         obj = {"plant": plant, "mrc": mrc, "eid": eid}[key]
@@ -415,11 +502,11 @@ def _validate(plant, mrc, eid, kw) -> dict:
     out["decay_rate"] = as_positive_scalar("decay_rate", kw["decay_rate"], allow_zero=True)
     for key, allowed in (("tracking", TRACKING_MODES), ("formulation", FORMULATIONS),
                          ("objective", OBJECTIVES)):
-        if kw[key] not in allowed:
+        if not isinstance(kw[key], str) or kw[key] not in allowed:
             raise InputError(f"{key} must be one of {allowed}; got {kw[key]!r}", argument=key)
     if kw["structure"] is None:
         out["structure"] = "svd" if kw["formulation"] == "exact" else "relaxed"
-    elif kw["structure"] not in STRUCTURES:
+    elif not isinstance(kw["structure"], str) or kw["structure"] not in STRUCTURES:
         raise InputError(f"structure must be one of {STRUCTURES} or None; got "
                          f"{kw['structure']!r}", argument="structure")
     solvers = sdp_solvers()
@@ -431,18 +518,15 @@ def _validate(plant, mrc, eid, kw) -> dict:
     if opts is not None and not isinstance(opts, dict):
         raise InputError(f"solver_options must be a dict; got {type(opts).__name__}",
                          argument="solver_options")
-    out["solver_options"] = dict(opts or {})
-    gw = np.asarray(kw["gain_weights"], dtype=float).reshape(-1)
-    if gw.size != 3 or not np.all(np.isfinite(gw)) or np.any(gw <= 0):
-        raise InputError(f"gain_weights must be three positive numbers; got "
-                         f"{kw['gain_weights']}", argument="gain_weights")
-    out["gain_weights"] = tuple(float(w) for w in gw)
+    opts = dict(opts or {})
+    bad = [k for k in opts if not isinstance(k, str) or k == "solver"]
+    if bad:
+        raise InputError(f"solver_options keys must be option names other than 'solver' "
+                         f"(pass solver= itself); got {bad[0]!r}", argument="solver_options")
+    out["solver_options"] = opts
+    out["gain_weights"] = _positive_triple("gain_weights", kw["gain_weights"], sizes=(3,))
     if kw["gain_bound"] is not None:
-        gb = np.broadcast_to(np.asarray(kw["gain_bound"], dtype=float), (3,))
-        if not np.all(np.isfinite(gb)) or np.any(gb <= 0):
-            raise InputError(f"gain_bound must be positive (one number or three); got "
-                             f"{kw['gain_bound']}", argument="gain_bound")
-        out["gain_bound"] = tuple(float(b) for b in gb)
+        out["gain_bound"] = _positive_triple("gain_bound", kw["gain_bound"], sizes=(1, 3))
     out["min_gain_rtol"] = as_positive_scalar("min_gain_rtol", kw["min_gain_rtol"])
     return out
 
@@ -470,6 +554,16 @@ def _solve(lmi: DesignLMI, opts: dict) -> str:
         return lmi.solve(opts["solver"], **opts["solver_options"])
     except cp.error.SolverError:
         return "solver_error"
+    except TypeError as exc:
+        raise _options_error(exc, opts) from exc
+
+
+def _options_error(exc: TypeError, opts: dict) -> Exception:
+    """A solver's ``TypeError`` is the user's ``solver_options`` unless there were none."""
+    if not opts["solver_options"]:
+        return exc
+    return InputError(f"solver_options {opts['solver_options']} rejected by {opts['solver']}: "
+                      f"{exc}", argument="solver_options")
 
 
 def _raise_for(status: str, opts: dict, where: str = "") -> None:
@@ -580,6 +674,8 @@ def _mean_square_analysis(cl: ClosedLoop, opts: dict) -> tuple[bool, str]:
             prob.solve(solver=opts["solver"], **opts["solver_options"])
     except cp.error.SolverError:
         return False, "analysis LMI: solver error"
+    except TypeError as exc:
+        raise _options_error(exc, opts) from exc
     if prob.status not in _OK:
         return False, f"analysis LMI for the fixed gains: {prob.status}"
     Pv, Qv = 0.5 * (P.value + P.value.T), 0.5 * (Q.value + Q.value.T)
@@ -588,10 +684,67 @@ def _mean_square_analysis(cl: ClosedLoop, opts: dict) -> tuple[bool, str]:
     return bool(ok), f"analysis LMI (gains fixed, full Pb, Qb): max eigenvalue {lam:.3g}"
 
 
+def _loop_stability(cl: ClosedLoop, shift: float, opts: dict) -> tuple[LoopStability, str]:
+    """Delay-independent check of ``cl`` shifted by ``shift`` and (by ``opts``) its spectrum.
+
+    Returns the evidence and a note on the spectrum ("" when it converged).
+    """
+    di = delay_independent_check_matrices(cl.A + shift * np.eye(cl.order),
+                                          np.exp(shift * cl.delay) * cl.Ad)
+    estimate, converged, note = None, False, ""
+    nodes = opts["spectrum_max_nodes"]
+    size = cl.order + (cl.order - cl.partition["xm"].start) * nodes
+    if opts["spectrum"] is True or (opts["spectrum"] == "auto" and size <= _AUTO_SPECTRUM):
+        try:
+            sp = delay_spectrum(cl, count=2, strict=False, max_nodes=nodes)
+            estimate, converged = float(sp.abscissa), bool(sp.converged)
+        except ConvergenceError as exc:  # pragma: no cover - strict=False does not raise
+            note = f"delay spectrum failed: {exc}"
+        if estimate is not None and not converged:
+            note = (f"delay spectrum not converged within spectrum_max_nodes={nodes} "
+                    f"(estimate {estimate:.4g}, not a bound)")
+    else:
+        note = "delay spectrum skipped (spectrum='auto' and a large loop)"
+    evidence = LoopStability(
+        spectral_abscissa=estimate if converged else None,
+        spectral_abscissa_estimate=estimate,
+        spectrum_converged=converged,
+        delay_independent=bool(di.stable_for_all_delays),
+        delay_independent_peak=float(di.peak),
+        shift=float(shift),
+    )
+    return evidence, note
+
+
+def _hf_checks(hf_loop: ClosedLoop, alpha: float, opts: dict) -> tuple[LoopStability, list,
+                                                                        list]:
+    """Stability of the loop with the linear ``Hf`` (not covered by the certificate)."""
+    ev, note = _loop_stability(hf_loop, 0.0, opts)
+    reasons, notes = [], []
+    what = ("the loop as simulated, with the plant's linear Hf = H x "
+            "(closed_loop(..., hf='linear'); the certificate assumes Hf = 0)")
+    if ev.spectrum_converged:
+        if not ev.spectral_abscissa < 0:
+            reasons.append(f"{what} is unstable: spectral abscissa {ev.spectral_abscissa:.4g}")
+        elif not ev.spectral_abscissa < -alpha:
+            notes.append(f"decay_rate {alpha:g} is certified for Hf = 0 only; with the linear "
+                         f"Hf the spectral abscissa is {ev.spectral_abscissa:.4g}")
+    else:
+        notes.append(f"with the linear Hf: {note}; the delay-independent check decides")
+        if not ev.delay_independent:
+            reasons.append(f"no stability evidence for {what}: the delay spectrum did not "
+                           f"converge and the delay-independent check fails (peak "
+                           f"{ev.delay_independent_peak:.4g})")
+    return ev, reasons, notes
+
+
 def verify_design(
     lmi: DesignLMI,
     cl: ClosedLoop,
     opts: dict,
+    *,
+    hf_loop: ClosedLoop | None = None,
+    general_hf: bool = False,
 ) -> tuple[VerificationReport, Certificate]:
     """Check a solved :class:`~eidmrc_toolbox.lmi.DesignLMI` without trusting the solver.
 
@@ -604,9 +757,27 @@ def verify_design(
     3. Delay-independent check of the loop shifted by ``decay_rate`` and the
        rightmost roots at the actual period: the abscissa must be below
        ``-decay_rate`` (if the spectrum does not converge within
-       ``spectrum_max_nodes`` the delay-independent check decides).
+       ``spectrum_max_nodes`` the delay-independent check decides, and the
+       report keeps the unconverged value only as ``spectral_abscissa_estimate``).
     4. Mean-square stability: the design certificate itself (``exact``) or an
        analysis LMI for the fixed gains (``paper``).
+    5. With ``hf_loop`` (the loop with a linear ``Hf``, which the certificate
+       does not cover): the same deterministic checks, requiring stability
+       (``Re s < 0``; the decay rate is certified for ``Hf = 0`` only).
+
+    Parameters
+    ----------
+    lmi : DesignLMI
+        Solved.
+    cl : ClosedLoop
+        The loop (14) (``Hf = 0``) of ``lmi.gains()``.
+    opts : dict
+        Validated options (:func:`design_options`).
+    hf_loop : ClosedLoop, optional
+        ``closed_loop(..., hf="linear")`` of the same gains, when the plant's
+        ``Hf`` is linear.
+    general_hf : bool
+        The plant has a general (non-linear) ``Hf``: only noted.
 
     Returns
     -------
@@ -638,35 +809,21 @@ def verify_design(
     if struct > 1e-8:
         notes.append(f"C X~2 = X2 C holds only to {struct:.2g} (relative): L C X~2 != W2 C, "
                      f"the solver's Lyapunov block differs from the true one by {deriv:.2g}")
-    # deterministic stability
-    di = delay_independent_check_matrices(cl.A + alpha * np.eye(cl.order),
-                                          np.exp(alpha * cl.delay) * cl.Ad)
-    absc, converged = None, False
-    size = cl.order + (cl.order - cl.partition["xm"].start) * opts["spectrum_max_nodes"]
-    if opts["spectrum"] is True or (opts["spectrum"] == "auto" and size <= _AUTO_SPECTRUM):
-        try:
-            sp = delay_spectrum(cl, count=2, strict=False, max_nodes=opts["spectrum_max_nodes"])
-            absc, converged = float(sp.abscissa), bool(sp.converged)
-        except ConvergenceError as exc:  # pragma: no cover - strict=False does not raise
-            notes.append(f"delay spectrum failed: {exc}")
-    if converged:
-        if not absc < -alpha:
-            reasons.append(f"spectral abscissa {absc:.4g} is not below -decay_rate = {-alpha:.4g}")
+    # deterministic stability of the certified loop (14)
+    ev, note = _loop_stability(cl, alpha, opts)
+    if ev.spectrum_converged:
+        if not ev.spectral_abscissa < -alpha:
+            reasons.append(f"spectral abscissa {ev.spectral_abscissa:.4g} is not below "
+                           f"-decay_rate = {-alpha:.4g}")
     else:
-        if absc is not None:
-            notes.append(f"delay spectrum not converged within spectrum_max_nodes="
-                         f"{opts['spectrum_max_nodes']} (estimate {absc:.4g}); the "
-                         "delay-independent check decides")
-        else:
-            notes.append("delay spectrum skipped (spectrum='auto' and a large loop); the "
-                         "delay-independent check decides")
-        if not di.stable_for_all_delays:
+        notes.append(f"{note}; the delay-independent check decides")
+        if not ev.delay_independent:
             reasons.append("no stability evidence: the delay spectrum did not converge and the "
                            "delay-independent check fails")
-    if formulation == "exact" and not di.stable_for_all_delays and lam <= -0.5 * margin:
+    if formulation == "exact" and not ev.delay_independent and lam <= -0.5 * margin:
         reasons.append(f"the LK certificate implies stability for every delay, but the "
-                       f"delay-independent check fails (peak {di.peak:.6g}): numerically "
-                       "marginal design")
+                       f"delay-independent check fails (peak {ev.delay_independent_peak:.6g}): "
+                       "numerically marginal design")
     # mean-square stability
     if formulation == "exact":
         ms_ok, ms_src = lam <= -0.5 * margin and cmin > 0, "design certificate"
@@ -679,6 +836,18 @@ def verify_design(
         if not ms_ok:
             reasons.append("mean-square stability not certified: the paper's LMI does not imply "
                            "it and the analysis LMI for the fixed gains found no certificate")
+    # the plant's nonlinearity, which (14) and the certificate take as Hf = 0
+    hf_model, hf_ev = "none", None
+    if hf_loop is not None:
+        hf_model = "linear"
+        hf_ev, hf_reasons, hf_notes = _hf_checks(hf_loop, alpha, opts)
+        reasons += hf_reasons
+        notes += hf_notes
+    elif general_hf:
+        hf_model = "general"
+        notes.append("the plant's Hf is a general callable: the certificate (and every check "
+                     "here) assumes Hf = 0, the paper's lumped-disturbance assumption; "
+                     "simulate to see its effect")
     report = VerificationReport(
         passed=not reasons,
         reasons=tuple(reasons),
@@ -691,13 +860,16 @@ def verify_design(
         derivation_residual=deriv,
         structure_residual=struct,
         decoupled_residual=dec,
-        spectral_abscissa=absc,
-        spectrum_converged=converged,
-        delay_independent=bool(di.stable_for_all_delays),
-        delay_independent_peak=float(di.peak),
+        spectral_abscissa=ev.spectral_abscissa,
+        spectral_abscissa_estimate=ev.spectral_abscissa_estimate,
+        spectrum_converged=ev.spectrum_converged,
+        delay_independent=ev.delay_independent,
+        delay_independent_peak=ev.delay_independent_peak,
         mean_square_certified=bool(ms_ok),
         mean_square_source=ms_src,
         decay_rate=alpha,
+        hf_model=hf_model,
+        hf_loop=hf_ev,
     )
     return report, cert
 
@@ -775,12 +947,22 @@ def design_eid_mrc(
         normalisation ``X~ >= I``; the default 1e-6 is 100 times Clarabel's
         feasibility tolerance.
     solver : str
-        Any installed SDP solver (:func:`sdp_solvers`), default ``"CLARABEL"``.
+        Any installed SDP solver (:func:`sdp_solvers`), default ``"CLARABEL"``
+        (interior point: accurate, the choice for F-18-sized problems, whose
+        certificates span many decades). For ``n >= ~12`` states use
+        ``"SCS"``: Clarabel's time and memory grow steeply with the LMI size
+        (``benchmarks/bench_design.py``: n = 16 about 9 s; n = 24 over 2 min
+        and 2.8 GB, where SCS takes about 12 s). SCS is a first-order method
+        and less accurate, but that does not weaken the result: the
+        verification recomputes the LMI from the closed loop of the returned
+        gains without the solver, so a too-loose solution fails verification
+        instead of being returned.
     solver_options : dict, optional
-        Passed to ``cvxpy.Problem.solve``.
+        Passed to ``cvxpy.Problem.solve`` (e.g. ``{"max_iters": 20000}`` for
+        SCS). Options the solver rejects raise :class:`InputError`.
     verify : bool
         Run :func:`verify_design` (default). With ``False`` the result has
-        ``status="unverified"``.
+        ``status="unverified"``. This and the other flags must be real bools.
     raise_on_failure : bool
         Raise :class:`VerificationError` when verification fails (default); with
         ``False`` return ``status="failed"``.
@@ -806,12 +988,31 @@ def design_eid_mrc(
     Raises
     ------
     InputError
-        Bad parameters (non-positive scalars, unknown names, unknown solver).
+        Bad parameters (non-positive scalars, unknown names, unknown solver,
+        non-bool flags, solver options the solver rejects).
     InfeasibleDesignError
         Structural impossibility (``status="structural"``), or an infeasible,
         unbounded, inaccurate or failed solve; the error's ``hint`` says what to change.
     VerificationError
         The extracted gains fail the independent verification.
+
+    Notes
+    -----
+    **The nonlinearity Hf.** Like Theorem 3.1, the design certifies the loop
+    (14) with ``Hf = 0``: the paper treats ``Hf`` as part of the lumped
+    disturbance the EID estimates. Nothing in the certificate bounds its
+    effect, so verification adds what it can:
+
+    * a linear ``Hf = H x`` (``plant.nonlinearity`` a
+      :class:`~eidmrc_toolbox.plant.LinearStateCoupling`): the loop that is
+      actually simulated, ``closed_loop(..., hf="linear")`` (plant drift
+      ``A + H``, observer model ``A``), must be stable too, by the same
+      spectrum rule (``spectrum``) and delay-independent check; otherwise
+      verification fails with a reason that says so. The result is in
+      ``verification.hf_loop``. ``decay_rate`` is certified for ``Hf = 0``
+      only; a slower loop with ``Hf`` is noted, not failed.
+    * a general callable ``Hf``: not checked; ``verification.notes`` says that
+      the certificate assumes ``Hf = 0`` (simulate to see the effect).
 
     Examples
     --------
@@ -822,6 +1023,11 @@ def design_eid_mrc(
     (True, True)
     >>> bool(res.verification.lmi_max_eig < 0)
     True
+
+    The F-18 plant's ``Hf = 0.1 x1`` is linear, so the loop with it was checked:
+
+    >>> res.verification.hf_model, res.verification.hf_loop.delay_independent
+    ('linear', True)
     """
     opts = design_options(plant, mrc, eid, **{
         k: v for k, v in locals().items() if k not in ("plant", "mrc", "eid")})
@@ -851,11 +1057,15 @@ def design_options(plant: StochasticPlant, mrc: MRC, eid: EIDFilter, **kwargs) -
     kw = {**defaults, **kwargs}
     opts = _validate(plant, mrc, eid, kw)
     for key in ("verify", "raise_on_failure", "accept_inaccurate"):
-        opts[key] = bool(kw[key])
-    if kw["spectrum"] not in (True, False, "auto"):
-        raise InputError(f"spectrum must be True, False or 'auto'; got {kw['spectrum']!r}",
-                         argument="spectrum")
-    opts["spectrum"] = kw["spectrum"]
+        opts[key] = _flag(key, kw[key])
+    spectrum = kw["spectrum"]
+    if not (isinstance(spectrum, str) and spectrum == "auto"):
+        try:
+            spectrum = _flag("spectrum", spectrum)
+        except InputError:
+            raise InputError(f"spectrum must be True, False or 'auto'; got {spectrum!r}",
+                             argument="spectrum") from None
+    opts["spectrum"] = spectrum
     nodes = kw["spectrum_max_nodes"]
     if isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer)) or nodes < 2:
         raise InputError(f"spectrum_max_nodes must be an integer >= 2; got {nodes!r}",
@@ -887,7 +1097,11 @@ def finish_design(lmi: DesignLMI, plant, mrc, eid, opts: dict, clock, *,
     cl = closed_loop(plant, mrc, eid, gains, tracking=opts["tracking"])
     report = None
     if opts["verify"]:
-        report, cert = verify_design(lmi, cl, opts)
+        hf_loop = None
+        if plant.linear_nonlinearity is not None:
+            hf_loop = closed_loop(plant, mrc, eid, gains, tracking=opts["tracking"], hf="linear")
+        general = plant.nonlinearity is not None and hf_loop is None
+        report, cert = verify_design(lmi, cl, opts, hf_loop=hf_loop, general_hf=general)
     else:
         cert = _certificate(lmi, cl, lmi.formulation, lmi.margin)
     t3 = time.perf_counter()

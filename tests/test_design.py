@@ -11,6 +11,7 @@ from eidmrc_toolbox import (
     EIDFilter,
     InfeasibleDesignError,
     InputError,
+    LinearStateCoupling,
     StochasticPlant,
     VerificationError,
     closed_loop,
@@ -33,7 +34,7 @@ def f18_exact(f18_example):
 def siso_output():
     plant = StochasticPlant(A=[[0.0, 1.0], [-2.0, -0.5]], B1=[[0.0], [1.0]], C=[[1.0, 0.2]],
                             AS=[[0.0, 0.0], [0.1, 0.05]])
-    return plant, MRC(2.0, 10.0), EIDFilter.first_order(50.0, gain=0.98)
+    return plant, MRC(2.0, 10.0), EIDFilter.first_order(50.0)
 
 
 def three_state_two_input():
@@ -43,7 +44,7 @@ def three_state_two_input():
         C=[[1.0, 1.0, 0.0], [0.0, 1.0, 1.0]],
         AS=0.05 * np.eye(3),
     )
-    return plant, MRC(1.0, [20.0, 10.0]), EIDFilter.first_order([40.0, 30.0], gain=0.98)
+    return plant, MRC(1.0, [20.0, 10.0]), EIDFilter.first_order([40.0, 30.0])
 
 
 # ---------------------------------------------------------------------------
@@ -88,6 +89,43 @@ def test_f18_exact_design_is_verified(f18_exact, f18_example):
     assert digest["verification"]["passed"] is True
 
 
+def _characteristic_root(cl, s, iterations=50):
+    """Newton on det(sI - A - Ad e^{-s P}) with the step 1 / tr(D(s)^{-1} D'(s))."""
+    eye = np.eye(cl.order)
+    for _ in range(iterations):
+        E = np.exp(-s * cl.delay)
+        step = 1.0 / np.trace(np.linalg.solve(s * eye - cl.A - cl.Ad * E,
+                                              eye + cl.delay * cl.Ad * E))
+        s -= step
+        if abs(step) < 1e-12 * abs(s):
+            return s
+    raise AssertionError("Newton did not converge")
+
+
+def test_unconverged_spectrum_is_only_an_estimate(f18_exact):
+    """F-18: 48 nodes miss the roots -0.86 +- 474j; the report must not call -1.002 the abscissa."""
+    res = f18_exact
+    v = res.verification
+    assert not v.spectrum_converged and v.spectral_abscissa is None
+    assert v.spectral_abscissa_estimate == pytest.approx(-1.002, abs=5e-3)
+    # a true root to the right of the estimate (independent Newton on the characteristic matrix)
+    root = _characteristic_root(res.closed_loop, -0.9 + 474.0j)
+    assert root.real == pytest.approx(-0.8598, abs=1e-3) and root.imag == pytest.approx(474.28,
+                                                                                       abs=0.01)
+    assert root.real > v.spectral_abscissa_estimate
+    # stability is decided by the delay-independent check, and the notes say so
+    assert v.passed and v.delay_independent
+    assert any("not converged" in n and "not a bound" in n for n in v.notes)
+    digest = res.summary()["verification"]
+    assert digest["spectral_abscissa"] is None
+    assert digest["spectral_abscissa_estimate"] == v.spectral_abscissa_estimate
+
+
+def test_summary_is_strict_json(f18_exact):
+    text = json.dumps(f18_exact.summary(), allow_nan=False)
+    assert json.loads(text)["verification"]["hf_model"] == "linear"
+
+
 def test_sigma_rho_gamma_do_not_change_the_exact_design(f18_exact, f18_example):
     """They only rescale the blocks of X~, and the solver works in the scaled blocks."""
     ex = f18_example
@@ -114,6 +152,7 @@ def test_paper_formulation_on_f18_is_refused_honestly(f18_example):
     # independent evidence of instability: a rightmost root in the right half-plane
     sp = delay_spectrum(res.closed_loop, count=2)
     assert sp.converged and sp.abscissa > 0
+    assert v.spectrum_converged and v.spectral_abscissa == v.spectral_abscissa_estimate
     assert sp.abscissa == pytest.approx(v.spectral_abscissa, rel=1e-6)
 
 
@@ -126,7 +165,10 @@ def test_min_gain_with_decay_rate_gives_small_verified_gains(f18_exact, f18_exam
     assert max(norms) <= kappa * (1 + 1e-6)  # gain_weights = (1, 1, 1)
     assert max(norms) < 0.05 * np.linalg.norm(f18_exact.Km, 2)
     assert res.solver.num_solves > 3
-    assert res.verification.spectral_abscissa < -0.01
+    v = res.verification
+    # the 48-node spectrum does not converge here: the shifted delay-independent check decides
+    assert not v.spectrum_converged and v.spectral_abscissa is None
+    assert v.delay_independent and v.spectral_abscissa_estimate < -0.01
     # a bit below kappa the caps are infeasible (bisection bracket)
     with pytest.raises(InfeasibleDesignError) as err:
         design_eid_mrc(ex.plant, ex.mrc, ex.eid, gain_bound=kappa / 1.3, decay_rate=0.01)
@@ -169,6 +211,7 @@ def test_more_states_than_inputs_output_tracking_is_verified():
     assert res.verification.structure_residual < 1e-12  # q = 2 < n = 3: X22 is 1 x 1
     assert res.certificate.blocks["X22"].shape == (1, 1)
     assert res.verification.spectral_abscissa < -0.05
+    assert res.verification.spectrum_converged
     assert res.options["tracking"] == "output"
 
 
@@ -196,6 +239,75 @@ def test_scs_agrees_with_clarabel_on_feasibility():
 
 
 # ---------------------------------------------------------------------------
+# the nonlinearity Hf
+
+
+def hf_plant(nonlinearity=None):
+    """3 states, 1 input, 1 output; Hf = 10 x1 along (1, 1, 1) destabilises the design."""
+    plant = StochasticPlant(
+        A=[[0.13, -0.13, 0.64], [0.1, -0.54, 0.36], [1.3, 0.95, -0.7]],
+        B1=[[-1.27], [-0.62], [0.04]], C=[[-2.33, -0.22, -1.25]], AS=0.05 * np.eye(3),
+        nonlinearity=nonlinearity,
+    )
+    return plant, MRC(2.0, 5.0), EIDFilter.first_order(30.0)
+
+
+def test_linear_hf_that_destabilises_the_simulated_loop_fails_verification():
+    plant, mrc, eid = hf_plant(LinearStateCoupling(10.0, 0, [1.0, 1.0, 1.0]))
+    with pytest.raises(VerificationError, match="linear Hf"):
+        design_eid_mrc(plant, mrc, eid, tracking="output")
+    res = design_eid_mrc(plant, mrc, eid, tracking="output", raise_on_failure=False)
+    v = res.verification
+    assert res.status == "failed" and v.hf_model == "linear"
+    assert v.spectral_abscissa < 0  # the certified loop (14), Hf = 0, is stable ...
+    assert v.hf_loop.spectrum_converged and v.hf_loop.spectral_abscissa > 1.0  # ... not this
+    assert len(v.reasons) == 1 and "unstable" in v.reasons[0]
+    # independently: the loop with H included, from closed_loop(hf="linear")
+    cl = closed_loop(plant, mrc, eid, res.gains, tracking="output", hf="linear")
+    sp = delay_spectrum(cl, count=2)
+    assert sp.abscissa == pytest.approx(v.hf_loop.spectral_abscissa, rel=1e-6)
+    assert not delay_independent_check(cl).stable_for_all_delays
+    # the LMIs do not see Hf: the same plant without it gives the same gains, verified
+    plain = design_eid_mrc(*hf_plant(), tracking="output")
+    assert plain.success and plain.verification.hf_model == "none"
+    assert plain.verification.hf_loop is None
+    np.testing.assert_allclose(plain.Km, res.Km, rtol=1e-9)
+    # without a spectrum only the delay-independent check is left, and it fails
+    res = design_eid_mrc(plant, mrc, eid, tracking="output", raise_on_failure=False,
+                         spectrum=False)
+    assert res.status == "failed" and res.verification.hf_loop.spectral_abscissa is None
+    assert "no stability evidence for the loop as simulated" in res.verification.reasons[0]
+
+
+def test_linear_hf_slower_than_the_decay_rate_is_noted():
+    plant, mrc, eid = hf_plant(LinearStateCoupling(9.0, 0, [1.0, 1.0, 1.0]))
+    res = design_eid_mrc(plant, mrc, eid, tracking="output", decay_rate=0.3)
+    v = res.verification
+    assert res.success and v.spectral_abscissa < -0.3
+    assert -0.3 < v.hf_loop.spectral_abscissa < 0
+    assert any("certified for Hf = 0 only" in n for n in v.notes)
+
+
+def test_general_hf_is_noted():
+    plant, mrc, eid = hf_plant(lambda t, x: 0.1 * np.sin(x))
+    res = design_eid_mrc(plant, mrc, eid, tracking="output")
+    v = res.verification
+    assert res.success and v.hf_model == "general" and v.hf_loop is None
+    assert any("general callable" in n and "assumes Hf = 0" in n for n in v.notes)
+
+
+def test_f18_with_its_linear_hf_stays_verified(f18_exact, f18_example):
+    ex, v = f18_example, f18_exact.verification
+    assert ex.plant.nonlinearity.gain == 0.1
+    assert f18_exact.success and v.hf_model == "linear" and v.hf_loop.delay_independent
+    cl = closed_loop(ex.plant, ex.mrc, ex.eid, f18_exact.gains, hf="linear")
+    assert not np.array_equal(cl.A, f18_exact.closed_loop.A)
+    check = delay_independent_check(cl)
+    assert check.stable_for_all_delays
+    assert check.peak == pytest.approx(v.hf_loop.delay_independent_peak, rel=1e-9)
+
+
+# ---------------------------------------------------------------------------
 # refusals
 
 
@@ -207,15 +319,17 @@ def test_structural_refusals():
     bad_c = StochasticPlant(A=plant.A, B1=plant.B1, C=[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     with pytest.raises(InfeasibleDesignError, match="C B1 has rank 1"):  # relative degree 2
         design_eid_mrc(bad_c, mrc, eid, tracking="output")
-    with pytest.raises(InfeasibleDesignError, match="Ae \\+ Be Ce"):  # unit DC gain filter
-        design_eid_mrc(plant, mrc, EIDFilter.first_order([40.0, 30.0]), tracking="output")
+    with pytest.raises(InfeasibleDesignError, match="Ae \\+ Be Ce") as err:  # marginal EID loop
+        design_eid_mrc(plant, mrc, EIDFilter.first_order([40.0, 30.0], leak=0.0),
+                       tracking="output")
+    assert err.value.status == "structural" and "leak" in err.value.hint
     # the paper formulation drops the term behind the rank argument: no refusal there
     check_structure(bad_c, mrc, eid, tracking="output", formulation="paper")
 
 
 def test_uncontrollable_unstable_mode_is_infeasible():
     plant = StochasticPlant(A=[[1.0, 0.0], [0.0, -1.0]], B1=[[0.0], [1.0]], C=[[1.0, 1.0]])
-    mrc, eid = MRC(1.0, 5.0), EIDFilter.first_order(20.0, gain=0.95)
+    mrc, eid = MRC(1.0, 5.0), EIDFilter.first_order(20.0)
     with pytest.raises(InfeasibleDesignError) as err:
         design_eid_mrc(plant, mrc, eid, tracking="output")
     assert err.value.status == "structural" and "uncontrollable" in str(err.value)
@@ -242,6 +356,23 @@ def test_uncontrollable_unstable_mode_is_infeasible():
         (dict(tracking="both"), "tracking"),
         (dict(gain_bound=-1.0), "gain_bound"),
         (dict(gain_weights=(1.0, 2.0)), "gain_weights"),
+        (dict(gain_weights="ab"), "gain_weights"),
+        (dict(gain_weights=[[1.0, 1.0, 1.0]]), "gain_weights"),
+        (dict(gain_bound="a"), "gain_bound"),
+        (dict(gain_bound=(1.0, 2.0)), "gain_bound"),
+        (dict(gain_bound=True), "gain_bound"),
+        (dict(solver_options={"bogus": 1}), "solver_options"),  # Clarabel: TypeError
+        (dict(solver="SCS", solver_options={"bogus": 1}), "solver_options"),
+        (dict(solver_options={"max_iter": "a"}), "solver_options"),
+        (dict(solver_options={"solver": "SCS"}), "solver_options"),
+        (dict(solver_options={1: 2}), "solver_options"),
+        (dict(formulation=np.array(["exact", "paper"])), "formulation"),
+        (dict(verify="no"), "verify"),
+        (dict(raise_on_failure=1), "raise_on_failure"),
+        (dict(accept_inaccurate="yes"), "accept_inaccurate"),
+        (dict(spectrum="yes"), "spectrum"),
+        (dict(spectrum=1), "spectrum"),
+        (dict(spectrum_max_nodes=True), "spectrum_max_nodes"),
     ],
 )
 def test_bad_parameters_are_input_errors(f18_example, kw, argument):
@@ -260,8 +391,25 @@ def test_wrong_specification_types(f18_example):
 
 def test_unverified_result_is_labelled(f18_example):
     ex = f18_example
-    res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, verify=False)
+    res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, verify=np.bool_(False))  # numpy bools work
     assert res.status == "unverified" and not res.success and res.verification is None
+
+
+def test_type_error_without_solver_options_is_not_blamed_on_the_user(f18_example, monkeypatch):
+    """A TypeError is the user's solver_options only when there are some."""
+    from eidmrc_toolbox.lmi import DesignLMI
+
+    def broken(self, solver="CLARABEL", **options):
+        raise TypeError("internal")
+
+    monkeypatch.setattr(DesignLMI, "solve", broken)
+    ex = f18_example
+    with pytest.raises(TypeError, match="internal") as err:
+        design_eid_mrc(ex.plant, ex.mrc, ex.eid)
+    assert not isinstance(err.value, InputError)
+    with pytest.raises(InputError) as err:
+        design_eid_mrc(ex.plant, ex.mrc, ex.eid, solver_options={"max_iter": 10})
+    assert err.value.argument == "solver_options" and "internal" in str(err.value)
 
 
 @pytest.mark.parametrize(("status", "words"), [("optimal_inaccurate", "accept_inaccurate"),

@@ -25,7 +25,7 @@ def output_plant():
         C=[[1.0, 1.0, 0.0], [0.0, 1.0, 1.0]],
         AS=0.05 * np.eye(3),
     )
-    return plant, MRC(1.0, [20.0, 10.0]), EIDFilter.first_order([40.0, 30.0], gain=0.98)
+    return plant, MRC(1.0, [20.0, 10.0]), EIDFilter.first_order([40.0, 30.0])
 
 
 # ---------------------------------------------------------------------------
