@@ -25,6 +25,7 @@ from ._validation import as_positive_scalar
 from .closed_loop import closed_loop
 from .design import (
     DesignResult,
+    _real_numbers,
     _solve,
     build_design_lmi,
     design_options,
@@ -141,6 +142,15 @@ def _evaluate(lmi: DesignLMI, plant, mrc, eid, opts, scale: float) -> CutoffPoin
                        gain_norms=norms)
 
 
+def _scales(scales) -> np.ndarray:
+    """Finite real numbers as a flat float array (strings and bools are refused)."""
+    arr = _real_numbers(scales)
+    if arr is None or arr.ndim > 1 or not np.all(np.isfinite(arr)):
+        raise InputError(f"scales must be finite real numbers; got {scales!r}",
+                         argument="scales")
+    return arr.reshape(-1)
+
+
 def _prepare(plant, mrc, eid, design_kw) -> tuple[dict, DesignLMI]:
     opts = design_options(plant, mrc, eid, **design_kw)
     if opts["objective"] != "feasibility":
@@ -180,9 +190,10 @@ def sweep_cutoff(
     >>> sw.feasible.tolist()
     [True, False]
     """
-    grid = np.asarray(scales, dtype=float).reshape(-1)
-    if grid.size == 0 or not np.all(np.isfinite(grid)) or np.any(grid <= 0):
-        raise InputError(f"scales must be positive and finite; got {scales}", argument="scales")
+    grid = _scales(scales)
+    if grid.size == 0 or np.any(grid <= 0):
+        raise InputError(f"scales must be positive and finite; got {scales!r}",
+                         argument="scales")
     opts, lmi = _prepare(plant, mrc, eid, design_kw)
     return CutoffSweep(points=tuple(_evaluate(lmi, plant, mrc, eid, opts, s) for s in grid))
 
@@ -236,10 +247,11 @@ def select_cutoff(
     >>> sel.design.success, bool(0.01 < sel.scale < 1.0)
     (True, True)
     """
-    lo, hi = (as_positive_scalar("scales", s) for s in np.asarray(scales, dtype=float).ravel()[:2])
-    if np.size(scales) != 2 or not lo < hi:
-        raise InputError(f"scales must be (lo, hi) with 0 < lo < hi; got {scales}",
+    grid = _scales(scales)
+    if grid.size != 2 or not 0 < grid[0] < grid[1]:
+        raise InputError(f"scales must be (lo, hi) with 0 < lo < hi; got {scales!r}",
                          argument="scales")
+    lo, hi = float(grid[0]), float(grid[1])
     tol = as_positive_scalar("tol", tol)
     t0 = time.perf_counter()
     opts, lmi = _prepare(plant, mrc, eid, design_kw)

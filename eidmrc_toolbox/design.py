@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import numbers
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -468,16 +469,31 @@ def check_structure(
             )
 
 
+def _real_numbers(value) -> np.ndarray | None:
+    """``value`` as a float array if it is a real number or an array of them, else ``None``.
+
+    Strings, bools and other objects that numpy would silently convert are refused.
+    """
+    if isinstance(value, (str, bytes)):
+        return None
+    try:
+        obj = np.asarray(value, dtype=object)
+    except (TypeError, ValueError):
+        return None
+    if not all(isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+               for v in obj.flat):
+        return None
+    return obj.astype(float)
+
+
 def _positive_triple(name: str, value, sizes: tuple) -> tuple[float, float, float]:
     """Positive finite numbers, as many as one of ``sizes``; broadcast to three."""
-    arr = np.asarray(value) if not isinstance(value, (str, bytes)) else None
-    if arr is None or arr.dtype == bool or arr.dtype.kind not in "iuf" or arr.ndim > 1 or (
-        arr.size not in sizes
-    ):
+    arr = _real_numbers(value)
+    if arr is None or arr.ndim > 1 or arr.size not in sizes:
         count = " or ".join(str(k) for k in sizes)
         raise InputError(f"{name} must be {count} positive number(s); got {value!r}",
                          argument=name)
-    arr = np.broadcast_to(arr.astype(float).reshape(-1), (3,))
+    arr = np.broadcast_to(arr.reshape(-1), (3,))
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
         raise InputError(f"{name} must be positive and finite; got {value!r}", argument=name)
     return tuple(float(b) for b in arr)

@@ -73,6 +73,12 @@ def test_infeasible_everywhere_raises(f18_example):
     [
         (dict(scales=(1.0, 0.5)), "scales"),
         (dict(scales=(0.0, 1.0)), "scales"),
+        (dict(scales="ab"), "scales"),
+        (dict(scales=(0.1, 0.5, 1.0)), "scales"),
+        (dict(scales=(True, 2.0)), "scales"),
+        (dict(scales=(0.1, float("inf"))), "scales"),
+        (dict(gain_bound=(1.0, 2.0)), "gain_bound"),
+        (dict(verify="no"), "verify"),
         (dict(tol=0.0), "tol"),
         (dict(objective="min_gain"), "objective"),
         (dict(colour="red"), "colour"),
@@ -85,7 +91,16 @@ def test_bad_arguments(f18_example, kw, argument):
     assert err.value.argument == argument
 
 
-def test_sweep_rejects_bad_scales(f18_example):
+@pytest.mark.parametrize("scales", [[0.5, -1.0], "a", [], [[0.1, 0.2], [0.3, 0.4]],
+                                    [0.1, float("nan")], None])
+def test_sweep_rejects_bad_scales(f18_example, scales):
     ex = f18_example
-    with pytest.raises(InputError):
-        sweep_cutoff(ex.plant, ex.mrc, ex.eid, [0.5, -1.0])
+    with pytest.raises(InputError) as err:
+        sweep_cutoff(ex.plant, ex.mrc, ex.eid, scales)
+    assert err.value.argument == "scales"
+
+
+def test_selection_checks_the_loop_with_a_linear_hf(selection, f18_example):
+    """The final verification covers the plant's Hf = 0.1 x1 (F-18), like design_eid_mrc."""
+    v = selection.design.verification
+    assert v.hf_model == "linear" and v.hf_loop.delay_independent

@@ -361,6 +361,8 @@ def test_uncontrollable_unstable_mode_is_infeasible():
         (dict(gain_bound="a"), "gain_bound"),
         (dict(gain_bound=(1.0, 2.0)), "gain_bound"),
         (dict(gain_bound=True), "gain_bound"),
+        (dict(gain_bound=(1.0, True, 1.0)), "gain_bound"),
+        (dict(gain_weights=(1.0, 1.0, None)), "gain_weights"),
         (dict(solver_options={"bogus": 1}), "solver_options"),  # Clarabel: TypeError
         (dict(solver="SCS", solver_options={"bogus": 1}), "solver_options"),
         (dict(solver_options={"max_iter": "a"}), "solver_options"),
