@@ -72,6 +72,31 @@ print("notes:", *v.notes, sep="\n  ")
 print(norms(res.gains))
 
 # %% [markdown]
+# The verification's spectrum uses at most `spectrum_max_nodes = 48` Chebyshev nodes. With
+# gains of order 1e5 the rightmost roots of this loop sit at $-0.86 \pm 474j$, which needs
+# about 650 nodes, so the spectrum does **not** converge: `spectral_abscissa` is then `None`
+# and the unconverged value is kept only as `spectral_abscissa_estimate` (it misses those
+# roots, so it is not a bound). Stability is decided by the delay-independent check, which
+# the exact certificate implies. (`spectrum=True, spectrum_max_nodes=800` computes the true
+# abscissa, at a cost of seconds to a minute.)
+
+# %%
+print(f"spectrum converged: {v.spectrum_converged}; spectral_abscissa = {v.spectral_abscissa}; "
+      f"estimate (48 nodes) = {v.spectral_abscissa_estimate:.4f}")
+
+# %% [markdown]
+# **The nonlinearity.** Theorem 3.1 certifies the loop (14) with $H_f = 0$: the paper counts
+# $H_f$ in the lumped disturbance. The F-18 example has $H_f = 0.1\,x_1$, a
+# `LinearStateCoupling`, so the verification also checks the loop that is actually
+# simulated, `closed_loop(..., hf="linear")` (plant $A + H$, observer $A$). A linear $H_f$
+# that destabilises it fails verification; a general callable $H_f$ is only noted.
+
+# %%
+hv = v.hf_loop
+print(f"Hf model: {v.hf_model}; loop with Hf stable for every delay: {hv.delay_independent} "
+      f"(peak {hv.delay_independent_peak:.3f}); spectrum converged: {hv.spectrum_converged}")
+
+# %% [markdown]
 # ## 2. Against the paper's printed gains
 #
 # The feasibility problem leaves the gains wherever the solver lands: of the same order
@@ -105,7 +130,8 @@ bv = bad.verification
 print("status:", bad.status)
 print(f"printed LMI (rebuilt): {bv.lmi_max_eig:.3g}   exact LMI with its certificate: "
       f"{bv.exact_lmi_max_eig:.3g}")
-print(f"spectral abscissa: {bv.spectral_abscissa:.4f} (converged: {bv.spectrum_converged})")
+print(f"spectral abscissa: {bv.spectral_abscissa:.4f} (the spectrum converged: "
+      f"{bv.spectrum_converged})")
 print("reasons:", *bv.reasons, sep="\n  ")
 
 # %% [markdown]
@@ -120,8 +146,13 @@ print("reasons:", *bv.reasons, sep="\n  ")
 # %%
 for alpha in ((0.01,) if QUICK else (1e-3, 0.01, 0.1)):
     mg = design_eid_mrc(ex.plant, ex.mrc, ex.eid, objective="min_gain", decay_rate=alpha)
-    absc = mg.verification.spectral_abscissa
-    absc = "not computed" if absc is None else f"{absc:.4f}"
+    mv = mg.verification
+    if mv.spectrum_converged:
+        absc = f"{mv.spectral_abscissa:.4f}"
+    elif mv.spectral_abscissa_estimate is not None:
+        absc = f"~{mv.spectral_abscissa_estimate:.4f} (unconverged estimate)"
+    else:
+        absc = "not computed"
     print(f"decay_rate {alpha:5g}: {mg.status}, kappa = {mg.solver.gain_scale:8.3g} "
           f"({mg.solver.num_solves} solves), abscissa {absc}\n   {norms(mg.gains)}")
 
