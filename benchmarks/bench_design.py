@@ -14,7 +14,13 @@ Usage::
    ``q = n``, full-rank ``AS``, ``ne = m``, ``k = n``: the reduced main LMI is
    ``7n x 7n`` (N = 4n, plus delayed xm, n noise rows, Q row). Each case runs
    in a fresh process (peak RSS from ``ru_maxrss``, minus the process's RSS after
-   imports). Targets: n = 16 under 10 s, n = 24 under 60 s.
+   imports). Targets: n = 16 under 10 s, n = 24 under 60 s. Clarabel (the
+   default, interior point) grows steeply (n = 16 about 9 s; n = 24 over 2 min
+   and 2.8 GB); SCS does n = 24 in about 12 s, so for n >= ~12 SCS is the
+   practical choice. Its looser solutions are still safe: the verification
+   recomputes the LMI from the closed loop of the returned gains without the
+   solver (column "LMI eig", must be <= -margin/2), and a design that fails it
+   is reported "failed", never "verified".
 4. A 50-point cutoff sweep (``sweep_cutoff``) and a ``select_cutoff`` on F-18.
 
 Runs with ``OPENBLAS_NUM_THREADS=1`` unless set otherwise (see below).
@@ -56,7 +62,7 @@ def random_plant(n: int, seed: int):
         AS=0.1 * rng.normal(size=(n, n)) / np.sqrt(n),
     )
     mrc = MRC(2.0, rng.uniform(1.0, 10.0, n))
-    eid = EIDFilter.first_order(rng.uniform(20.0, 50.0, n), gain=0.98)
+    eid = EIDFilter.first_order(rng.uniform(20.0, 50.0, n))
     return plant, mrc, eid
 
 
@@ -136,7 +142,7 @@ def scaling(sizes, solvers) -> None:
     print("\n3. Scaling, random plants, state tracking, m = q = ne = k = n (fresh process each)")
     print(f"{'n':>3s} {'solver':>8s} {'LMI':>5s} {'vars':>6s} {'build':>7s} {'solve':>8s} "
           f"{'(solver)':>9s} {'iters':>5s} {'verify':>7s} {'total':>8s} {'peak RSS':>9s} "
-          f"{'(+)':>7s}  status")
+          f"{'(+)':>7s} {'LMI eig':>9s}  status")
     for n in sizes:
         for solver in solvers:
             out = subprocess.run([sys.executable, __file__, "--child", str(n), solver],
@@ -149,9 +155,14 @@ def scaling(sizes, solvers) -> None:
             print(f"{n:3d} {solver:>8s} {r['lmi']:5d} {r['nv']:6d} {r['build']:7.3f} "
                   f"{r['solve']:8.3f} {r['solver_time']:9.3f} {r['iters']:5d} "
                   f"{r['verify']:7.3f} {r['total']:8.3f} {r['rss']:7.0f}MB "
-                  f"{r['rss'] - r['rss_base']:5.0f}MB  {r['status']}", flush=True)
+                  f"{r['rss'] - r['rss_base']:5.0f}MB {r['lmi_max_eig']:9.2g}  {r['status']}",
+                  flush=True)
     print("   seconds; targets: n = 16 total < 10 s, n = 24 < 60 s; (+) = RSS above the "
           "process after imports")
+    print("   note: Clarabel (default) is accurate but its time and memory grow steeply with n;"
+          " for n >= ~12\n   use design_eid_mrc(..., solver='SCS'). The result stays protected: "
+          "'LMI eig' is the\n   solver-free recomputation from the returned gains, and a design "
+          "that fails verification\n   is reported 'failed', never 'verified'.")
 
 
 def sweeps(points: int) -> None:
