@@ -719,8 +719,10 @@ def _loop_stability(cl: ClosedLoop, shift: float, opts: dict) -> tuple[LoopStabi
         if estimate is not None and not converged:
             note = (f"delay spectrum not converged within spectrum_max_nodes={nodes} "
                     f"(estimate {estimate:.4g}, not a bound)")
+    elif opts["spectrum"] is False:
+        note = "delay spectrum skipped (spectrum=False)"
     else:
-        note = "delay spectrum skipped (spectrum='auto' and a large loop)"
+        note = f"delay spectrum skipped (spectrum='auto' and a loop of generator size {size})"
     evidence = LoopStability(
         spectral_abscissa=estimate if converged else None,
         spectral_abscissa_estimate=estimate,

@@ -277,6 +277,7 @@ def test_linear_hf_that_destabilises_the_simulated_loop_fails_verification():
                          spectrum=False)
     assert res.status == "failed" and res.verification.hf_loop.spectral_abscissa is None
     assert "no stability evidence for the loop as simulated" in res.verification.reasons[0]
+    assert "skipped (spectrum=False)" in res.verification.notes[0]
 
 
 def test_linear_hf_slower_than_the_decay_rate_is_noted():
