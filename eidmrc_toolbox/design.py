@@ -700,17 +700,24 @@ def _mean_square_analysis(cl: ClosedLoop, opts: dict) -> tuple[bool, str]:
     return bool(ok), f"analysis LMI (gains fixed, full Pb, Qb): max eigenvalue {lam:.3g}"
 
 
-def _loop_stability(cl: ClosedLoop, shift: float, opts: dict) -> tuple[LoopStability, str]:
+def _loop_stability(cl: ClosedLoop, shift: float, opts: dict, *,
+                    spectrum_unless_certified: bool = False) -> tuple[LoopStability, str]:
     """Delay-independent check of ``cl`` shifted by ``shift`` and (by ``opts``) its spectrum.
 
-    Returns the evidence and a note on the spectrum ("" when it converged).
+    With ``spectrum_unless_certified`` the spectrum is only computed (under
+    ``spectrum="auto"``) when the delay-independent check does not already
+    prove stability. Returns the evidence and a note on the spectrum ("" when
+    it converged).
     """
     di = delay_independent_check_matrices(cl.A + shift * np.eye(cl.order),
                                           np.exp(shift * cl.delay) * cl.Ad)
     estimate, converged, note = None, False, ""
     nodes = opts["spectrum_max_nodes"]
     size = cl.order + (cl.order - cl.partition["xm"].start) * nodes
-    if opts["spectrum"] is True or (opts["spectrum"] == "auto" and size <= _AUTO_SPECTRUM):
+    certified = spectrum_unless_certified and bool(di.stable_for_all_delays)
+    if opts["spectrum"] == "auto" and certified:
+        note = "delay spectrum not needed: the delay-independent check proves stability"
+    elif opts["spectrum"] is True or (opts["spectrum"] == "auto" and size <= _AUTO_SPECTRUM):
         try:
             sp = delay_spectrum(cl, count=2, strict=False, max_nodes=nodes)
             estimate, converged = float(sp.abscissa), bool(sp.converged)
@@ -737,7 +744,9 @@ def _loop_stability(cl: ClosedLoop, shift: float, opts: dict) -> tuple[LoopStabi
 def _hf_checks(hf_loop: ClosedLoop, alpha: float, opts: dict) -> tuple[LoopStability, list,
                                                                         list]:
     """Stability of the loop with the linear ``Hf`` (not covered by the certificate)."""
-    ev, note = _loop_stability(hf_loop, 0.0, opts)
+    # Only stability is asked of this loop, so a delay-independent proof is enough (and
+    # saves a second spectrum); with a decay rate the spectrum is still wanted for the note.
+    ev, note = _loop_stability(hf_loop, 0.0, opts, spectrum_unless_certified=alpha == 0)
     reasons, notes = [], []
     what = ("the loop as simulated, with the plant's linear Hf = H x "
             "(closed_loop(..., hf='linear'); the certificate assumes Hf = 0)")
@@ -748,7 +757,9 @@ def _hf_checks(hf_loop: ClosedLoop, alpha: float, opts: dict) -> tuple[LoopStabi
             notes.append(f"decay_rate {alpha:g} is certified for Hf = 0 only; with the linear "
                          f"Hf the spectral abscissa is {ev.spectral_abscissa:.4g}")
     else:
-        notes.append(f"with the linear Hf: {note}; the delay-independent check decides")
+        decides = "" if note.startswith("delay spectrum not needed") else (
+            "; the delay-independent check decides")
+        notes.append(f"with the linear Hf: {note}{decides}")
         if not ev.delay_independent:
             reasons.append(f"no stability evidence for {what}: the delay spectrum did not "
                            f"converge and the delay-independent check fails (peak "
