@@ -27,7 +27,7 @@ from eidmrc_toolbox.plots.loopshape import (
     plot_loop_response,
     plot_sensitivities,
 )
-from eidmrc_toolbox.spectrum import _newton, _residuals, delay_spectrum, delay_spectrum_matrices
+from eidmrc_toolbox.spectrum import _newton, _residuals, delay_spectrum_matrices
 
 
 def resolvent_response(plant, mrc, eid, gains, omega, tracking="state"):
@@ -184,18 +184,19 @@ def test_input_gain_margins_are_where_the_spectrum_crosses_the_axis():
     """Full delay spectra: stable just inside each loop-at-a-time gain margin, unstable outside,
     and a root exactly on the axis at the phase crossover when the gain is the margin."""
     spec, period = TWO_CHANNEL_LOOP, TWO_CHANNEL_LOOP[1].period
-    nominal = delay_spectrum(closed_loop(*spec), count=4)
-    A, Ad = input_gain_loop(*spec, np.ones(2))  # the cut loop closed again is the same loop
-    assert delay_spectrum_matrices(A, Ad, period, count=4).abscissa == pytest.approx(
-        nominal.abscissa, abs=1e-9)
+    nominal = delay_spectrum_matrices(*input_gain_loop(*spec, np.ones(2)), period, count=2)
     assert nominal.abscissa < -0.1
+    # the cut loop closed again is the loop of closed_loop: same characteristic roots
+    cl = closed_loop(*spec)
+    assert _residuals(cl.A, cl.Ad, period, nominal.roots)[0].max() < 1e-12
     for ch in loop_shape(*spec).channels:
         gm = ch.gain_margin
         assert 0.1 < gm < 0.3 and ch.phase_crossover > 0
         inside = input_gain_loop(*spec, scaled(ch.channel, 1 + 0.9 * (gm - 1)))
         outside = input_gain_loop(*spec, scaled(ch.channel, 1 + 1.1 * (gm - 1)))
-        assert (delay_spectrum_matrices(*inside, period, count=4).abscissa < 0
-                < delay_spectrum_matrices(*outside, period, count=4).abscissa)
+        # 40 nodes resolve |Im s| <= 13.9, above the frequency bound (strict: else it raises)
+        assert (delay_spectrum_matrices(*inside, period, count=2, nodes=40).abscissa < 0
+                < delay_spectrum_matrices(*outside, period, count=2, nodes=40).abscissa)
         at_margin = input_gain_loop(*spec, scaled(ch.channel, gm))
         backward, _ = _residuals(*at_margin, period, np.array([1j * ch.phase_crossover]))
         assert backward[0] < 1e-12
