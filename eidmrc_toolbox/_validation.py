@@ -96,7 +96,30 @@ def as_matrix(
 
 
 def as_vector(name: str, value: Any, *, size: int | None = None) -> np.ndarray:
-    """Validate a 1-D real vector (a scalar counts as size 1) and return it read-only."""
+    """Validate a 1-D real vector and return it as a read-only float array.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in error messages.
+    value : array_like
+        The vector. A scalar counts as a vector of size 1, and a 2-D row or
+        column matrix is flattened.
+    size : int, optional
+        Required number of entries; ``None`` accepts any size.
+
+    Returns
+    -------
+    numpy.ndarray
+        Read-only float copy of ``value`` with shape ``(size,)``.
+
+    Raises
+    ------
+    InputError
+        Non-numeric or non-finite entries.
+    DimensionError
+        ``value`` is not a vector or does not have ``size`` entries.
+    """
     arr = _to_float_array(name, value)
     if arr.ndim == 0:
         arr = arr.reshape(1)
@@ -112,7 +135,28 @@ def as_vector(name: str, value: Any, *, size: int | None = None) -> np.ndarray:
 
 
 def as_positive_scalar(name: str, value: Any, *, allow_zero: bool = False) -> float:
-    """Validate a finite real scalar that is positive (or non-negative)."""
+    """Validate a finite real scalar that is positive (or non-negative).
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in error messages.
+    value : float
+        The scalar; anything ``float()`` accepts except a bool.
+    allow_zero : bool
+        Accept zero as well (non-negative instead of strictly positive).
+
+    Returns
+    -------
+    float
+        ``value`` converted to a Python float.
+
+    Raises
+    ------
+    InputError
+        ``value`` is a bool, not convertible to float, not finite, negative,
+        or zero when ``allow_zero`` is false.
+    """
     if isinstance(value, bool):
         raise InputError(f"{name} must be a real number; got a bool", argument=name)
     try:
@@ -130,7 +174,25 @@ def as_positive_scalar(name: str, value: Any, *, allow_zero: bool = False) -> fl
 
 
 def check_callable(name: str, value: Any) -> Callable:
-    """Raise :class:`InputError` unless ``value`` is callable."""
+    """Raise :class:`InputError` unless ``value`` is callable.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in error messages.
+    value : object
+        The object to check.
+
+    Returns
+    -------
+    callable
+        ``value`` itself, unchanged.
+
+    Raises
+    ------
+    InputError
+        ``value`` is not callable.
+    """
     if not callable(value):
         raise InputError(
             f"{name} must be callable; got {type(value).__name__}", argument=name

@@ -316,11 +316,28 @@ def _channels(sig: Signal) -> list[dict[str, Any]]:
 def scenario_to_toml(scenario: Scenario, design: dict[str, Any] | None = None) -> str:
     """Write a scenario (and design keyword arguments) as TOML that :func:`load_config` reads.
 
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario to write: plant, MRC, EID filter, reference and
+        disturbance signals, initial states, final time and tracking mode.
+    design : dict, optional
+        Design keyword arguments written as a ``[design]`` table; keys must be
+        among ``DESIGN_KEYS``. ``None`` or an empty dict omits the table.
+
+    Returns
+    -------
+    str
+        TOML text with ``[plant]``, ``[mrc]``, ``[eid]``, ``[signals]``,
+        ``[scenario]`` and (optionally) ``[design]`` tables, ending in a newline.
+
     Raises
     ------
     ConfigError
-        The scenario holds something TOML cannot describe (a Python-callable
-        nonlinearity or signal).
+        The scenario holds something TOML cannot describe (a nonlinearity other
+        than :class:`LinearStateCoupling`, a signal channel other than sinusoid,
+        ramp, constant or zero, or a value of unsupported type), or ``design``
+        has unknown keys.
     """
     plant = scenario.plant
     lines = ["[plant]"]

@@ -401,6 +401,38 @@ def check_structure(
 ) -> None:
     """Raise :class:`InfeasibleDesignError` (``status="structural"``) for a hopeless problem.
 
+    Parameters
+    ----------
+    plant : StochasticPlant
+        The plant ``(A, B1, C, ...)``.
+    mrc : MRC
+        The modified repetitive controller. Not inspected by these checks: the
+        ``k`` of the rank check is the row count of the tracking matrix
+        (``mrc.channels`` in a loop whose dimensions fit).
+    eid : EIDFilter
+        The EID filter; ``Ae + Be Ce`` must be Hurwitz.
+    tracking : {"state", "output"}
+        Tracking mode, which selects ``T`` (identity or ``C``).
+    formulation : {"exact", "paper"}
+        The rank condition on ``T B1`` is checked for ``"exact"`` only.
+    decay_rate : float
+        ``alpha >= 0``: modes with ``Re >= -alpha`` must be stabilisable,
+        detectable, and the EID loop must decay faster than ``e^{-alpha t}``.
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    InfeasibleDesignError
+        With ``status="structural"`` and a ``hint``, when one of the checks
+        below fails.
+    InputError
+        ``tracking`` is not ``"state"`` or ``"output"``.
+
+    Notes
+    -----
     Checks, each necessary for the LMIs to be feasible:
 
     * ``Ae + Be Ce`` is Hurwitz with all real parts below ``-decay_rate``: its
@@ -1076,6 +1108,35 @@ def design_options(plant: StochasticPlant, mrc: MRC, eid: EIDFilter, **kwargs) -
     """Validated options of :func:`design_eid_mrc` (its defaults for missing keys).
 
     Also runs :func:`check_structure`. Unknown keys are an :class:`InputError`.
+
+    Parameters
+    ----------
+    plant : StochasticPlant
+        The plant to design for.
+    mrc : MRC
+        The modified repetitive controller.
+    eid : EIDFilter
+        The EID filter.
+    **kwargs
+        Keyword-only options of :func:`design_eid_mrc` (``sigma``, ``tracking``,
+        ``objective``, ``solver``, ...); see there for their meaning.
+
+    Returns
+    -------
+    dict
+        Every option of :func:`design_eid_mrc`, validated and normalised
+        (scalars as float, ``solver`` upper case, ``structure`` resolved from
+        ``formulation`` when ``None``, ``gain_weights``/``gain_bound`` as
+        triples, flags as bool).
+
+    Raises
+    ------
+    InputError
+        Unknown option names, wrong types for ``plant``/``mrc``/``eid``, or an
+        invalid option value (non-positive scalar, unknown mode, uninstalled
+        solver, non-bool flag, bad ``spectrum`` or ``spectrum_max_nodes``).
+    InfeasibleDesignError
+        :func:`check_structure` finds a structural impossibility.
     """
     sig = inspect.signature(design_eid_mrc).parameters
     defaults = {k: p.default for k, p in sig.items() if p.kind is p.KEYWORD_ONLY}
@@ -1107,7 +1168,29 @@ def design_options(plant: StochasticPlant, mrc: MRC, eid: EIDFilter, **kwargs) -
 
 def build_design_lmi(plant: StochasticPlant, mrc: MRC, eid: EIDFilter, opts: dict, *,
                      parametric: bool = False) -> DesignLMI:
-    """The :class:`~eidmrc_toolbox.lmi.DesignLMI` for validated ``opts``."""
+    """The :class:`~eidmrc_toolbox.lmi.DesignLMI` for validated ``opts``.
+
+    Parameters
+    ----------
+    plant : StochasticPlant
+        The plant to design for.
+    mrc : MRC
+        The modified repetitive controller.
+    eid : EIDFilter
+        The EID filter.
+    opts : dict
+        Options validated by :func:`design_options`. With ``objective="min_gain"``
+        and no ``gain_bound`` the gain cap is built at 1 (the bisection moves it).
+    parametric : bool
+        Make the cutoff scale and ``decay_rate`` cvxpy Parameters so that the
+        compiled problem can be re-solved for several cutoffs
+        (see :class:`~eidmrc_toolbox.lmi.DesignLMI`).
+
+    Returns
+    -------
+    DesignLMI
+        The unsolved cvxpy problem.
+    """
     bounded = opts["objective"] == "min_gain" or opts["gain_bound"] is not None
     return DesignLMI(
         plant, mrc, eid, tracking=opts["tracking"], sigma=opts["sigma"], rho=opts["rho"],
@@ -1120,7 +1203,40 @@ def build_design_lmi(plant: StochasticPlant, mrc: MRC, eid: EIDFilter, opts: dic
 
 def finish_design(lmi: DesignLMI, plant, mrc, eid, opts: dict, clock, *,
                   kappa: float | None = None, solves: int = 1) -> DesignResult:
-    """Gains, verification and result of a solved problem (shared with the cutoff search)."""
+    """Gains, verification and result of a solved problem (shared with the cutoff search).
+
+    Parameters
+    ----------
+    lmi : DesignLMI
+        The problem, already solved.
+    plant : StochasticPlant
+        The plant it was built for.
+    mrc : MRC
+        The MRC it was built for (with the cutoff that was solved for).
+    eid : EIDFilter
+        The EID filter it was built for.
+    opts : dict
+        Options validated by :func:`design_options`.
+    clock : tuple of float
+        ``(t0, t1, t2)`` from :func:`time.perf_counter`: start of the build,
+        end of the build and end of the solve; they give ``Timings``.
+    kappa : float, optional
+        The gain scale found by ``objective="min_gain"`` (stored in
+        ``SolverInfo.gain_scale``).
+    solves : int
+        Number of solver calls that led to this result.
+
+    Returns
+    -------
+    DesignResult
+        Gains, closed loop, certificate, verification report (``None`` when
+        ``opts["verify"]`` is false), solver information and timings.
+
+    Raises
+    ------
+    VerificationError
+        Verification failed and ``opts["raise_on_failure"]`` is true.
+    """
     t0, t1, t2 = clock
     gains = lmi.gains()
     cl = closed_loop(plant, mrc, eid, gains, tracking=opts["tracking"])

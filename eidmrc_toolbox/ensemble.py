@@ -128,6 +128,39 @@ def run_options(
 ) -> RunOptions:
     """Validate the common keyword arguments of the simulation functions.
 
+    Parameters
+    ----------
+    dt : float
+        Integration step (s), positive and at most ``t_final``.
+    t_final : float
+        Horizon (s), positive. The run has ``ceil(t_final / dt)`` steps
+        (``t_final / dt`` rounded when it is an integer up to rounding).
+    method : {"exponential", "euler"}
+        Integration method (:mod:`eidmrc_toolbox.integrators`).
+    n_paths : int
+        Number of Monte Carlo paths, at least 1.
+    seed : int, numpy.random.SeedSequence or None
+        Root seed; a non-negative int or ``None`` (fresh entropy) becomes a
+        :class:`numpy.random.SeedSequence`.
+    record_every : int, optional
+        Keep every ``record_every``-th step, at most the number of steps;
+        default about 6000 recorded samples.
+    chunk_size : int
+        Paths integrated together per chunk, at least 1.
+    noise : bool
+        Keep the diffusion term (``False``: deterministic run).
+    executor : concurrent.futures.Executor, optional
+        Runs the chunks; ``None`` runs them serially.
+    progress : bool or callable, optional
+        ``callable(fraction)``, ``True`` for a :class:`StderrProgress` bar, or
+        ``None``/``False`` for none.
+
+    Returns
+    -------
+    RunOptions
+        The validated options with the step count ``n_steps`` and the root
+        seed as a :class:`numpy.random.SeedSequence`.
+
     Raises
     ------
     InputError

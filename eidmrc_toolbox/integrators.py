@@ -82,6 +82,20 @@ def linear_coupling_matrix(nonlinearity, n: int) -> np.ndarray | None:
     Only :class:`~eidmrc_toolbox.plant.LinearStateCoupling` is recognised
     (``H = gain * direction e_source'``); any other callable returns ``None``
     and is integrated explicitly.
+
+    Parameters
+    ----------
+    nonlinearity : callable or None
+        The plant nonlinearity ``Hf(t, x)`` (``plant.nonlinearity``).
+    n : int
+        Number of plant states; a coupling whose ``direction`` does not have
+        ``n`` entries is not recognised.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        ``H`` of shape (n, n), or ``None`` when ``Hf`` is not a recognised
+        linear coupling (including ``nonlinearity=None``).
     """
     if isinstance(nonlinearity, LinearStateCoupling) and nonlinearity.direction.size == n:
         return nonlinearity.matrix(n)
@@ -199,6 +213,25 @@ def discretise(
     system: LinearDelaySDE, dt: float, method: str, *, noise: bool = True
 ) -> Discretisation:
     """Step matrices of ``system`` for step ``dt`` (see the module docstring).
+
+    Parameters
+    ----------
+    system : LinearDelaySDE
+        The system to discretise.
+    dt : float
+        Step size ``Δ`` (positive; validated by the callers).
+    method : {"exponential", "euler"}
+        Exponential integrator with first-order holds, or Euler-Maruyama.
+    noise : bool
+        Keep the diffusion term; with ``False`` the step has no noise columns
+        (``Psi`` is empty) and paths are deterministic.
+
+    Returns
+    -------
+    Discretisation
+        ``Phi``, ``Psi`` and the hold matrices ``G0, G1`` (inputs),
+        ``D0, D1`` (delayed output; ``None`` without delay) and ``H0``
+        (nonlinearity; ``None`` without one), plus ``P / dt``.
 
     Raises
     ------
@@ -425,6 +458,37 @@ def integrate_blocks(
     current state (inputs, delayed outputs, Wiener increments) is filled in
     for a whole block at once. Two calls per step (a multiply and a
     ``dgemm``), no allocation.
+
+    Parameters
+    ----------
+    system : LinearDelaySDE
+        The system to integrate (initial state ``system.z0`` for every path).
+    disc : Discretisation
+        Its step matrices from :func:`discretise`.
+    n_steps : int
+        Number of steps from ``t = 0``.
+    seeds : list of numpy.random.SeedSequence
+        One seed per path of the chunk; path ``i`` draws its Wiener increments
+        from a generator seeded by ``seeds[i]``. ``len(seeds)`` is the number
+        of paths.
+    on_block : callable, optional
+        ``on_block(steps_done)``, called after each block (progress reports).
+
+    Yields
+    ------
+    n0 : int
+        Global step index of the block's first state.
+    Z : numpy.ndarray
+        States at steps ``n0 .. n0+b``, shape (b+1, N, paths); a view of a
+        buffer that the next iteration overwrites.
+    g : numpy.ndarray
+        Inputs ``g(t)`` at those steps, shape (b+1, ng).
+
+    Raises
+    ------
+    DimensionError
+        The nonlinearity returns an array of the wrong shape for a batch of
+        states.
     """
     n_paths, N, dt = len(seeds), system.order, disc.dt
     cols = disc.noise_cols

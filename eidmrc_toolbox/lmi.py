@@ -935,6 +935,19 @@ def reduced_indices(cl: ClosedLoop, formulation: str = "exact") -> np.ndarray:
     All of ``psi``; the delayed ``xm``; the noise rows of ``xd`` and ``xm``;
     (exact) the Q row of ``xm``. The other rows are decoupled or, for the Q
     rows of ``xo, xd, xe``, handled by :func:`complete_certificate`.
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+        The closed loop; its ``partition`` locates ``xd`` and ``xm``.
+    formulation : {"exact", "paper"}
+        ``"exact"`` also keeps the Q row of ``xm`` (4N-row LMI); any other
+        value is treated as the paper's 3N-row LMI.
+
+    Returns
+    -------
+    numpy.ndarray
+        Integer row (and column) indices into :func:`lmi_matrix`, in order.
     """
     N, part = cl.order, cl.partition
     xm = np.arange(part["xm"].start, part["xm"].stop)
@@ -966,6 +979,24 @@ def complete_certificate(cl: ClosedLoop, X_tilde: np.ndarray, Y4: np.ndarray,
 
     If the reduced LMI is ``<= -delta I``, (E) holds with this ``Y~`` (its extra
     term ``diag(X~i Yi^{-1} X~i)`` is ``(delta / 2) I``).
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+        The closed loop; its ``partition`` locates ``xm``.
+    X_tilde : numpy.ndarray
+        ``X~`` (N, N) of the certificate.
+    Y4 : numpy.ndarray
+        The ``xm`` block of ``Y~`` (k, k), as found by the solver.
+    delta : float
+        Positive margin of the reduced LMI (``<= -delta I``).
+
+    Returns
+    -------
+    numpy.ndarray
+        The symmetric (N, N) ``Y~``: ``(2 / delta) X~o^2`` on the leading
+        ``xo, xd, xe`` block (``X~o`` the leading block of ``X~``), ``Y4`` on
+        the ``xm`` block, zero elsewhere.
     """
     Y = np.zeros_like(X_tilde)
     xm = cl.partition["xm"]
@@ -992,7 +1023,29 @@ def _ms_blocks(cl: ClosedLoop, decay_rate: float):
 
 def mean_square_matrix(cl: ClosedLoop, Pb: np.ndarray, Qm: np.ndarray, *,
                        decay_rate: float = 0.0) -> np.ndarray:
-    """``[[Pb A + A' Pb + E Qm E' + AS' Pb AS, Pb Bd], [*, -Qm]]`` in numpy (see below)."""
+    """``[[Pb A + A' Pb + E Qm E' + AS' Pb AS, Pb Bd], [*, -Qm]]`` in numpy (see below).
+
+    The matrix of :func:`mean_square_lmi` at given values, for checking a
+    certificate without a solver.
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+        The closed loop: ``A = Ahat``, ``AS = AShat`` and
+        ``Bd = Bhat[:, xm]`` (``E`` selects the ``xm`` states).
+    Pb : numpy.ndarray
+        Full symmetric (N, N) Lyapunov matrix.
+    Qm : numpy.ndarray
+        Symmetric (k, k) ``xm`` part of ``Qb``.
+    decay_rate : float
+        ``alpha >= 0``: uses ``Ahat + alpha I`` and ``e^{alpha P} Bhat``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The symmetric (N + k, N + k) matrix; the certificate holds when it is
+        negative definite.
+    """
     A, Bd, E = _ms_blocks(cl, decay_rate)
     top = Pb @ A + A.T @ Pb + E @ Qm @ E.T + cl.As.T @ Pb @ cl.As
     off = Pb @ Bd
@@ -1010,9 +1063,24 @@ def mean_square_lmi(cl: ClosedLoop, *, margin: float = 1e-6,
     ``Qm`` the Schur complement of a full ``Qb``). Feasible iff the functional
     (19) with some full ``Pb``, ``Qb`` proves mean-square stability.
 
+    Parameters
+    ----------
+    cl : ClosedLoop
+        The closed loop with fixed gains.
+    margin : float
+        The strict LMI is imposed as ``<= -margin I`` (units of ``Pb >= I``).
+    decay_rate : float
+        ``alpha >= 0``: uses ``Ahat + alpha I`` and ``e^{alpha P} Bhat``, so a
+        solution also proves ``E|psi|^2`` decays like ``e^{-2 alpha t}``.
+
     Returns
     -------
-    (cvxpy.Problem, Pb, Qm)
+    problem : cvxpy.Problem
+        A feasibility problem (objective zero), not yet solved.
+    Pb : cvxpy.Variable
+        Symmetric (N, N) variable.
+    Qm : cvxpy.Variable
+        Symmetric (k, k) variable.
 
     Examples
     --------

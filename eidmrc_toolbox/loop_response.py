@@ -606,6 +606,22 @@ def loop_shape_grid(mrc: MRC, points_per_harmonic: int = 64, upper: float | None
     MRC cutoff): the loop gain wiggles at every harmonic, and crossings between
     grid points further apart than a wiggle are missed.
 
+    Parameters
+    ----------
+    mrc : MRC
+        The repetitive controller; its fundamental ``w0 = 2 pi / P``, cutoffs
+        and :meth:`MRC.frequency_grid` set the grid.
+    points_per_harmonic : int
+        Linear grid points per harmonic spacing ``w0``.
+    upper : float, optional
+        Top of the linear grid (rad/s); default twice the largest magnitude of
+        an eigenvalue of ``mrc.wm``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Sorted unique positive frequencies (rad/s).
+
     Examples
     --------
     >>> g = loop_shape_grid(MRC(2.0, 10.0), points_per_harmonic=4)

@@ -489,10 +489,27 @@ def pade_validity(order: int, delay: float, tol: float = PADE_TOL) -> float:
 def pade_order(omega_max: float, delay: float, tol: float = PADE_TOL) -> int:
     """Smallest Padé order that follows ``e^{-s delay}`` within ``tol`` up to ``omega_max``.
 
+    Parameters
+    ----------
+    omega_max : float
+        Highest frequency (rad/s, positive) that must be followed.
+    delay : float
+        The delay (s, positive).
+    tol : float
+        Largest absolute error ``|R_N(jw) - e^{-jw delay}|`` allowed on
+        ``[0, omega_max]``, in ``(0, 1)``; default :data:`PADE_TOL`.
+
+    Returns
+    -------
+    int
+        The order, between 1 and :data:`MAX_PADE_ORDER`.
+
     Raises
     ------
     InputError
-        When no order up to :data:`MAX_PADE_ORDER` is enough (``argument="omega_max"``).
+        Non-positive or non-finite ``omega_max`` or ``delay``, ``tol`` outside
+        ``(0, 1)``, or no order up to :data:`MAX_PADE_ORDER` is enough
+        (``argument="omega_max"``).
 
     Examples
     --------
@@ -548,6 +565,29 @@ def as_omega(value, name: str = "omega", *, allow_scalar: bool = False) -> np.nd
     """Validate a frequency grid: finite, positive, strictly increasing (rad/s).
 
     ``allow_scalar`` accepts a single frequency (a range's upper end).
+
+    Parameters
+    ----------
+    value : array_like
+        The frequencies (rad/s).
+    name : str
+        Argument name used in error messages.
+    allow_scalar : bool
+        Accept a scalar (returned as a one-entry grid).
+
+    Returns
+    -------
+    numpy.ndarray
+        Read-only 1-D float array of the frequencies.
+
+    Raises
+    ------
+    InputError
+        ``value`` is ``None``, a scalar (unless ``allow_scalar``), empty,
+        non-numeric or non-finite, has non-positive entries or is not strictly
+        increasing.
+    DimensionError
+        ``value`` is not a vector.
     """
     if value is None:
         raise InputError(f"{name} must be given", argument=name)

@@ -19,7 +19,24 @@ __all__ = ["LinearStateCoupling", "StochasticPlant", "signal_names"]
 
 
 def signal_names(prefix: str, count: int) -> list[str]:
-    """python-control style indexed signal names: ``prefix[0]``, ``prefix[1]``, ..."""
+    """python-control style indexed signal names: ``prefix[0]``, ``prefix[1]``, ...
+
+    Parameters
+    ----------
+    prefix : str
+        Signal name without index (``"u"``, ``"y"``, ...).
+    count : int
+        Number of names; zero or a negative count gives an empty list.
+
+    Returns
+    -------
+    list of str
+
+    Examples
+    --------
+    >>> signal_names("u", 2)
+    ['u[0]', 'u[1]']
+    """
     return [f"{prefix}[{i}]" for i in range(count)]
 
 

@@ -45,8 +45,31 @@ ESTIMATION_WINDOW = (16.0, 45.0)
 def window_summary(result: TimeSeriesResult, windows, name: str = "e") -> list[dict[str, Any]]:
     """RMS and peak of ``name`` per window and channel (path-averaged RMS, worst-path peak).
 
-    Windows that contain no recorded sample are skipped. The last window is
-    closed when it ends at the final recorded time.
+    Windows that start at or after the final recorded time are skipped. A
+    window that ends at or after the final recorded time is closed there (it
+    includes the last sample); the others are ``[start, stop)``.
+
+    Parameters
+    ----------
+    result : TimeSeriesResult
+        A recorded simulation (any number of paths).
+    windows : iterable of (float, float)
+        ``(start, stop)`` time windows in seconds.
+    name : str
+        The recorded signal to summarise, e.g. ``"e"`` or ``"u"``.
+
+    Returns
+    -------
+    list of dict
+        One dict per window kept: ``"window"`` ``[start, min(stop, t_end)]``,
+        ``"rms"`` the RMS over time and paths per channel, ``"peak"`` the
+        largest ``|.|`` over time and paths per channel (lists of float).
+
+    Raises
+    ------
+    InputError
+        Unknown ``name``, a window with ``start >= stop``, or a window before
+        the final time that contains no recorded sample.
     """
     rows = []
     t_end = float(result.t[-1])

@@ -19,7 +19,25 @@ TRACKING_MODES = ("state", "output")
 
 
 def tracking_matrix(plant: StochasticPlant, tracking: str) -> np.ndarray:
-    """``T`` with ``e = r - T x``: the identity for state tracking, ``C`` for output tracking."""
+    """``T`` with ``e = r - T x``: the identity for state tracking, ``C`` for output tracking.
+
+    Parameters
+    ----------
+    plant : StochasticPlant
+        The plant (``n`` states, output matrix ``C``).
+    tracking : {"state", "output"}
+        What the reference is compared with.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``I_n`` (n, n) for ``"state"``, a copy of ``C`` (q, n) for ``"output"``.
+
+    Raises
+    ------
+    InputError
+        ``tracking`` is neither ``"state"`` nor ``"output"``.
+    """
     if tracking == "state":
         return np.eye(plant.n)
     if tracking == "output":

@@ -172,6 +172,32 @@ def sdo_system(scenario: Scenario, sdo: SDOParameters) -> LinearDelaySDE:
     """The SDO loop on ``scenario``'s plant as a linear SDE in ``z = [x, v]`` (no delay).
 
     With ``u = (K + V L) x - V v`` the drift is ``dv = [(L A + L B1 K - G L) x + G v + L Hf] dt``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Plant, reference, disturbance, initial state and tracking mode. The
+        reference enters only the recorded error ``e``; the MRC and EID
+        filter are not used.
+    sdo : SDOParameters
+        The SDO controller (``K``, ``L``, ``G``, ``V``).
+
+    Returns
+    -------
+    LinearDelaySDE
+        The loop without delay line, with ``z0 = [x0, L x0]`` (no initial
+        disturbance estimate) and recordable outputs ``x``, ``u``,
+        ``xi_hat``, ``d_hat`` and ``e``. A
+        :class:`~eidmrc_toolbox.plant.LinearStateCoupling` ``Hf`` is folded
+        into the drift; any other ``Hf`` is kept as an explicit nonlinearity.
+
+    Raises
+    ------
+    InputError
+        ``scenario`` is not a :class:`Scenario` or ``sdo`` not
+        :class:`SDOParameters`.
+    DimensionError
+        ``sdo.K`` does not have shape (m, n) for the plant.
     """
     if not isinstance(scenario, Scenario):
         raise InputError(
@@ -235,9 +261,41 @@ def simulate_sdo(
     same ``seed`` and ``dt`` the paths see the same Wiener increments as the
     EID runs, so estimates can be compared path by path.
 
+    Parameters
+    ----------
+    scenario : Scenario
+        Plant, disturbance, reference (for the recorded error only), initial
+        state and horizon; the MRC and EID filter are not used.
+    sdo : SDOParameters
+        The SDO controller, e.g. ``f18().sdo``.
+    t_final : float, optional
+        Horizon; defaults to ``scenario.t_final``.
+    dt : float
+        Integration step (the loop has no delay, so no ``P / dt`` bound).
+    n_paths : int
+        Monte Carlo paths, integrated together (vectorised).
+    seed : int, numpy.random.SeedSequence or None
+        Root seed; path ``i`` uses ``SeedSequence(entropy, spawn_key=(i,))``.
+    method : {"exponential", "euler"}
+        See :mod:`eidmrc_toolbox.integrators`.
+    record_every : int, optional
+        Keep every ``record_every``-th step (default: about 6000 samples).
+    noise : bool
+        ``False`` drops the diffusion ``AS x dw`` (deterministic run).
+    chunk_size, executor, progress
+        As for :func:`~eidmrc_toolbox.simulate.simulate`.
+
     Returns
     -------
     SDOResult
+
+    Raises
+    ------
+    InputError, DimensionError
+        Invalid arguments (named in the error), including an unstable
+        Euler-Maruyama step.
+    ConvergenceError
+        The state became non-finite (unstable loop or too large a step).
 
     Examples
     --------

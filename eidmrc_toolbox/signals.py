@@ -237,6 +237,23 @@ def as_signal(name: str, value, dim: int) -> Signal:
     value of the wrong size raises :class:`DimensionError`, a non-numeric or
     non-finite one :class:`InputError`, both naming ``name``.
 
+    Parameters
+    ----------
+    name : str
+        Argument name used in error messages (e.g. ``"reference"``).
+    value : Signal, None, 0, array_like, sequence of Signal or callable
+        The signal. A constant vector becomes a :class:`Stack` of
+        :class:`Constant` channels; a sequence of signals becomes a
+        :class:`Stack`.
+    dim : int
+        Required dimension of the signal.
+
+    Returns
+    -------
+    Signal
+        ``Zero(dim)`` for ``None`` or ``0``, ``value`` itself for a
+        :class:`Signal`, otherwise a new signal wrapping ``value``.
+
     Raises
     ------
     DimensionError
@@ -271,7 +288,25 @@ def as_signal(name: str, value, dim: int) -> Signal:
 
 
 def evaluate(signal: Signal, timepts) -> np.ndarray:
-    """Evaluate ``signal`` on ``timepts`` (shape (N,)) -> array (N, dim)."""
+    """Evaluate ``signal`` on ``timepts`` (shape (N,)) -> array (N, dim).
+
+    Parameters
+    ----------
+    signal : Signal
+        The signal to evaluate.
+    timepts : array_like
+        Times (s); a scalar or any array is flattened to (N,).
+
+    Returns
+    -------
+    numpy.ndarray
+        Values of shape (N, dim), one row per time, even for a single time.
+
+    Raises
+    ------
+    InputError
+        ``timepts`` is non-numeric or not finite (``argument="t"``).
+    """
     t = _times(timepts).reshape(-1)
     return signal._evaluate(t)
 

@@ -197,6 +197,23 @@ def nodes_for_frequency(omega: float, tau: float) -> int:
     reference interval, and Chebyshev interpolation converges geometrically
     once the degree exceeds it.
 
+    Parameters
+    ----------
+    omega : float
+        Largest ``|Im s|`` (rad/s) to resolve; zero allowed.
+    tau : float
+        The delay (s), positive.
+
+    Returns
+    -------
+    int
+        Number of Chebyshev nodes, at least 16.
+
+    Raises
+    ------
+    InputError
+        Negative or non-finite ``omega``, non-positive or non-finite ``tau``.
+
     Examples
     --------
     >>> nodes_for_frequency(100.0, 2.0)
@@ -541,6 +558,34 @@ def delay_spectrum(
     :func:`delay_spectrum_matrices` for the parameters and the module notes for
     the method and what is certified.
 
+    Parameters
+    ----------
+    cl : ClosedLoop
+        The closed loop (anything with ``.A``, ``.Ad`` and ``.delay``).
+    count : int
+        How many rightmost roots to report (one more to complete a conjugate pair).
+    nodes : int, optional
+        Force the number of Chebyshev nodes (at least 2); default automatic.
+    tol : float
+        Agreement required between two discretisations (relative).
+    strict : bool
+        Raise :class:`ConvergenceError` when not converged (else return
+        ``converged=False``).
+    max_nodes : int
+        Largest number of nodes the automatic choice may use.
+
+    Returns
+    -------
+    DelaySpectrum
+
+    Raises
+    ------
+    InputError, DimensionError
+        ``cl`` lacks ``.A``, ``.Ad`` or ``.delay``, or bad keyword values (as for
+        :func:`delay_spectrum_matrices`).
+    ConvergenceError
+        ``strict`` and the spectrum did not converge.
+
     Examples
     --------
     >>> from eidmrc_toolbox import closed_loop
@@ -596,7 +641,35 @@ def spectral_abscissa(
 
 
 def delay_independent_check_matrices(A, Ad, omega=None) -> DelayIndependentResult:
-    """Delay-independent stability of plain matrices (see :func:`delay_independent_check`)."""
+    """Delay-independent stability of plain matrices (see :func:`delay_independent_check`).
+
+    Parameters
+    ----------
+    A : array_like, shape (N, N)
+        Matrix on ``psi(t)``.
+    Ad : array_like, shape (N, N)
+        Matrix on ``psi(t - tau)``.
+    omega : array_like, optional
+        Frequencies (rad/s) where ``rho((jwI - A)^{-1} Ad)`` is evaluated; their
+        absolute values are sorted and deduplicated and non-positive ones
+        dropped. Default: a logarithmic grid (200 per decade) from 1e-3 rad/s
+        to ten times the largest ``|eig(A)|`` (at least 10 rad/s), plus the
+        imaginary parts of the eigenvalues of ``A``.
+
+    Returns
+    -------
+    DelayIndependentResult
+        ``stable_for_all_delays`` is true iff ``A`` and ``A + Ad`` are Hurwitz
+        and the peak of ``rho`` (refined around the grid maximum) is below one.
+
+    Raises
+    ------
+    InputError
+        Non-numeric or non-finite matrices, or an empty, non-numeric or
+        non-finite ``omega``.
+    DimensionError
+        ``A`` not square, or ``Ad`` not of the shape of ``A``.
+    """
     A = as_matrix("A", A, square=True)
     Ad = as_matrix("Ad", Ad, shape=A.shape)
     eigA = np.linalg.eigvals(A)

@@ -127,7 +127,27 @@ def plot_tracking(results, *, path: int = 0, channels=None) -> Figure:
 
 
 def plot_tracking_error(results, *, path: int = 0) -> Figure:
-    """Tracking error ``e = r - T x`` per channel, one line per result (Fig. 5)."""
+    """Tracking error ``e = r - T x`` per channel, one line per result (Fig. 5).
+
+    Parameters
+    ----------
+    results : SimulationResult, sequence or mapping label -> SimulationResult
+        One line per result in every axes. A mapping's keys are the legend
+        labels; otherwise results are labelled "With EID" / "Without EID".
+    path : int
+        Which Monte Carlo path to show (the same index in every result).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One axes per tracking channel (``axes[i, 0]`` shows ``e[i]``).
+
+    Raises
+    ------
+    InputError
+        ``results`` is not a result, a sequence or a mapping of results, or
+        ``path`` is not a path index of every result.
+    """
     items = _as_mapping(results)
     k = next(iter(items.values())).e.shape[2]
     fig, axes = _grid(k)
@@ -142,7 +162,27 @@ def plot_tracking_error(results, *, path: int = 0) -> Figure:
 
 
 def plot_control(results, *, path: int = 0) -> Figure:
-    """Control signals ``u`` per input, one line per result (Fig. 6)."""
+    """Control signals ``u`` per input, one line per result (Fig. 6).
+
+    Parameters
+    ----------
+    results : SimulationResult, sequence or mapping label -> SimulationResult
+        One line per result in every axes. A mapping's keys are the legend
+        labels; otherwise results are labelled "With EID" / "Without EID".
+    path : int
+        Which Monte Carlo path to show (the same index in every result).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One axes per plant input (``axes[i, 0]`` shows ``u[i]``).
+
+    Raises
+    ------
+    InputError
+        ``results`` is not a result, a sequence or a mapping of results, or
+        ``path`` is not a path index of every result.
+    """
     items = _as_mapping(results)
     m = next(iter(items.values())).u.shape[2]
     fig, axes = _grid(m)
@@ -197,6 +237,30 @@ def plot_estimate_comparison(
 
     Each axes holds ``d_eq`` (dashed), the EID estimate (``ye`` or ``w_hat``)
     and the SDO's ``d_hat``.
+
+    Parameters
+    ----------
+    eid_result : SimulationResult
+        Simulation of the EID-MRC loop (provides ``d_eq`` and the estimate).
+    sdo_result : SDOResult
+        Simulation of the SDO baseline (provides ``d_hat``), with the same
+        number of input channels.
+    path : int
+        Which Monte Carlo path to show (the same index in both results).
+    eid_estimate : {"ye", "w_hat"}
+        The filtered estimate fed back (10) or the raw estimate (9).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One axes per input channel, with the lines ``d_eq[i]``, ``EID`` and
+        ``SDO``.
+
+    Raises
+    ------
+    InputError
+        Wrong result types, an unknown ``eid_estimate``, a ``path`` outside
+        either result, or results with different numbers of input channels.
     """
     if not isinstance(eid_result, SimulationResult):
         raise InputError("eid_result must be a SimulationResult", argument="eid_result")
