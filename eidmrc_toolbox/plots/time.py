@@ -126,6 +126,21 @@ def plot_tracking(results, *, path: int = 0, channels=None) -> Figure:
     return fig
 
 
+def _overlay(results, name: str, path: int) -> Figure:
+    """One axes per channel of signal ``name``, one line per result."""
+    items = _as_mapping(results)
+    dim = next(iter(items.values())).signal(name).shape[2]
+    fig, axes = _grid(dim)
+    for label, res in items.items():
+        p = _check_path(res, path)
+        for i in range(dim):
+            axes[i, 0].plot(res.t, res.signal(name)[:, p, i], label=label)
+    for i in range(dim):
+        axes[i, 0].set_ylabel(f"{name}[{i}]")
+        axes[i, 0].legend(loc="upper right", fontsize="small")
+    return fig
+
+
 def plot_tracking_error(results, *, path: int = 0) -> Figure:
     """Tracking error ``e = r - T x`` per channel, one line per result (Fig. 5).
 
@@ -148,17 +163,7 @@ def plot_tracking_error(results, *, path: int = 0) -> Figure:
         ``results`` is not a result, a sequence or a mapping of results, or
         ``path`` is not a path index of every result.
     """
-    items = _as_mapping(results)
-    k = next(iter(items.values())).e.shape[2]
-    fig, axes = _grid(k)
-    for label, res in items.items():
-        p = _check_path(res, path)
-        for i in range(k):
-            axes[i, 0].plot(res.t, res.e[:, p, i], label=label)
-    for i in range(k):
-        axes[i, 0].set_ylabel(f"e[{i}]")
-        axes[i, 0].legend(loc="upper right", fontsize="small")
-    return fig
+    return _overlay(results, "e", path)
 
 
 def plot_control(results, *, path: int = 0) -> Figure:
@@ -183,17 +188,7 @@ def plot_control(results, *, path: int = 0) -> Figure:
         ``results`` is not a result, a sequence or a mapping of results, or
         ``path`` is not a path index of every result.
     """
-    items = _as_mapping(results)
-    m = next(iter(items.values())).u.shape[2]
-    fig, axes = _grid(m)
-    for label, res in items.items():
-        p = _check_path(res, path)
-        for i in range(m):
-            axes[i, 0].plot(res.t, res.u[:, p, i], label=label)
-    for i in range(m):
-        axes[i, 0].set_ylabel(f"u[{i}]")
-        axes[i, 0].legend(loc="upper right", fontsize="small")
-    return fig
+    return _overlay(results, "u", path)
 
 
 def plot_disturbance_estimates(
