@@ -9,7 +9,7 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["SimulationResult", "TimeSeriesResult"]
+__all__ = ["RunInfo", "SimulationResult", "TimeSeriesResult"]
 
 
 class TimeSeriesResult:
@@ -85,8 +85,29 @@ class TimeSeriesResult:
         return np.abs(self.signal(name)[self.window_mask(window)]).max(axis=0)
 
 
+@dataclass(frozen=True, eq=False, kw_only=True)
+class RunInfo:
+    """How a recorded run was made (shared by the EID-MRC and SDO results).
+
+    Attributes
+    ----------
+    dt, method, record_every, n_steps : grid and integration method.
+    seed_entropy, spawn_key : ``SeedSequence(seed_entropy, spawn_key=spawn_key)``
+        reproduces the run.
+    noise : whether the diffusion ``AS x dw`` was simulated.
+    """
+
+    dt: float
+    method: str
+    record_every: int
+    n_steps: int
+    seed_entropy: object
+    spawn_key: tuple
+    noise: bool
+
+
 @dataclass(frozen=True, eq=False)
-class SimulationResult(TimeSeriesResult):
+class SimulationResult(TimeSeriesResult, RunInfo):
     """Recorded EID-MRC loop; arrays are (time, path, channel).
 
     Attributes
@@ -127,12 +148,5 @@ class SimulationResult(TimeSeriesResult):
     r: np.ndarray
     wd: np.ndarray
     d_eq: np.ndarray
-    dt: float
-    method: str
-    record_every: int
-    n_steps: int
-    seed_entropy: object
-    spawn_key: tuple
     eid: bool
     tracking: str
-    noise: bool

@@ -46,7 +46,7 @@ from ._validation import as_matrix, as_positive_scalar
 from .ensemble import DEFAULT_CHUNK_SIZE, concatenate_records, make_job, run_chunks, run_options
 from .errors import DimensionError, InputError
 from .integrators import LinearDelaySDE, discretise, linear_coupling_matrix
-from .results import TimeSeriesResult
+from .results import RunInfo, TimeSeriesResult
 from .scenario import Scenario
 from .simulate import deterministic_signals, input_signal
 
@@ -135,7 +135,7 @@ class SDOParameters:
 
 
 @dataclass(frozen=True, eq=False)
-class SDOResult(TimeSeriesResult):
+class SDOResult(TimeSeriesResult, RunInfo):
     """Recorded SDO loop; arrays are (time, path, channel).
 
     Attributes
@@ -159,13 +159,6 @@ class SDOResult(TimeSeriesResult):
     r: np.ndarray
     wd: np.ndarray
     d_eq: np.ndarray
-    dt: float
-    method: str
-    record_every: int
-    n_steps: int
-    seed_entropy: object
-    spawn_key: tuple
-    noise: bool
 
 
 def sdo_system(scenario: Scenario, sdo: SDOParameters) -> LinearDelaySDE:
