@@ -58,6 +58,18 @@ class RunOptions:
     executor: Executor | None = field(default=None, compare=False)
     progress: Callable[[float], None] | None = field(default=None, compare=False)
 
+    def run_info(self) -> dict:
+        """The :class:`~eidmrc_toolbox.results.RunInfo` fields of a run with these options."""
+        return dict(
+            dt=self.dt,
+            method=self.method,
+            record_every=self.record_every,
+            n_steps=self.n_steps,
+            seed_entropy=self.seed_entropy,
+            spawn_key=tuple(self.seed.spawn_key),
+            noise=self.noise,
+        )
+
     @property
     def seed_entropy(self) -> int | Sequence[int]:
         """Entropy of the root seed: ``SeedSequence(seed_entropy)`` reproduces the run."""

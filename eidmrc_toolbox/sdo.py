@@ -311,11 +311,5 @@ def simulate_sdo(
     return SDOResult(
         t=opts.recorded_times,
         **recorded,
-        dt=opts.dt,
-        method=opts.method,
-        record_every=opts.record_every,
-        n_steps=opts.n_steps,
-        seed_entropy=opts.seed_entropy,
-        spawn_key=tuple(opts.seed.spawn_key),
-        noise=opts.noise,
+        **opts.run_info(),
     )

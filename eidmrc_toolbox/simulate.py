@@ -29,7 +29,6 @@ import numpy as np
 from .ensemble import (
     DEFAULT_CHUNK_SIZE,
     EnsembleStatistics,
-    RunOptions,
     check_windows,
     concatenate_records,
     make_job,
@@ -251,7 +250,7 @@ def simulate(
     recorded = concatenate_records(chunks, _PATH_FIELDS)
     recorded.update(deterministic_signals(sc, opts.recorded_times, opts.n_paths))
     return SimulationResult(
-        t=opts.recorded_times, **recorded, **_metadata(opts), eid=bool(eid),
+        t=opts.recorded_times, **recorded, **opts.run_info(), eid=bool(eid),
         tracking=sc.tracking,
     )
 
@@ -266,18 +265,6 @@ def _quantile_levels(value) -> np.ndarray:
             or np.any((levels < 0) | (levels > 1)) or np.any(np.diff(levels) <= 0)):
         raise InputError(message, argument="quantile_levels")
     return levels
-
-
-def _metadata(opts: RunOptions) -> dict:
-    return dict(
-        dt=opts.dt,
-        method=opts.method,
-        record_every=opts.record_every,
-        n_steps=opts.n_steps,
-        seed_entropy=opts.seed_entropy,
-        spawn_key=tuple(opts.seed.spawn_key),
-        noise=opts.noise,
-    )
 
 
 def simulate_ensemble(
