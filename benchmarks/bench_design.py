@@ -76,13 +76,26 @@ def child(n: int, solver: str) -> None:
     plant, mrc, eid = random_plant(n, seed=n)
     res = design_eid_mrc(plant, mrc, eid, solver=solver, raise_on_failure=False)
     t = res.timings
-    print(json.dumps({
-        "n": n, "solver": solver, "status": res.status, "lmi": res.solver.lmi_dimension,
-        "nv": res.solver.num_variables, "build": t.build, "solve": t.solve,
-        "solver_time": res.solver.solve_time, "iters": res.solver.num_iters,
-        "verify": t.verify, "total": t.total, "rss": rss_mb(), "rss_base": base,
-        "lmi_max_eig": res.verification.lmi_max_eig,
-    }))
+    print(
+        json.dumps(
+            {
+                "n": n,
+                "solver": solver,
+                "status": res.status,
+                "lmi": res.solver.lmi_dimension,
+                "nv": res.solver.num_variables,
+                "build": t.build,
+                "solve": t.solve,
+                "solver_time": res.solver.solve_time,
+                "iters": res.solver.num_iters,
+                "verify": t.verify,
+                "total": t.total,
+                "rss": rss_mb(),
+                "rss_base": base,
+                "lmi_max_eig": res.verification.lmi_max_eig,
+            }
+        )
+    )
 
 
 def median_timings(fn, repeats: int) -> dict:
@@ -96,23 +109,42 @@ def f18_designs(repeats: int) -> None:
     cases = [
         ("exact, feasibility (default)", {}),
         ("exact, min_gain, decay 0.01", dict(objective="min_gain", decay_rate=0.01)),
-        ("paper (as printed), svd", dict(ex.paper_parameters.as_kwargs(), formulation="paper",
-                                          structure="svd", raise_on_failure=False)),
+        (
+            "paper (as printed), svd",
+            dict(
+                ex.paper_parameters.as_kwargs(),
+                formulation="paper",
+                structure="svd",
+                raise_on_failure=False,
+            ),
+        ),
     ]
     design_eid_mrc(ex.plant, ex.mrc, ex.eid)  # warm imports and caches
     print(f"\n1. F-18 design (medians of {repeats}; ms)")
-    print(f"{'case':32s} {'build':>7s} {'solve':>7s} {'(solver)':>9s} {'verify':>7s} "
-          f"{'total':>7s}  status")
+    print(
+        f"{'case':32s} {'build':>7s} {'solve':>7s} {'(solver)':>9s} {'verify':>7s} "
+        f"{'total':>7s}  status"
+    )
     for name, kw in cases:
+
         def run(kw=kw):
             r = design_eid_mrc(ex.plant, ex.mrc, ex.eid, **kw)
             t = r.timings
-            return dict(build=t.build, solve=t.solve, verify=t.verify, total=t.total,
-                        solver=r.solver.solve_time, status=r.status)
+            return dict(
+                build=t.build,
+                solve=t.solve,
+                verify=t.verify,
+                total=t.total,
+                solver=r.solver.solve_time,
+                status=r.status,
+            )
+
         m = median_timings(run, repeats)
-        print(f"{name:32s} {1e3 * m['build']:7.1f} {1e3 * m['solve']:7.1f} "
-              f"{1e3 * m['solver']:9.1f} {1e3 * m['verify']:7.1f} {1e3 * m['total']:7.1f}  "
-              f"{m['status']}")
+        print(
+            f"{name:32s} {1e3 * m['build']:7.1f} {1e3 * m['solve']:7.1f} "
+            f"{1e3 * m['solver']:9.1f} {1e3 * m['verify']:7.1f} {1e3 * m['total']:7.1f}  "
+            f"{m['status']}"
+        )
     print("   target: default design total < 150 ms (min_gain is a bisection of ~12 solves)")
 
 
@@ -131,38 +163,54 @@ def resolve_ratio(count: int) -> None:
         walls.append(time.perf_counter() - t1)
         solver.append(lmi.problem.solver_stats.solve_time)
     ratio = np.array(walls) / np.array(solver)
-    print(f"\n2. Re-solves of one compiled F-18 problem ({count} cutoff scales, DPP: "
-          f"{lmi.problem.is_dpp()})")
-    print(f"   build + first solve {1e3 * first:.1f} ms; per re-solve: wall "
-          f"{1e3 * np.median(walls):.2f} ms, solver {1e3 * np.median(solver):.2f} ms, "
-          f"median ratio {np.median(ratio):.2f} (target <= 1.5)")
+    print(
+        f"\n2. Re-solves of one compiled F-18 problem ({count} cutoff scales, DPP: "
+        f"{lmi.problem.is_dpp()})"
+    )
+    print(
+        f"   build + first solve {1e3 * first:.1f} ms; per re-solve: wall "
+        f"{1e3 * np.median(walls):.2f} ms, solver {1e3 * np.median(solver):.2f} ms, "
+        f"median ratio {np.median(ratio):.2f} (target <= 1.5)"
+    )
 
 
 def scaling(sizes, solvers) -> None:
     print("\n3. Scaling, random plants, state tracking, m = q = ne = k = n (fresh process each)")
-    print(f"{'n':>3s} {'solver':>8s} {'LMI':>5s} {'vars':>6s} {'build':>7s} {'solve':>8s} "
-          f"{'(solver)':>9s} {'iters':>5s} {'verify':>7s} {'total':>8s} {'peak RSS':>9s} "
-          f"{'(+)':>7s} {'LMI eig':>9s}  status")
+    print(
+        f"{'n':>3s} {'solver':>8s} {'LMI':>5s} {'vars':>6s} {'build':>7s} {'solve':>8s} "
+        f"{'(solver)':>9s} {'iters':>5s} {'verify':>7s} {'total':>8s} {'peak RSS':>9s} "
+        f"{'(+)':>7s} {'LMI eig':>9s}  status"
+    )
     for n in sizes:
         for solver in solvers:
-            out = subprocess.run([sys.executable, __file__, "--child", str(n), solver],
-                                 capture_output=True, text=True, check=False)
+            out = subprocess.run(
+                [sys.executable, __file__, "--child", str(n), solver],
+                capture_output=True,
+                text=True,
+                check=False,
+            )
             try:
                 r = json.loads(out.stdout.strip().splitlines()[-1])
             except (IndexError, json.JSONDecodeError):
                 print(f"{n:3d} {solver:>8s}  failed: {out.stderr.strip().splitlines()[-1:]}")
                 continue
-            print(f"{n:3d} {solver:>8s} {r['lmi']:5d} {r['nv']:6d} {r['build']:7.3f} "
-                  f"{r['solve']:8.3f} {r['solver_time']:9.3f} {r['iters']:5d} "
-                  f"{r['verify']:7.3f} {r['total']:8.3f} {r['rss']:7.0f}MB "
-                  f"{r['rss'] - r['rss_base']:5.0f}MB {r['lmi_max_eig']:9.2g}  {r['status']}",
-                  flush=True)
-    print("   seconds; targets: n = 16 total < 10 s, n = 24 < 60 s; (+) = RSS above the "
-          "process after imports")
-    print("   note: Clarabel (default) is accurate but its time and memory grow steeply with n;"
-          " for n >= ~12\n   use design_eid_mrc(..., solver='SCS'). The result stays protected: "
-          "'LMI eig' is the\n   solver-free recomputation from the returned gains, and a design "
-          "that fails verification\n   is reported 'failed', never 'verified'.")
+            print(
+                f"{n:3d} {solver:>8s} {r['lmi']:5d} {r['nv']:6d} {r['build']:7.3f} "
+                f"{r['solve']:8.3f} {r['solver_time']:9.3f} {r['iters']:5d} "
+                f"{r['verify']:7.3f} {r['total']:8.3f} {r['rss']:7.0f}MB "
+                f"{r['rss'] - r['rss_base']:5.0f}MB {r['lmi_max_eig']:9.2g}  {r['status']}",
+                flush=True,
+            )
+    print(
+        "   seconds; targets: n = 16 total < 10 s, n = 24 < 60 s; (+) = RSS above the "
+        "process after imports"
+    )
+    print(
+        "   note: Clarabel (default) is accurate but its time and memory grow steeply with n;"
+        " for n >= ~12\n   use design_eid_mrc(..., solver='SCS'). The result stays protected: "
+        "'LMI eig' is the\n   solver-free recomputation from the returned gains, and a design "
+        "that fails verification\n   is reported 'failed', never 'verified'."
+    )
 
 
 def sweeps(points: int) -> None:
@@ -174,15 +222,20 @@ def sweeps(points: int) -> None:
     t1 = time.perf_counter()
     sel = select_cutoff(ex.plant, ex.mrc, ex.eid, **kw)
     t_sel = time.perf_counter() - t1
-    print(f"\n4. F-18 cutoff sweep, {points} scales in [0.01, 1], gain_bound = 100, "
-          "decay_rate = 1e-3")
-    print(f"   total {total:.2f} s ({1e3 * total / points:.1f} ms/point incl. the compile); "
-          f"per point: wall {1e3 * np.median(sw.wall_times):.1f} ms (solve + closed-loop LMI "
-          f"check), solver {1e3 * np.nanmedian(sw.solve_times):.1f} ms; "
-          f"{int(sw.feasible.sum())} feasible")
-    print(f"   select_cutoff: s = {sel.scale:.4f} (bracket {sel.bracket[0]:.4f}-"
-          f"{sel.bracket[1]:.4f}) in {len(sel.history)} solves, {t_sel:.2f} s with the "
-          f"final verification; status {sel.design.status}")
+    print(
+        f"\n4. F-18 cutoff sweep, {points} scales in [0.01, 1], gain_bound = 100, decay_rate = 1e-3"
+    )
+    print(
+        f"   total {total:.2f} s ({1e3 * total / points:.1f} ms/point incl. the compile); "
+        f"per point: wall {1e3 * np.median(sw.wall_times):.1f} ms (solve + closed-loop LMI "
+        f"check), solver {1e3 * np.nanmedian(sw.solve_times):.1f} ms; "
+        f"{int(sw.feasible.sum())} feasible"
+    )
+    print(
+        f"   select_cutoff: s = {sel.scale:.4f} (bracket {sel.bracket[0]:.4f}-"
+        f"{sel.bracket[1]:.4f}) in {len(sel.history)} solves, {t_sel:.2f} s with the "
+        f"final verification; status {sel.design.status}"
+    )
 
 
 def main() -> None:
@@ -195,8 +248,11 @@ def main() -> None:
     if args.child:
         child(int(args.child[0]), args.child[1])
         return
-    sizes = ([2, 4, 8] if args.quick else [2, 4, 8, 12, 16, 24]) if args.sizes is None else [
-        int(s) for s in args.sizes.split(",")]
+    sizes = (
+        ([2, 4, 8] if args.quick else [2, 4, 8, 12, 16, 24])
+        if args.sizes is None
+        else [int(s) for s in args.sizes.split(",")]
+    )
     f18_designs(3 if args.quick else 15)
     resolve_ratio(10 if args.quick else 40)
     sweeps(50)

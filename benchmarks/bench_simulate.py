@@ -96,32 +96,64 @@ def throughput(quick: bool) -> list[dict]:
     rows = []
     for n_paths in (1, 100, 1000):
         ours = _median_time(
-            lambda n=n_paths: simulate(ex, gains, dt=dt, t_final=n_steps * dt, n_paths=n,
-                                       seed=1, record_every=n_steps // 10, chunk_size=1000),
+            lambda n=n_paths: simulate(
+                ex,
+                gains,
+                dt=dt,
+                t_final=n_steps * dt,
+                n_paths=n,
+                seed=1,
+                record_every=n_steps // 10,
+                chunk_size=1000,
+            ),
             repeats,
         )
         base = _median_time(
             lambda n=n_paths: baseline_euler_maruyama(ex, gains, n, n_steps, dt, 1), repeats
         )
         ours_rate, base_rate = n_paths * n_steps / ours, n_paths * n_steps / base
-        rows.append({"n_paths": n_paths, "steps": n_steps, "ours_path_steps_per_s": ours_rate,
-                     "baseline_path_steps_per_s": base_rate, "ratio": ours_rate / base_rate})
+        rows.append(
+            {
+                "n_paths": n_paths,
+                "steps": n_steps,
+                "ours_path_steps_per_s": ours_rate,
+                "baseline_path_steps_per_s": base_rate,
+                "ratio": ours_rate / base_rate,
+            }
+        )
     return rows
 
 
 def wall_per_simulated_second(quick: bool) -> dict:
     ex = f18()
     horizon = 2.5 if quick else 6.0  # beyond P = 2 s, so the delay line works
-    exp = _median_time(lambda: simulate(ex, ex.paper_gains, dt=1e-4, t_final=horizon, seed=1,
-                                        record_every=100), 1 if quick else 3)
+    exp = _median_time(
+        lambda: simulate(ex, ex.paper_gains, dt=1e-4, t_final=horizon, seed=1, record_every=100),
+        1 if quick else 3,
+    )
     em_steps = 2000 if quick else 20000
     with warnings.catch_warnings():  # dt = 2e-5 is past half the stability limit, on purpose
         warnings.simplefilter("ignore", StepSizeWarning)
-        em = _median_time(lambda: simulate(ex, ex.paper_gains, dt=2e-5, t_final=em_steps * 2e-5,
-                                           seed=1, method="euler", record_every=100), 1)
+        em = _median_time(
+            lambda: simulate(
+                ex,
+                ex.paper_gains,
+                dt=2e-5,
+                t_final=em_steps * 2e-5,
+                seed=1,
+                method="euler",
+                record_every=100,
+            ),
+            1,
+        )
     exp_rate, em_rate = exp / horizon, em / (em_steps * 2e-5)
-    return {"exponential_dt": 1e-4, "euler_dt": 2e-5, "exponential_s_per_sim_s": exp_rate,
-            "euler_s_per_sim_s": em_rate, "ratio": em_rate / exp_rate}
+    return {
+        "exponential_dt": 1e-4,
+        "euler_dt": 2e-5,
+        "exponential_s_per_sim_s": exp_rate,
+        "euler_s_per_sim_s": em_rate,
+        "ratio": em_rate / exp_rate,
+    }
 
 
 def memory_child(n_paths: int, t_final: float, dt: float, traced: bool) -> None:
@@ -131,15 +163,26 @@ def memory_child(n_paths: int, t_final: float, dt: float, traced: bool) -> None:
         tracemalloc.start()
     t0 = time.perf_counter()
     windows = [(10, 15), (35, 45), (55, 60)] if t_final >= 60 else [(1, 2), (3, 4), (5, 6)]
-    st = simulate_ensemble(ex, ex.paper_gains, dt=dt, t_final=t_final, n_paths=n_paths, seed=7,
-                           windows=windows)
+    st = simulate_ensemble(
+        ex, ex.paper_gains, dt=dt, t_final=t_final, n_paths=n_paths, seed=7, windows=windows
+    )
     wall = time.perf_counter() - t0
     peak = tracemalloc.get_traced_memory()[1] / 2**20 if traced else None
     rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(json.dumps({"n_paths": n_paths, "t_final": t_final, "dt": dt, "wall_s": wall,
-                      "path_steps_per_s": n_paths * round(t_final / dt) / wall,
-                      "tracemalloc_peak_MB": peak, "ru_maxrss_MB": rss_kb / 1024,
-                      "rms_e_mean": [row["rms_mean"] for row in st.window_table()]}))
+    print(
+        json.dumps(
+            {
+                "n_paths": n_paths,
+                "t_final": t_final,
+                "dt": dt,
+                "wall_s": wall,
+                "path_steps_per_s": n_paths * round(t_final / dt) / wall,
+                "tracemalloc_peak_MB": peak,
+                "ru_maxrss_MB": rss_kb / 1024,
+                "rms_e_mean": [row["rms_mean"] for row in st.window_table()],
+            }
+        )
+    )
 
 
 def memory(quick: bool) -> tuple[dict, dict]:
@@ -151,9 +194,18 @@ def memory(quick: bool) -> tuple[dict, dict]:
     runs = []
     for traced in ("0", "1"):
         out = subprocess.run(
-            [sys.executable, __file__, "--memory-child", str(n_paths), str(t_final), "1e-4",
-             traced],
-            check=True, capture_output=True, text=True,
+            [
+                sys.executable,
+                __file__,
+                "--memory-child",
+                str(n_paths),
+                str(t_final),
+                "1e-4",
+                traced,
+            ],
+            check=True,
+            capture_output=True,
+            text=True,
         )
         runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
     return runs[0], runs[1]
@@ -162,8 +214,9 @@ def memory(quick: bool) -> tuple[dict, dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short smoke run")
-    parser.add_argument("--memory-child", nargs=4, metavar=("PATHS", "T", "DT", "TRACED"),
-                        help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--memory-child", nargs=4, metavar=("PATHS", "T", "DT", "TRACED"), help=argparse.SUPPRESS
+    )
     args = parser.parse_args()
     if args.memory_child:
         n, t, dt, traced = args.memory_child
@@ -172,17 +225,23 @@ def main() -> None:
     print("1. throughput at dt = 2e-5 (medians), ours vs plain NumPy Euler-Maruyama")
     print(f"{'paths':>6} {'ours path-steps/s':>18} {'baseline':>12} {'ratio':>7}")
     for row in throughput(args.quick):
-        print(f"{row['n_paths']:>6} {row['ours_path_steps_per_s']:>18.3e} "
-              f"{row['baseline_path_steps_per_s']:>12.3e} {row['ratio']:>7.1f}")
+        print(
+            f"{row['n_paths']:>6} {row['ours_path_steps_per_s']:>18.3e} "
+            f"{row['baseline_path_steps_per_s']:>12.3e} {row['ratio']:>7.1f}"
+        )
     w = wall_per_simulated_second(args.quick)
     print("2. one path, wall seconds per simulated second at each method's usable dt")
-    print(f"   exponential dt=1e-4: {w['exponential_s_per_sim_s']:.3f}   "
-          f"euler dt=2e-5: {w['euler_s_per_sim_s']:.3f}   ratio {w['ratio']:.1f}")
+    print(
+        f"   exponential dt=1e-4: {w['exponential_s_per_sim_s']:.3f}   "
+        f"euler dt=2e-5: {w['euler_s_per_sim_s']:.3f}   ratio {w['ratio']:.1f}"
+    )
     m, traced = memory(args.quick)
-    print(f"3. simulate_ensemble {m['n_paths']} paths x {m['t_final']:g} s at dt = {m['dt']:g}: "
-          f"{m['wall_s']:.1f} s wall, {m['path_steps_per_s']:.3e} path-steps/s, "
-          f"ru_maxrss {m['ru_maxrss_MB']:.0f} MB; traced run: tracemalloc peak "
-          f"{traced['tracemalloc_peak_MB']:.0f} MB, ru_maxrss {traced['ru_maxrss_MB']:.0f} MB")
+    print(
+        f"3. simulate_ensemble {m['n_paths']} paths x {m['t_final']:g} s at dt = {m['dt']:g}: "
+        f"{m['wall_s']:.1f} s wall, {m['path_steps_per_s']:.3e} path-steps/s, "
+        f"ru_maxrss {m['ru_maxrss_MB']:.0f} MB; traced run: tracemalloc peak "
+        f"{traced['tracemalloc_peak_MB']:.0f} MB, ru_maxrss {traced['ru_maxrss_MB']:.0f} MB"
+    )
     print(f"   mean RMS of e per window: {np.round(m['rms_e_mean'], 4).tolist()}")
 
 

@@ -128,9 +128,7 @@ def as_vector(name: str, value: Any, *, size: int | None = None) -> np.ndarray:
     if arr.ndim != 1:
         raise DimensionError(f"{name} must be a vector; got shape {arr.shape}", argument=name)
     if size is not None and arr.size != size:
-        raise DimensionError(
-            f"{name} must have {size} entries; got {arr.size}", argument=name
-        )
+        raise DimensionError(f"{name} must have {size} entries; got {arr.size}", argument=name)
     return frozen_array(arr)
 
 
@@ -194,7 +192,5 @@ def check_callable(name: str, value: Any) -> Callable:
         ``value`` is not callable.
     """
     if not callable(value):
-        raise InputError(
-            f"{name} must be callable; got {type(value).__name__}", argument=name
-        )
+        raise InputError(f"{name} must be callable; got {type(value).__name__}", argument=name)
     return value

@@ -52,8 +52,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser("simulate", help="simulate the loop; write arrays, summary and plots")
     _scenario_arg(sim)
-    sim.add_argument("--gains", required=True,
-                     help="gains JSON (from `eidmrc design`) or 'paper' for the example's")
+    sim.add_argument(
+        "--gains",
+        required=True,
+        help="gains JSON (from `eidmrc design`) or 'paper' for the example's",
+    )
     sim.add_argument("--out", required=True, type=Path)
     sim.add_argument("--no-eid", action="store_true", help="u = ue (no EID compensation)")
     sim.add_argument("--dt", type=float, default=1e-4)
@@ -116,14 +119,21 @@ def _cmd_reproduce(args) -> int:
 
     if args.dt is not None and args.dt <= 0:
         raise InputError(f"--dt must be positive; got {args.dt}", argument="dt")
-    summary = reproduce_f18(args.out, gains=args.gains, quick=args.quick, dt=args.dt,
-                            seed=args.seed, progress=lambda line: print(line, flush=True))
+    summary = reproduce_f18(
+        args.out,
+        gains=args.gains,
+        quick=args.quick,
+        dt=args.dt,
+        seed=args.seed,
+        progress=lambda line: print(line, flush=True),
+    )
     for label, gs in summary["gain_sets"].items():
         for mode in ("with_eid", "without_eid"):
             rows = gs["tracking_error"][mode]
             text = ", ".join(
                 f"[{r['window'][0]:g}, {r['window'][1]:g}]: "
-                + "/".join(f"{v:.3g}" for v in r["rms"]) for r in rows
+                + "/".join(f"{v:.3g}" for v in r["rms"])
+                for r in rows
             )
             print(f"{label:>6} {mode:<11} RMS e  {text}")
     print(f"wrote {args.out / 'summary.json'} and figures under {args.out}")
@@ -155,19 +165,38 @@ def _cmd_simulate(args) -> int:
 
     cfg, example = _load(args)
     gains = _read_gains(args.gains, example)
-    res = simulate(cfg.scenario, gains, eid=not args.no_eid, t_final=args.t_final, dt=args.dt,
-                   n_paths=args.paths, seed=args.seed, method=args.method)
+    res = simulate(
+        cfg.scenario,
+        gains,
+        eid=not args.no_eid,
+        t_final=args.t_final,
+        dt=args.dt,
+        n_paths=args.paths,
+        seed=args.seed,
+        method=args.method,
+    )
     args.out.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(args.out / "simulation.npz",
-                        **{name: res.signal(name) for name in res.fields}, t=res.t)
+    np.savez_compressed(
+        args.out / "simulation.npz", **{name: res.signal(name) for name in res.fields}, t=res.t
+    )
     t_end = float(res.t[-1])
     windows = [(a, a + (t_end / 6)) for a in np.linspace(0, t_end, 7)[:-1]]
-    _write_json(args.out / "summary.json", {
-        "eid": res.eid, "dt": res.dt, "method": res.method, "paths": res.n_paths,
-        "seed_entropy": res.seed_entropy, "tracking_error": window_summary(res, windows),
-    })
-    for name, fn in (("tracking", plot_tracking), ("tracking_error", plot_tracking_error),
-                     ("control", plot_control)):
+    _write_json(
+        args.out / "summary.json",
+        {
+            "eid": res.eid,
+            "dt": res.dt,
+            "method": res.method,
+            "paths": res.n_paths,
+            "seed_entropy": res.seed_entropy,
+            "tracking_error": window_summary(res, windows),
+        },
+    )
+    for name, fn in (
+        ("tracking", plot_tracking),
+        ("tracking_error", plot_tracking_error),
+        ("control", plot_control),
+    ):
         fn(res).savefig(args.out / f"{name}.png", dpi=110, bbox_inches="tight")
     print(f"wrote simulation.npz, summary.json and plots to {args.out}")
     return EXIT_OK
@@ -184,20 +213,26 @@ def _cmd_check(args) -> int:
         from .spectrum import delay_independent_check, delay_spectrum
 
         sc = cfg.scenario
-        cl = closed_loop(sc.plant, sc.mrc, sc.eid, _read_gains(args.gains, example),
-                         tracking=sc.tracking)
+        cl = closed_loop(
+            sc.plant, sc.mrc, sc.eid, _read_gains(args.gains, example), tracking=sc.tracking
+        )
         spec = delay_spectrum(cl, strict=False)
         di = delay_independent_check(cl)
-        summary = {"frequency": summary, "stability": {
-            "spectral_abscissa": float(spec.abscissa),
-            "converged": bool(spec.converged),
-            "rightmost_roots": [[float(z.real), float(z.imag)] for z in spec.roots[:6]],
-            "stable_for_all_delays": bool(di.stable_for_all_delays),
-            "delay_independent_peak": float(di.peak),
-        }}
+        summary = {
+            "frequency": summary,
+            "stability": {
+                "spectral_abscissa": float(spec.abscissa),
+                "converged": bool(spec.converged),
+                "rightmost_roots": [[float(z.real), float(z.imag)] for z in spec.roots[:6]],
+                "stable_for_all_delays": bool(di.stable_for_all_delays),
+                "delay_independent_peak": float(di.peak),
+            },
+        }
         _write_json(args.out / "stability.json", summary["stability"])
-        print(f"spectral abscissa {spec.abscissa:.6g}; stable for all delays: "
-              f"{di.stable_for_all_delays}")
+        print(
+            f"spectral abscissa {spec.abscissa:.6g}; stable for all delays: "
+            f"{di.stable_for_all_delays}"
+        )
     print(f"wrote frequency checks to {args.out}")
     return EXIT_OK
 

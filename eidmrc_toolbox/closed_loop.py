@@ -76,9 +76,7 @@ class ClosedLoop:
     def state_labels(self) -> list[str]:
         """python-control style labels ``xo[0]``, ..., ``xm[k-1]``."""
         return [
-            f"{name}[{i}]"
-            for name, sl in self.partition.items()
-            for i in range(sl.stop - sl.start)
+            f"{name}[{i}]" for name, sl in self.partition.items() for i in range(sl.stop - sl.start)
         ]
 
 
@@ -86,8 +84,12 @@ HF_MODES = ("ignore", "linear")
 
 
 def _check_specs(plant, mrc, eid, gains, hf) -> None:
-    for name, value, cls in (("plant", plant, StochasticPlant), ("mrc", mrc, MRC),
-                             ("eid", eid, EIDFilter), ("gains", gains, Gains)):
+    for name, value, cls in (
+        ("plant", plant, StochasticPlant),
+        ("mrc", mrc, MRC),
+        ("eid", eid, EIDFilter),
+        ("gains", gains, Gains),
+    ):
         if not isinstance(value, cls):
             raise InputError(
                 f"{name} must be a {cls.__name__}; got {type(value).__name__}", argument=name
@@ -149,8 +151,12 @@ def augmented_matrices(
             [A + B1 @ Ko, LC, zne, B1 @ Km],
             [H, A + H - LC, -B1 @ Ce, znk],
             [np.zeros((ne, n)), Be @ plant.B1_pinv @ LC, Ae + Be @ Ce, np.zeros((ne, k))],
-            [-(wm @ T + T @ (A + H) + T @ B1 @ Ko), -(wm @ T + T @ (A + H)), T @ B1 @ Ce,
-             -wm - T @ B1 @ Km],
+            [
+                -(wm @ T + T @ (A + H) + T @ B1 @ Ko),
+                -(wm @ T + T @ (A + H)),
+                T @ B1 @ Ce,
+                -wm - T @ B1 @ Km,
+            ],
         ]
     )
     N = Ahat.shape[0]

@@ -104,9 +104,25 @@ _CHANNEL_KINDS = {
 #: Keyword arguments of ``design_eid_mrc`` a [design] table may set (``tracking`` lives in
 #: [scenario]); a test keeps this in step with the designer's signature.
 DESIGN_KEYS = {
-    "sigma", "rho", "gamma", "eps", "beta", "formulation", "structure", "objective",
-    "gain_bound", "gain_weights", "decay_rate", "margin", "solver", "solver_options",
-    "verify", "raise_on_failure", "accept_inaccurate", "spectrum", "spectrum_max_nodes",
+    "sigma",
+    "rho",
+    "gamma",
+    "eps",
+    "beta",
+    "formulation",
+    "structure",
+    "objective",
+    "gain_bound",
+    "gain_weights",
+    "decay_rate",
+    "margin",
+    "solver",
+    "solver_options",
+    "verify",
+    "raise_on_failure",
+    "accept_inaccurate",
+    "spectrum",
+    "spectrum_max_nodes",
     "min_gain_rtol",
 }
 
@@ -147,8 +163,12 @@ def _wrap(where: str, build, *args, **kwargs):
 
 
 def _nonlinearity(spec: Any):
-    _check_keys("plant.nonlinearity", spec, {"kind", "gain", "source", "direction"},
-                {"kind", "gain", "source", "direction"})
+    _check_keys(
+        "plant.nonlinearity",
+        spec,
+        {"kind", "gain", "source", "direction"},
+        {"kind", "gain", "source", "direction"},
+    )
     if spec["kind"] != "linear_state_coupling":
         raise ConfigError(
             f"plant.nonlinearity.kind must be 'linear_state_coupling'; got {spec['kind']!r} "
@@ -205,8 +225,9 @@ def parse_config(data: dict[str, Any]) -> ScenarioConfig:
     _check_keys("eid", e, _EID_KEYS)
     if "cutoff" in e or {"leak", "gain"} & set(e):
         if {"Ae", "Be", "Ce"} & set(e):
-            raise ConfigError("[eid] takes either cutoff (with leak, gain) or Ae, Be, Ce",
-                              argument="eid")
+            raise ConfigError(
+                "[eid] takes either cutoff (with leak, gain) or Ae, Be, Ce", argument="eid"
+            )
         eid = _wrap("eid", EIDFilter.first_order, **e)
     else:
         _check_keys("eid", e, {"Ae", "Be", "Ce"}, {"Ae", "Be", "Ce"})
@@ -221,11 +242,18 @@ def parse_config(data: dict[str, Any]) -> ScenarioConfig:
     reference = _signal("signals.reference", sig["reference"], k) if "reference" in sig else None
     disturbance = (
         _signal("signals.disturbance", sig["disturbance"], plant.p)
-        if "disturbance" in sig else None
+        if "disturbance" in sig
+        else None
     )
     scenario = _wrap(
-        "scenario", Scenario, plant=plant, mrc=mrc, eid=eid, reference=reference,
-        disturbance=disturbance, **s,
+        "scenario",
+        Scenario,
+        plant=plant,
+        mrc=mrc,
+        eid=eid,
+        reference=reference,
+        disturbance=disturbance,
+        **s,
     )
     design = data.get("design", {})
     _check_keys("design", design, DESIGN_KEYS)
@@ -268,6 +296,7 @@ def load_config(path: str | Path) -> ScenarioConfig:
 
 # --- writing ---------------------------------------------------------------------
 
+
 def _toml_value(v: Any) -> str:
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
@@ -289,11 +318,15 @@ def _toml_value(v: Any) -> str:
 
 def _channel_spec(sig: Signal) -> dict[str, Any]:
     if isinstance(sig, Sinusoid):
-        return dict(kind="sinusoid", amplitude=sig.amplitude, omega=sig.omega,
-                    phase=sig.phase, offset=sig.offset)
+        return dict(
+            kind="sinusoid",
+            amplitude=sig.amplitude,
+            omega=sig.omega,
+            phase=sig.phase,
+            offset=sig.offset,
+        )
     if isinstance(sig, Ramp):
-        return dict(kind="ramp", slope=sig.slope, start=sig.start, stop=sig.stop,
-                    offset=sig.offset)
+        return dict(kind="ramp", slope=sig.slope, start=sig.start, stop=sig.stop, offset=sig.offset)
     if isinstance(sig, Constant):
         return dict(kind="constant", value=sig.value)
     if isinstance(sig, Zero) and sig.dim == 1:
@@ -346,26 +379,40 @@ def scenario_to_toml(scenario: Scenario, design: dict[str, Any] | None = None) -
     lines.append(f"name = {_toml_value(plant.name)}")
     hf = plant.nonlinearity
     if isinstance(hf, LinearStateCoupling):
-        spec = dict(kind="linear_state_coupling", gain=hf.gain, source=hf.source,
-                    direction=hf.direction.tolist())
+        spec = dict(
+            kind="linear_state_coupling",
+            gain=hf.gain,
+            source=hf.source,
+            direction=hf.direction.tolist(),
+        )
         lines.append(f"nonlinearity = {_toml_value(spec)}")
     elif hf is not None:
-        raise ConfigError("only LinearStateCoupling nonlinearities can be written to TOML",
-                          argument="nonlinearity")
+        raise ConfigError(
+            "only LinearStateCoupling nonlinearities can be written to TOML",
+            argument="nonlinearity",
+        )
     mrc = scenario.mrc
     cutoff = np.diag(mrc.wm).tolist() if mrc.is_diagonal else mrc.wm.tolist()
     lines += ["", "[mrc]", f"period = {_toml_value(mrc.period)}", f"cutoff = {_toml_value(cutoff)}"]
     eid = scenario.eid
-    lines += ["", "[eid]"] + [f"{k} = {_toml_value(getattr(eid, k).tolist())}"
-                             for k in ("Ae", "Be", "Ce")]
-    lines += ["", "[signals]",
-              f"reference = {_toml_value(_channels(scenario.reference))}",
-              f"disturbance = {_toml_value(_channels(scenario.disturbance))}"]
-    lines += ["", "[scenario]", f"x0 = {_toml_value(scenario.x0.tolist())}",
-              f"xo0 = {_toml_value(scenario.xo0.tolist())}",
-              f"t_final = {_toml_value(scenario.t_final)}",
-              f"tracking = {_toml_value(scenario.tracking)}",
-              f"name = {_toml_value(scenario.name)}"]
+    lines += ["", "[eid]"] + [
+        f"{k} = {_toml_value(getattr(eid, k).tolist())}" for k in ("Ae", "Be", "Ce")
+    ]
+    lines += [
+        "",
+        "[signals]",
+        f"reference = {_toml_value(_channels(scenario.reference))}",
+        f"disturbance = {_toml_value(_channels(scenario.disturbance))}",
+    ]
+    lines += [
+        "",
+        "[scenario]",
+        f"x0 = {_toml_value(scenario.x0.tolist())}",
+        f"xo0 = {_toml_value(scenario.xo0.tolist())}",
+        f"t_final = {_toml_value(scenario.t_final)}",
+        f"tracking = {_toml_value(scenario.tracking)}",
+        f"name = {_toml_value(scenario.name)}",
+    ]
     if design:
         _check_keys("design", design, DESIGN_KEYS)
         lines += ["", "[design]"] + [f"{k} = {_toml_value(v)}" for k, v in design.items()]

@@ -127,27 +127,29 @@ def _evaluate(lmi: DesignLMI, plant, mrc, eid, opts, scale: float) -> CutoffPoin
     feasible, norms = False, None
     if status == "optimal":
         gains = lmi.gains()
-        cl = closed_loop(plant, mrc.with_cutoff_scale(scale), eid, gains,
-                         tracking=opts["tracking"])
+        cl = closed_loop(plant, mrc.with_cutoff_scale(scale), eid, gains, tracking=opts["tracking"])
         Y = np.eye(cl.order)
         xm = cl.partition["xm"]
         Y[xm, xm] = lmi.value("Y4")
-        M = lmi_matrix(cl, lmi.x_tilde(), Y, formulation=lmi.formulation,
-                       decay_rate=lmi.decay_rate)
+        M = lmi_matrix(cl, lmi.x_tilde(), Y, formulation=lmi.formulation, decay_rate=lmi.decay_rate)
         idx = reduced_indices(cl, lmi.formulation)
         feasible = bool(np.linalg.eigvalsh(M[np.ix_(idx, idx)])[-1] <= -0.5 * lmi.margin)
         norms = tuple(float(np.linalg.norm(K, 2)) for K in (gains.Ko, gains.Km, gains.L))
-    return CutoffPoint(scale=float(scale), feasible=feasible, status=status,
-                       solve_time=solve_time, wall_time=time.perf_counter() - t0,
-                       gain_norms=norms)
+    return CutoffPoint(
+        scale=float(scale),
+        feasible=feasible,
+        status=status,
+        solve_time=solve_time,
+        wall_time=time.perf_counter() - t0,
+        gain_norms=norms,
+    )
 
 
 def _scales(scales) -> np.ndarray:
     """Finite real numbers as a flat float array (strings and bools are refused)."""
     arr = _real_numbers(scales)
     if arr is None or arr.ndim > 1 or not np.all(np.isfinite(arr)):
-        raise InputError(f"scales must be finite real numbers; got {scales!r}",
-                         argument="scales")
+        raise InputError(f"scales must be finite real numbers; got {scales!r}", argument="scales")
     return arr.reshape(-1)
 
 
@@ -156,7 +158,9 @@ def _prepare(plant, mrc, eid, design_kw) -> tuple[dict, DesignLMI]:
     if opts["objective"] != "feasibility":
         raise InputError(
             "the cutoff search solves feasibility problems; pass objective='feasibility' "
-            "(and a gain_bound or decay_rate to make the cutoff matter)", argument="objective")
+            "(and a gain_bound or decay_rate to make the cutoff matter)",
+            argument="objective",
+        )
     return opts, build_design_lmi(plant, mrc, eid, opts, parametric=True)
 
 
@@ -192,8 +196,7 @@ def sweep_cutoff(
     """
     grid = _scales(scales)
     if grid.size == 0 or np.any(grid <= 0):
-        raise InputError(f"scales must be positive and finite; got {scales!r}",
-                         argument="scales")
+        raise InputError(f"scales must be positive and finite; got {scales!r}", argument="scales")
     opts, lmi = _prepare(plant, mrc, eid, design_kw)
     return CutoffSweep(points=tuple(_evaluate(lmi, plant, mrc, eid, opts, s) for s in grid))
 
@@ -249,8 +252,9 @@ def select_cutoff(
     """
     grid = _scales(scales)
     if grid.size != 2 or not 0 < grid[0] < grid[1]:
-        raise InputError(f"scales must be (lo, hi) with 0 < lo < hi; got {scales!r}",
-                         argument="scales")
+        raise InputError(
+            f"scales must be (lo, hi) with 0 < lo < hi; got {scales!r}", argument="scales"
+        )
     lo, hi = float(grid[0]), float(grid[1])
     tol = as_positive_scalar("tol", tol)
     t0 = time.perf_counter()
@@ -268,8 +272,10 @@ def select_cutoff(
     elif not probe(lo):
         raise InfeasibleDesignError(
             f"no verified design even at the smallest cutoff scale {lo:g} "
-            f"(status {history[-1].status}).", status=history[-1].status,
-            hint="lower scales[0], raise gain_bound or lower decay_rate")
+            f"(status {history[-1].status}).",
+            status=history[-1].status,
+            hint="lower scales[0], raise gain_bound or lower decay_rate",
+        )
     else:
         good, bad = lo, hi
         while bad / good > 1.0 + tol:
@@ -278,8 +284,7 @@ def select_cutoff(
                 good = mid
             else:
                 bad = mid
-    candidates = sorted({p.scale for p in history if p.feasible and p.scale <= good},
-                        reverse=True)
+    candidates = sorted({p.scale for p in history if p.feasible and p.scale <= good}, reverse=True)
     failures = []
     for s in candidates:
         lmi.set_parameters(wm_scale=s)
@@ -295,7 +300,7 @@ def select_cutoff(
         if design.status == "failed":
             failures.append(f"s={s:g}: " + "; ".join(design.verification.reasons))
             continue
-        return CutoffSelection(scale=s, mrc=mrc_s, design=design, bracket=(s, bad),
-                               history=tuple(history))
+        return CutoffSelection(
+            scale=s, mrc=mrc_s, design=design, bracket=(s, bad), history=tuple(history)
+        )
     raise VerificationError("no feasible cutoff scale passed verification: " + " | ".join(failures))
-

@@ -336,8 +336,9 @@ class DesignResult:
         out = {
             "status": self.status,
             "gains": self.gains.as_dict(),
-            "gain_norms": {k: float(np.linalg.norm(getattr(self, k), 2))
-                           for k in ("Ko", "Km", "L")},
+            "gain_norms": {
+                k: float(np.linalg.norm(getattr(self, k), 2)) for k in ("Ko", "Km", "L")
+            },
             "options": dict(self.options),
             "solver": dataclasses.asdict(self.solver),
             "timings": {**dataclasses.asdict(self.timings), "total": self.timings.total},
@@ -474,14 +475,16 @@ def check_structure(
         raise InfeasibleDesignError(
             f"(A, B1) has uncontrollable modes {np.round(bad, 6).tolist()} with real part "
             f">= {-decay_rate:.4g}; no Ko can move them.",
-            status="structural", hint="the plant must be stabilisable (lower decay_rate)",
+            status="structural",
+            hint="the plant must be stabilisable (lower decay_rate)",
         )
     bad = _uncontrollable_modes(plant.A.T, plant.C.T, -decay_rate)
     if bad.size:
         raise InfeasibleDesignError(
             f"(C, A) has unobservable modes {np.round(bad, 6).tolist()} with real part "
             f">= {-decay_rate:.4g}; no observer gain L can move them.",
-            status="structural", hint="the plant must be detectable (lower decay_rate)",
+            status="structural",
+            hint="the plant must be detectable (lower decay_rate)",
         )
     if formulation == "exact":
         TB = T @ plant.B1
@@ -512,8 +515,9 @@ def _real_numbers(value) -> np.ndarray | None:
         obj = np.asarray(value, dtype=object)
     except (TypeError, ValueError):
         return None
-    if not all(isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
-               for v in obj.flat):
+    if not all(
+        isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) for v in obj.flat
+    ):
         return None
     return obj.astype(float)
 
@@ -523,8 +527,7 @@ def _positive_triple(name: str, value, sizes: tuple) -> tuple[float, float, floa
     arr = _real_numbers(value)
     if arr is None or arr.ndim > 1 or arr.size not in sizes:
         count = " or ".join(str(k) for k in sizes)
-        raise InputError(f"{name} must be {count} positive number(s); got {value!r}",
-                         argument=name)
+        raise InputError(f"{name} must be {count} positive number(s); got {value!r}", argument=name)
     arr = np.broadcast_to(arr.reshape(-1), (3,))
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
         raise InputError(f"{name} must be positive and finite; got {value!r}", argument=name)
@@ -542,35 +545,47 @@ def _validate(plant, mrc, eid, kw) -> dict:
     for key, cls in (("plant", StochasticPlant), ("mrc", MRC), ("eid", EIDFilter)):
         obj = {"plant": plant, "mrc": mrc, "eid": eid}[key]
         if not isinstance(obj, cls):
-            raise InputError(f"{key} must be a {cls.__name__}; got {type(obj).__name__}",
-                             argument=key)
+            raise InputError(
+                f"{key} must be a {cls.__name__}; got {type(obj).__name__}", argument=key
+            )
     out = dict(kw)
     for key in ("sigma", "rho", "gamma", "eps", "beta", "margin"):
         out[key] = as_positive_scalar(key, kw[key])
     out["decay_rate"] = as_positive_scalar("decay_rate", kw["decay_rate"], allow_zero=True)
-    for key, allowed in (("tracking", TRACKING_MODES), ("formulation", FORMULATIONS),
-                         ("objective", OBJECTIVES)):
+    for key, allowed in (
+        ("tracking", TRACKING_MODES),
+        ("formulation", FORMULATIONS),
+        ("objective", OBJECTIVES),
+    ):
         if not isinstance(kw[key], str) or kw[key] not in allowed:
             raise InputError(f"{key} must be one of {allowed}; got {kw[key]!r}", argument=key)
     if kw["structure"] is None:
         out["structure"] = "svd" if kw["formulation"] == "exact" else "relaxed"
     elif not isinstance(kw["structure"], str) or kw["structure"] not in STRUCTURES:
-        raise InputError(f"structure must be one of {STRUCTURES} or None; got "
-                         f"{kw['structure']!r}", argument="structure")
+        raise InputError(
+            f"structure must be one of {STRUCTURES} or None; got {kw['structure']!r}",
+            argument="structure",
+        )
     solvers = sdp_solvers()
     if not isinstance(kw["solver"], str) or kw["solver"].upper() not in solvers:
-        raise InputError(f"solver must be an installed SDP solver, one of {solvers}; got "
-                         f"{kw['solver']!r}", argument="solver")
+        raise InputError(
+            f"solver must be an installed SDP solver, one of {solvers}; got {kw['solver']!r}",
+            argument="solver",
+        )
     out["solver"] = kw["solver"].upper()
     opts = kw["solver_options"]
     if opts is not None and not isinstance(opts, dict):
-        raise InputError(f"solver_options must be a dict; got {type(opts).__name__}",
-                         argument="solver_options")
+        raise InputError(
+            f"solver_options must be a dict; got {type(opts).__name__}", argument="solver_options"
+        )
     opts = dict(opts or {})
     bad = [k for k in opts if not isinstance(k, str) or k == "solver"]
     if bad:
-        raise InputError(f"solver_options keys must be option names other than 'solver' "
-                         f"(pass solver= itself); got {bad[0]!r}", argument="solver_options")
+        raise InputError(
+            f"solver_options keys must be option names other than 'solver' "
+            f"(pass solver= itself); got {bad[0]!r}",
+            argument="solver_options",
+        )
     out["solver_options"] = opts
     out["gain_weights"] = _positive_triple("gain_weights", kw["gain_weights"], sizes=(3,))
     if kw["gain_bound"] is not None:
@@ -610,8 +625,10 @@ def _options_error(exc: TypeError, opts: dict) -> Exception:
     """A solver's ``TypeError`` is the user's ``solver_options`` unless there were none."""
     if not opts["solver_options"]:
         return exc
-    return InputError(f"solver_options {opts['solver_options']} rejected by {opts['solver']}: "
-                      f"{exc}", argument="solver_options")
+    return InputError(
+        f"solver_options {opts['solver_options']} rejected by {opts['solver']}: {exc}",
+        argument="solver_options",
+    )
 
 
 def _raise_for(status: str, opts: dict, where: str = "") -> None:
@@ -625,8 +642,10 @@ def _raise_for(status: str, opts: dict, where: str = "") -> None:
         hint = "this should not happen for these LMIs: try another solver or check the data"
     elif status == "optimal_inaccurate":
         msg = f"the solver returned an inaccurate solution{where}."
-        hint = ("tighten or change solver_options, try another solver, or pass "
-                "accept_inaccurate=True to let verification decide")
+        hint = (
+            "tighten or change solver_options, try another solver, or pass "
+            "accept_inaccurate=True to let verification decide"
+        )
     else:
         msg = f"the solver failed ({status}){where}."
         hint = "try another solver (sdp_solvers()) or a larger margin; " + _hint(opts)
@@ -675,7 +694,10 @@ def _min_gain(lmi: DesignLMI, opts: dict) -> tuple[float, int]:
         if best is None:
             raise InfeasibleDesignError(
                 f"no gains with ||Ko||, ||Km||, ||L|| below {lo:.3g} * gain_weights satisfy "
-                "the LMIs.", status="infeasible", hint=_hint(opts))
+                "the LMIs.",
+                status="infeasible",
+                hint=_hint(opts),
+            )
     while best / lo > 1.0 + opts["min_gain_rtol"]:
         mid = float(np.sqrt(lo * best))
         if feasible(mid):
@@ -732,8 +754,9 @@ def _mean_square_analysis(cl: ClosedLoop, opts: dict) -> tuple[bool, str]:
     return bool(ok), f"analysis LMI (gains fixed, full Pb, Qb): max eigenvalue {lam:.3g}"
 
 
-def _loop_stability(cl: ClosedLoop, shift: float, opts: dict, *,
-                    spectrum_unless_certified: bool = False) -> tuple[LoopStability, str]:
+def _loop_stability(
+    cl: ClosedLoop, shift: float, opts: dict, *, spectrum_unless_certified: bool = False
+) -> tuple[LoopStability, str]:
     """Delay-independent check of ``cl`` shifted by ``shift`` and (by ``opts``) its spectrum.
 
     With ``spectrum_unless_certified`` the spectrum is only computed (under
@@ -741,8 +764,9 @@ def _loop_stability(cl: ClosedLoop, shift: float, opts: dict, *,
     prove stability. Returns the evidence and a note on the spectrum ("" when
     it converged).
     """
-    di = delay_independent_check_matrices(cl.A + shift * np.eye(cl.order),
-                                          np.exp(shift * cl.delay) * cl.Ad)
+    di = delay_independent_check_matrices(
+        cl.A + shift * np.eye(cl.order), np.exp(shift * cl.delay) * cl.Ad
+    )
     estimate, converged, note = None, False, ""
     nodes = opts["spectrum_max_nodes"]
     size = cl.order + (cl.order - cl.partition["xm"].start) * nodes
@@ -756,8 +780,10 @@ def _loop_stability(cl: ClosedLoop, shift: float, opts: dict, *,
         except ConvergenceError as exc:  # pragma: no cover - strict=False does not raise
             note = f"delay spectrum failed: {exc}"
         if estimate is not None and not converged:
-            note = (f"delay spectrum not converged within spectrum_max_nodes={nodes} "
-                    f"(estimate {estimate:.4g}, not a bound)")
+            note = (
+                f"delay spectrum not converged within spectrum_max_nodes={nodes} "
+                f"(estimate {estimate:.4g}, not a bound)"
+            )
     elif opts["spectrum"] is False:
         note = "delay spectrum skipped (spectrum=False)"
     else:
@@ -773,29 +799,37 @@ def _loop_stability(cl: ClosedLoop, shift: float, opts: dict, *,
     return evidence, note
 
 
-def _hf_checks(hf_loop: ClosedLoop, alpha: float, opts: dict) -> tuple[LoopStability, list,
-                                                                        list]:
+def _hf_checks(hf_loop: ClosedLoop, alpha: float, opts: dict) -> tuple[LoopStability, list, list]:
     """Stability of the loop with the linear ``Hf`` (not covered by the certificate)."""
     # Only stability is asked of this loop, so a delay-independent proof is enough (and
     # saves a second spectrum); with a decay rate the spectrum is still wanted for the note.
     ev, note = _loop_stability(hf_loop, 0.0, opts, spectrum_unless_certified=alpha == 0)
     reasons, notes = [], []
-    what = ("the loop as simulated, with the plant's linear Hf = H x "
-            "(closed_loop(..., hf='linear'); the certificate assumes Hf = 0)")
+    what = (
+        "the loop as simulated, with the plant's linear Hf = H x "
+        "(closed_loop(..., hf='linear'); the certificate assumes Hf = 0)"
+    )
     if ev.spectrum_converged:
         if not ev.spectral_abscissa < 0:
             reasons.append(f"{what} is unstable: spectral abscissa {ev.spectral_abscissa:.4g}")
         elif not ev.spectral_abscissa < -alpha:
-            notes.append(f"decay_rate {alpha:g} is certified for Hf = 0 only; with the linear "
-                         f"Hf the spectral abscissa is {ev.spectral_abscissa:.4g}")
+            notes.append(
+                f"decay_rate {alpha:g} is certified for Hf = 0 only; with the linear "
+                f"Hf the spectral abscissa is {ev.spectral_abscissa:.4g}"
+            )
     else:
-        decides = "" if note.startswith("delay spectrum not needed") else (
-            "; the delay-independent check decides")
+        decides = (
+            ""
+            if note.startswith("delay spectrum not needed")
+            else ("; the delay-independent check decides")
+        )
         notes.append(f"with the linear Hf: {note}{decides}")
         if not ev.delay_independent:
-            reasons.append(f"no stability evidence for {what}: the delay spectrum did not "
-                           f"converge and the delay-independent check fails (peak "
-                           f"{ev.delay_independent_peak:.4g})")
+            reasons.append(
+                f"no stability evidence for {what}: the delay spectrum did not "
+                f"converge and the delay-independent check fails (peak "
+                f"{ev.delay_independent_peak:.4g})"
+            )
     return ev, reasons, notes
 
 
@@ -852,8 +886,10 @@ def verify_design(
     lam_exact = lam if formulation == "exact" else _reduced_max_eig(cl, Xt, Y4, "exact", alpha)
     cert = _certificate(lmi, cl, formulation, -lam)
     if lam > -0.5 * margin:
-        reasons.append(f"the {formulation} LMI rebuilt from the closed loop has max eigenvalue "
-                       f"{lam:.3g} > -margin/2 = {-0.5 * margin:.3g}")
+        reasons.append(
+            f"the {formulation} LMI rebuilt from the closed loop has max eigenvalue "
+            f"{lam:.3g} > -margin/2 = {-0.5 * margin:.3g}"
+        )
     dec = decoupled_residual(cl)
     if dec > 0:
         reasons.append(f"rows dropped by the reductions are coupled ({dec:.3g})")
@@ -868,35 +904,47 @@ def verify_design(
     CX = d.C @ cert.blocks["Xt2"]
     struct = float(np.linalg.norm(CX - cert.blocks["X2"] @ d.C) / max(np.linalg.norm(CX), 1e-300))
     if struct > 1e-8:
-        notes.append(f"C X~2 = X2 C holds only to {struct:.2g} (relative): L C X~2 != W2 C, "
-                     f"the solver's Lyapunov block differs from the true one by {deriv:.2g}")
+        notes.append(
+            f"C X~2 = X2 C holds only to {struct:.2g} (relative): L C X~2 != W2 C, "
+            f"the solver's Lyapunov block differs from the true one by {deriv:.2g}"
+        )
     # deterministic stability of the certified loop (14)
     ev, note = _loop_stability(cl, alpha, opts)
     if ev.spectrum_converged:
         if not ev.spectral_abscissa < -alpha:
-            reasons.append(f"spectral abscissa {ev.spectral_abscissa:.4g} is not below "
-                           f"-decay_rate = {-alpha:.4g}")
+            reasons.append(
+                f"spectral abscissa {ev.spectral_abscissa:.4g} is not below "
+                f"-decay_rate = {-alpha:.4g}"
+            )
     else:
         notes.append(f"{note}; the delay-independent check decides")
         if not ev.delay_independent:
-            reasons.append("no stability evidence: the delay spectrum did not converge and the "
-                           "delay-independent check fails")
+            reasons.append(
+                "no stability evidence: the delay spectrum did not converge and the "
+                "delay-independent check fails"
+            )
     if formulation == "exact" and not ev.delay_independent and lam <= -0.5 * margin:
-        reasons.append(f"the LK certificate implies stability for every delay, but the "
-                       f"delay-independent check fails (peak {ev.delay_independent_peak:.6g}): "
-                       "numerically marginal design")
+        reasons.append(
+            f"the LK certificate implies stability for every delay, but the "
+            f"delay-independent check fails (peak {ev.delay_independent_peak:.6g}): "
+            "numerically marginal design"
+        )
     # mean-square stability
     if formulation == "exact":
         ms_ok, ms_src = lam <= -0.5 * margin and cmin > 0, "design certificate"
     else:
-        notes.append(f"the paper's LMI lacks X~ Qb X~; with its certificate the exact LMI has "
-                     f"max eigenvalue {lam_exact:.3g}")
+        notes.append(
+            f"the paper's LMI lacks X~ Qb X~; with its certificate the exact LMI has "
+            f"max eigenvalue {lam_exact:.3g}"
+        )
         ms_ok, msg = _mean_square_analysis(cl, opts)
         ms_src = "analysis LMI" if ms_ok else "none"
         notes.append(msg)
         if not ms_ok:
-            reasons.append("mean-square stability not certified: the paper's LMI does not imply "
-                           "it and the analysis LMI for the fixed gains found no certificate")
+            reasons.append(
+                "mean-square stability not certified: the paper's LMI does not imply "
+                "it and the analysis LMI for the fixed gains found no certificate"
+            )
     # the plant's nonlinearity, which (14) and the certificate take as Hf = 0
     hf_model, hf_ev = "none", None
     if hf_loop is not None:
@@ -906,9 +954,11 @@ def verify_design(
         notes += hf_notes
     elif general_hf:
         hf_model = "general"
-        notes.append("the plant's Hf is a general callable: the certificate (and every check "
-                     "here) assumes Hf = 0, the paper's lumped-disturbance assumption; "
-                     "simulate to see its effect")
+        notes.append(
+            "the plant's Hf is a general callable: the certificate (and every check "
+            "here) assumes Hf = 0, the paper's lumped-disturbance assumption; "
+            "simulate to see its effect"
+        )
     report = VerificationReport(
         passed=not reasons,
         reasons=tuple(reasons),
@@ -1090,8 +1140,9 @@ def design_eid_mrc(
     >>> res.verification.hf_model, res.verification.hf_loop.delay_independent
     ('linear', True)
     """
-    opts = design_options(plant, mrc, eid, **{
-        k: v for k, v in locals().items() if k not in ("plant", "mrc", "eid")})
+    opts = design_options(
+        plant, mrc, eid, **{k: v for k, v in locals().items() if k not in ("plant", "mrc", "eid")}
+    )
     t0 = time.perf_counter()
     lmi = build_design_lmi(plant, mrc, eid, opts)
     t1 = time.perf_counter()
@@ -1142,8 +1193,9 @@ def design_options(plant: StochasticPlant, mrc: MRC, eid: EIDFilter, **kwargs) -
     defaults = {k: p.default for k, p in sig.items() if p.kind is p.KEYWORD_ONLY}
     unknown = sorted(set(kwargs) - set(defaults))
     if unknown:
-        raise InputError(f"unknown design option(s) {unknown}; allowed: {sorted(defaults)}",
-                         argument=unknown[0])
+        raise InputError(
+            f"unknown design option(s) {unknown}; allowed: {sorted(defaults)}", argument=unknown[0]
+        )
     kw = {**defaults, **kwargs}
     opts = _validate(plant, mrc, eid, kw)
     for key in ("verify", "raise_on_failure", "accept_inaccurate"):
@@ -1153,21 +1205,31 @@ def design_options(plant: StochasticPlant, mrc: MRC, eid: EIDFilter, **kwargs) -
         try:
             spectrum = _flag("spectrum", spectrum)
         except InputError:
-            raise InputError(f"spectrum must be True, False or 'auto'; got {spectrum!r}",
-                             argument="spectrum") from None
+            raise InputError(
+                f"spectrum must be True, False or 'auto'; got {spectrum!r}", argument="spectrum"
+            ) from None
     opts["spectrum"] = spectrum
     nodes = kw["spectrum_max_nodes"]
     if isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer)) or nodes < 2:
-        raise InputError(f"spectrum_max_nodes must be an integer >= 2; got {nodes!r}",
-                         argument="spectrum_max_nodes")
+        raise InputError(
+            f"spectrum_max_nodes must be an integer >= 2; got {nodes!r}",
+            argument="spectrum_max_nodes",
+        )
     opts["spectrum_max_nodes"] = int(nodes)
-    check_structure(plant, mrc, eid, tracking=opts["tracking"],
-                    formulation=opts["formulation"], decay_rate=opts["decay_rate"])
+    check_structure(
+        plant,
+        mrc,
+        eid,
+        tracking=opts["tracking"],
+        formulation=opts["formulation"],
+        decay_rate=opts["decay_rate"],
+    )
     return opts
 
 
-def build_design_lmi(plant: StochasticPlant, mrc: MRC, eid: EIDFilter, opts: dict, *,
-                     parametric: bool = False) -> DesignLMI:
+def build_design_lmi(
+    plant: StochasticPlant, mrc: MRC, eid: EIDFilter, opts: dict, *, parametric: bool = False
+) -> DesignLMI:
     """The :class:`~eidmrc_toolbox.lmi.DesignLMI` for validated ``opts``.
 
     Parameters
@@ -1193,16 +1255,35 @@ def build_design_lmi(plant: StochasticPlant, mrc: MRC, eid: EIDFilter, opts: dic
     """
     bounded = opts["objective"] == "min_gain" or opts["gain_bound"] is not None
     return DesignLMI(
-        plant, mrc, eid, tracking=opts["tracking"], sigma=opts["sigma"], rho=opts["rho"],
-        gamma=opts["gamma"], eps=opts["eps"], beta=opts["beta"],
-        formulation=opts["formulation"], structure=opts["structure"],
+        plant,
+        mrc,
+        eid,
+        tracking=opts["tracking"],
+        sigma=opts["sigma"],
+        rho=opts["rho"],
+        gamma=opts["gamma"],
+        eps=opts["eps"],
+        beta=opts["beta"],
+        formulation=opts["formulation"],
+        structure=opts["structure"],
         gain_bound=opts["gain_bound"] or (1.0 if bounded else None),
-        margin=opts["margin"], decay_rate=opts["decay_rate"], parametric=parametric,
+        margin=opts["margin"],
+        decay_rate=opts["decay_rate"],
+        parametric=parametric,
     )
 
 
-def finish_design(lmi: DesignLMI, plant, mrc, eid, opts: dict, clock, *,
-                  kappa: float | None = None, solves: int = 1) -> DesignResult:
+def finish_design(
+    lmi: DesignLMI,
+    plant,
+    mrc,
+    eid,
+    opts: dict,
+    clock,
+    *,
+    kappa: float | None = None,
+    solves: int = 1,
+) -> DesignResult:
     """Gains, verification and result of a solved problem (shared with the cutoff search).
 
     Parameters
@@ -1252,23 +1333,46 @@ def finish_design(lmi: DesignLMI, plant, mrc, eid, opts: dict, clock, *,
     t3 = time.perf_counter()
     stats = lmi.problem.solver_stats
     info = SolverInfo(
-        solver=opts["solver"], status=lmi.problem.status,
+        solver=opts["solver"],
+        status=lmi.problem.status,
         solve_time=None if stats is None else stats.solve_time,
         num_iters=None if stats is None else stats.num_iters,
-        lmi_dimension=lmi.main_lmi_dim, num_variables=lmi.num_variables,
-        num_solves=solves, gain_scale=kappa,
+        lmi_dimension=lmi.main_lmi_dim,
+        num_variables=lmi.num_variables,
+        num_solves=solves,
+        gain_scale=kappa,
     )
     status = "unverified" if report is None else ("verified" if report.passed else "failed")
-    keep = ("sigma", "rho", "gamma", "eps", "beta", "tracking", "formulation", "structure",
-            "objective", "gain_bound", "gain_weights", "decay_rate", "margin", "solver")
+    keep = (
+        "sigma",
+        "rho",
+        "gamma",
+        "eps",
+        "beta",
+        "tracking",
+        "formulation",
+        "structure",
+        "objective",
+        "gain_bound",
+        "gain_weights",
+        "decay_rate",
+        "margin",
+        "solver",
+    )
     result = DesignResult(
-        gains=gains, closed_loop=cl, certificate=cert, verification=report, solver=info,
-        timings=Timings(build=t1 - t0, solve=t2 - t1, verify=t3 - t2), status=status,
+        gains=gains,
+        closed_loop=cl,
+        certificate=cert,
+        verification=report,
+        solver=info,
+        timings=Timings(build=t1 - t0, solve=t2 - t1, verify=t3 - t2),
+        status=status,
         options={k: opts[k] for k in keep},
     )
     if status == "failed" and opts["raise_on_failure"]:
         raise VerificationError(
-            "the designed gains failed verification: " + "; ".join(report.reasons)
+            "the designed gains failed verification: "
+            + "; ".join(report.reasons)
             + ". (raise_on_failure=False returns the failed result for inspection.)"
         )
     return result

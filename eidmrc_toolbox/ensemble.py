@@ -95,8 +95,9 @@ def _positive_int(name: str, value) -> int:
 def _seed_sequence(seed) -> np.random.SeedSequence:
     if isinstance(seed, np.random.SeedSequence):
         return seed
-    if seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
-                        and seed >= 0):
+    if seed is None or (
+        isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0
+    ):
         return np.random.SeedSequence(None if seed is None else int(seed))
     raise InputError(
         f"seed must be None, a non-negative int or a numpy SeedSequence; got {seed!r}",
@@ -312,9 +313,15 @@ def _run_chunk(job: _Job, start: int, stop: int, on_block=None) -> dict:
                 o = _output(job, k, Z[sl], g[sl])
                 sumsq[k][w] += np.einsum("bdp,bdp->dp", o, o)
                 np.maximum(peak[k][w], np.abs(o).max(axis=0), out=peak[k][w])
-    return {"record": rec, "mean": mean, "m2": m2, "count": count, "n": n_paths,
-            "sumsq": {k: v.transpose(0, 2, 1) for k, v in sumsq.items()},
-            "peak": {k: v.transpose(0, 2, 1) for k, v in peak.items()}}
+    return {
+        "record": rec,
+        "mean": mean,
+        "m2": m2,
+        "count": count,
+        "n": n_paths,
+        "sumsq": {k: v.transpose(0, 2, 1) for k, v in sumsq.items()},
+        "peak": {k: v.transpose(0, 2, 1) for k, v in peak.items()},
+    }
 
 
 def _diverged(Z: np.ndarray, n0: int, dt: float):
@@ -338,8 +345,10 @@ def run_chunks(job: _Job, opts: RunOptions) -> list[dict]:
     if opts.executor is None:
         out = []
         for c, (a, b) in enumerate(bounds):
-            hook = None if progress is None else (
-                lambda steps, c=c: progress((c * job.n_steps + steps) / total)
+            hook = (
+                None
+                if progress is None
+                else (lambda steps, c=c: progress((c * job.n_steps + steps) / total))
             )
             out.append(_run_chunk(job, a, b, hook))
         return out
@@ -410,8 +419,9 @@ def check_windows(windows, opts: RunOptions) -> tuple[tuple[float, float], ...]:
     the grid (the statistics use the steps inside).
     """
     if isinstance(windows, str):
-        raise InputError(f"windows must be (start, stop) pairs; got {windows!r}",
-                         argument="windows")
+        raise InputError(
+            f"windows must be (start, stop) pairs; got {windows!r}", argument="windows"
+        )
     grid_end = opts.n_steps * opts.dt
     out = []
     for w in windows:
@@ -563,8 +573,10 @@ def merge_statistics(
         values = np.concatenate([c["record"][k] for c in chunks], axis=1)
         quantiles[k] = np.quantile(values, quantile_levels, axis=1)
     count = chunks[0]["count"]  # > 0: check_windows refuses windows without a step
-    rms = {k: np.sqrt(np.concatenate([c["sumsq"][k] for c in chunks], axis=1)
-                      / count[:, None, None]) for k in window_fields}
+    rms = {
+        k: np.sqrt(np.concatenate([c["sumsq"][k] for c in chunks], axis=1) / count[:, None, None])
+        for k in window_fields
+    }
     peak = {k: np.concatenate([c["peak"][k] for c in chunks], axis=1) for k in window_fields}
     return EnsembleStatistics(
         t=opts.recorded_times,

@@ -86,7 +86,11 @@ class HarmonicPrecision:
                 for a, g, p in zip(att, gain, lag, strict=True)
             )
             for h, w, att, gain, lag in zip(
-                self.harmonics, self.omega, self.attenuation, self.gain, self.phase_lag,
+                self.harmonics,
+                self.omega,
+                self.attenuation,
+                self.gain,
+                self.phase_lag,
                 strict=True,
             )
         ]
@@ -157,8 +161,12 @@ class CutoffTradeoff:
             "-" * len(head),
         ]
         for c, bw, nh, ph, att in zip(
-            self.cutoffs, self.bandwidth, self.harmonics_in_band, self.delay_phase_in_band,
-            self.attenuation, strict=True,
+            self.cutoffs,
+            self.bandwidth,
+            self.harmonics_in_band,
+            self.delay_phase_in_band,
+            self.attenuation,
+            strict=True,
         ):
             atts = "".join(f" {a:>9.3e}" for a in att)
             lines.append(f"{c:>9.4g} {bw:>9.4g} {nh:>8d} {ph:>9.4g} |{atts}")

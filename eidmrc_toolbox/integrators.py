@@ -384,12 +384,15 @@ def _make_gemm() -> Callable[[np.ndarray, np.ndarray, float, np.ndarray], None]:
     probe = np.ones((3, 2))
     dgemm(1.0, np.ones((2, 2), order="F"), np.ones((3, 2)).T, 1.0, probe.T, overwrite_c=1)
     if np.all(probe == 3.0):
+
         def gemm(a, b, beta, c):
             dgemm(1.0, a, b, beta, c, overwrite_c=1)
     else:  # pragma: no cover - depends on the SciPy build
+
         def gemm(a, b, beta, c):
             c *= beta
             c += a @ b
+
     return gemm
 
 
@@ -419,8 +422,9 @@ class _Noise:
                 self.pos = 0
             k = min(b - done, _NOISE_STEPS - self.pos)
             # read the buffer contiguously, write strided (the faster order)
-            np.multiply(self.buf[:, self.pos : self.pos + k], self.scale,
-                        out=out[done : done + k].T)
+            np.multiply(
+                self.buf[:, self.pos : self.pos + k], self.scale, out=out[done : done + k].T
+            )
             self.pos += k
             done += k
 

@@ -238,8 +238,7 @@ class _Aff:
         const = (self.c.reshape(self.shape, order="F") @ R).reshape(-1, order="F")
         if self.dense:
             F3 = np.tensordot(self.F.reshape((r, c, -1), order="F"), R, axes=(1, 0))
-            return _Aff(F3.transpose(0, 2, 1).reshape((r * shape[1], -1), order="F"), const,
-                        shape)
+            return _Aff(F3.transpose(0, 2, 1).reshape((r * shape[1], -1), order="F"), const, shape)
         K = sp.kron(sp.csr_array(R.T), sp.eye_array(r), format="csr")
         return _Aff(K @ self.F, const, shape)
 
@@ -266,8 +265,9 @@ def _transpose_perm(r: int, c: int) -> np.ndarray:
     return np.arange(r * c).reshape((r, c), order="F").reshape(-1, order="C")
 
 
-def _bmat(blocks: Sequence[Sequence], rows: Sequence[int], cols: Sequence[int], nv: int,
-          dense: bool) -> _Aff:
+def _bmat(
+    blocks: Sequence[Sequence], rows: Sequence[int], cols: Sequence[int], nv: int, dense: bool
+) -> _Aff:
     """Block matrix from ``_Aff`` / ndarray / ``None`` (zero) blocks of the given sizes."""
     R, C = sum(rows), sum(cols)
     r_off, c_off = np.cumsum([0, *rows]), np.cumsum([0, *cols])
@@ -293,8 +293,13 @@ def _bmat(blocks: Sequence[Sequence], rows: Sequence[int], cols: Sequence[int], 
                 Fc.append(coo.col)
                 Fv.append(coo.data)
     if not dense:
-        F = sp.csr_array((np.concatenate(Fv), (np.concatenate(Fr), np.concatenate(Fc))),
-                         shape=(R * C, nv)) if Fr else sp.csr_array((R * C, nv))
+        F = (
+            sp.csr_array(
+                (np.concatenate(Fv), (np.concatenate(Fr), np.concatenate(Fc))), shape=(R * C, nv)
+            )
+            if Fr
+            else sp.csr_array((R * C, nv))
+        )
     return _Aff(F, const, (R, C))
 
 
@@ -431,10 +436,25 @@ def _data(plant, mrc, eid, tracking, sigma, rho, gamma) -> _Data:
     Ua, Sa, Vat = np.linalg.svd(plant.AS)
     r = int(np.sum(Sa > max(plant.AS.shape) * np.finfo(float).eps * Sa[0])) if Sa[0] > 0 else 0
     return _Data(
-        A=plant.A, B1=plant.B1, C=plant.C, AS=plant.AS, T=tracking_matrix(plant, tracking),
-        B1p=plant.B1_pinv, wm=mrc.wm, Ae=eid.Ae, Be=eid.Be, Ce=eid.Ce, P=mrc.period,
-        sigma=sigma, rho=rho, gamma=gamma, U=U, S=S, V=Vt.T,
-        Fl=Ua[:, :r], Fr=Vat[:r].T * Sa[:r],
+        A=plant.A,
+        B1=plant.B1,
+        C=plant.C,
+        AS=plant.AS,
+        T=tracking_matrix(plant, tracking),
+        B1p=plant.B1_pinv,
+        wm=mrc.wm,
+        Ae=eid.Ae,
+        Be=eid.Be,
+        Ce=eid.Ce,
+        P=mrc.period,
+        sigma=sigma,
+        rho=rho,
+        gamma=gamma,
+        U=U,
+        S=S,
+        V=Vt.T,
+        Fl=Ua[:, :r],
+        Fr=Vat[:r].T * Sa[:r],
     )
 
 
@@ -500,9 +520,17 @@ class _Vars:
         """A variable of Theorem 3.1 (``X1``, ``Xt2`` = ``X~2``, ``X2``, ``X3``, ``X4``,
         ``W1``, ``W2``, ``W3``, ``Y4``, ``G4``, ``Z1..Z4``, ``X21``, ``X22``)."""
         d = self.d
-        scaled = {"X1": ("S1", d.sigma), "Xt2": ("S2", d.rho), "X21": ("S21", d.rho),
-                  "X22": ("S22", d.rho), "X3": ("S3", 1.0), "X4": ("S4", d.gamma),
-                  "W1": ("V1", d.sigma), "W2": ("V2", d.rho), "W3": ("V3", d.gamma)}
+        scaled = {
+            "X1": ("S1", d.sigma),
+            "Xt2": ("S2", d.rho),
+            "X21": ("S21", d.rho),
+            "X22": ("S22", d.rho),
+            "X3": ("S3", 1.0),
+            "X4": ("S4", d.gamma),
+            "W1": ("V1", d.sigma),
+            "W2": ("V2", d.rho),
+            "W3": ("V3", d.gamma),
+        }
         if name == "X2":
             return self.R2_value(x) / d.rho
         if name in scaled:
@@ -534,8 +562,12 @@ def _mhat(d: _Data, v: _Vars, wm: np.ndarray) -> _Aff:
         [A @ S1 + B1 @ V1, V2C, None, B1 @ V3],
         [None, A @ S2 - V2C, -(B1 @ Ce) @ S3, None],
         [None, (d.Be @ d.B1p) @ V2C, (d.Ae + d.Be @ Ce) @ S3, None],
-        [-(wT_TA @ S1 + (T @ B1) @ V1), -(wT_TA @ S2), (T @ B1 @ Ce) @ S3,
-         -(wm @ S4 + (T @ B1) @ V3)],
+        [
+            -(wT_TA @ S1 + (T @ B1) @ V1),
+            -(wT_TA @ S2),
+            (T @ B1 @ Ce) @ S3,
+            -(wm @ S4 + (T @ B1) @ V3),
+        ],
     ]
     sizes = [d.n, d.n, d.ne, d.k]
     return _bmat(blocks, sizes, sizes, v.space.size, v.dense)
@@ -548,8 +580,9 @@ def _xtilde(d: _Data, v: _Vars) -> _Aff:
     return _bmat(grid, sizes, sizes, v.space.size, v.dense)
 
 
-def _main_lmi(d: _Data, v: _Vars, formulation: str, wm: np.ndarray, wm_delay: np.ndarray,
-              alpha: float) -> tuple[_Aff, _Aff]:
+def _main_lmi(
+    d: _Data, v: _Vars, formulation: str, wm: np.ndarray, wm_delay: np.ndarray, alpha: float
+) -> tuple[_Aff, _Aff]:
     """The reduced main LMI (module docstring) and its leading block ``Ahat X~ + X~ Ahat'``."""
     nv, N, k = v.space.size, d.N, d.k
     M = _mhat(d, v, wm)
@@ -559,8 +592,13 @@ def _main_lmi(d: _Data, v: _Vars, formulation: str, wm: np.ndarray, wm_delay: np
     sizes = [N, k]
     upper = {(0, 0): lyap, (0, 1): E @ (wm_delay @ v["Y4"]), (1, 1): -v["Y4"]}
     if d.r:
-        R = _bmat([[v["S1"] @ d.Fr], [v["S2"] @ d.Fr], [None], [None]],
-                  [d.n, d.n, d.ne, k], [d.r], nv, v.dense)
+        R = _bmat(
+            [[v["S1"] @ d.Fr], [v["S2"] @ d.Fr], [None], [None]],
+            [d.n, d.n, d.ne, k],
+            [d.r],
+            nv,
+            v.dense,
+        )
         upper[(0, 2)] = R
         upper[(2, 2)] = -v["G4"]
         sizes.append(d.r)
@@ -644,11 +682,12 @@ class DesignLMI:
         decay_rate: float = 0.0,
         parametric: bool = False,
     ):
-        for name, value, allowed in (("formulation", formulation, FORMULATIONS),
-                                     ("structure", structure, STRUCTURES)):
+        for name, value, allowed in (
+            ("formulation", formulation, FORMULATIONS),
+            ("structure", structure, STRUCTURES),
+        ):
             if value not in allowed:
-                raise InputError(f"{name} must be one of {allowed}; got {value!r}",
-                                 argument=name)
+                raise InputError(f"{name} must be one of {allowed}; got {value!r}", argument=name)
         d = _data(plant, mrc, eid, tracking, sigma, rho, gamma)
         self.data, self.formulation, self.structure = d, formulation, structure
         self.margin, self.parametric = float(margin), bool(parametric)
@@ -670,10 +709,17 @@ class DesignLMI:
             drift, lyap_w = _main_lmi(d, v, formulation, d.wm, zero, 0.0)
             delay, _ = _main_lmi(d, v, formulation, zero, d.wm, 0.0)
             decay, lyap_a = _main_lmi(d, v, formulation, zero, zero, 1.0)
-            parts = [(None, base), (self.wm_scale, drift - base),
-                     (self.delay_gain, delay - base), (self.decay, decay - base)]
-            self._lyap_parts = [(None, lyap0), (self.wm_scale, lyap_w - lyap0),
-                                (self.decay, lyap_a - lyap0)]
+            parts = [
+                (None, base),
+                (self.wm_scale, drift - base),
+                (self.delay_gain, delay - base),
+                (self.decay, decay - base),
+            ]
+            self._lyap_parts = [
+                (None, lyap0),
+                (self.wm_scale, lyap_w - lyap0),
+                (self.decay, lyap_a - lyap0),
+            ]
             self._set(1.0, float(decay_rate))
         else:
             a = float(decay_rate)
@@ -702,8 +748,12 @@ class DesignLMI:
         if structure == "relaxed":
             # (16) in the unscaled X~2 = S2 / rho, X2 = R2 / rho
             mis = (1.0 / d.rho) * (d.C @ v["S2"] - v["R2"] @ d.C)
-            relax = _sym_blocks({(0, 0): -beta * np.eye(d.q), (0, 1): mis,
-                                 (1, 1): -np.eye(d.n)}, [d.q, d.n], nv, v.dense)
+            relax = _sym_blocks(
+                {(0, 0): -beta * np.eye(d.q), (0, 1): mis, (1, 1): -np.eye(d.n)},
+                [d.q, d.n],
+                nv,
+                v.dense,
+            )
             aux.append([(None, -relax - margin * np.eye(d.q + d.n))])
         if formulation == "paper":  # (15) as printed: Z~ > 0, Z~ <= eps X~
             for i, blk in enumerate(xt_blocks, start=1):
@@ -712,8 +762,7 @@ class DesignLMI:
                 aux.append([(None, Z - eps * margin * np.eye(Z.shape[0]))])
         self.gain_cap = None
         if bounded:
-            self.gain_cap = cp.Parameter(3, nonneg=True, value=_caps(gain_bound),
-                                         name="gain_cap")
+            self.gain_cap = cp.Parameter(3, nonneg=True, value=_caps(gain_bound), name="gain_cap")
             aux += self._gain_blocks(xt_blocks)
         cons.append(_block_diagonal(aux, x, self.gain_cap, v.dense) >> 0)
         self.constraints = cons
@@ -761,8 +810,9 @@ class DesignLMI:
     def set_parameters(self, *, wm_scale: float = 1.0, decay_rate: float | None = None) -> None:
         """New cutoff scale (``wm -> wm_scale * wm``) and decay rate, for a parametric problem."""
         if not self.parametric:
-            raise InputError("set_parameters needs DesignLMI(..., parametric=True)",
-                             argument="parametric")
+            raise InputError(
+                "set_parameters needs DesignLMI(..., parametric=True)", argument="parametric"
+            )
         self._set(wm_scale, self._decay_value if decay_rate is None else decay_rate)
 
     @property
@@ -836,12 +886,14 @@ class DesignLMI:
         return _evaluate(self._numeric_main, self._x_value())
 
 
-def _block_diagonal(blocks: list, x: cp.Variable, cap: cp.Parameter | None,
-                    dense: bool) -> cp.Expression:
+def _block_diagonal(
+    blocks: list, x: cp.Variable, cap: cp.Parameter | None, dense: bool
+) -> cp.Expression:
     """``blockdiag`` of blocks given as parts ``[(None | cap index, _Aff), ...]``."""
     sizes = [parts[0][1].shape[0] for parts in blocks]
-    keys = sorted({key for parts in blocks for key, _ in parts}, key=lambda k: -1 if k is None
-                  else k)
+    keys = sorted(
+        {key for parts in blocks for key, _ in parts}, key=lambda k: -1 if k is None else k
+    )
     nv = blocks[0][0][1].nv
     expr = None
     for key in keys:
@@ -859,8 +911,9 @@ def _block_diagonal(blocks: list, x: cp.Variable, cap: cp.Parameter | None,
 def _caps(caps) -> np.ndarray:
     out = np.broadcast_to(np.asarray(caps, dtype=float), (3,)).copy()
     if not np.all(np.isfinite(out)) or np.any(out <= 0):
-        raise InputError(f"gain bounds must be positive and finite; got {caps}",
-                         argument="gain_bound")
+        raise InputError(
+            f"gain bounds must be positive and finite; got {caps}", argument="gain_bound"
+        )
     return out
 
 
@@ -885,8 +938,14 @@ def _evaluate(parts, x) -> np.ndarray:
 # numpy side: the LMIs from a closed loop (for verification, solver-free)
 
 
-def lmi_matrix(cl: ClosedLoop, X_tilde: np.ndarray, Y_tilde: np.ndarray, *,
-               formulation: str = "exact", decay_rate: float = 0.0) -> np.ndarray:
+def lmi_matrix(
+    cl: ClosedLoop,
+    X_tilde: np.ndarray,
+    Y_tilde: np.ndarray,
+    *,
+    formulation: str = "exact",
+    decay_rate: float = 0.0,
+) -> np.ndarray:
     """The full LMI (E) (``exact``, 4N square) or the paper's (17) (``paper``, 3N) in numpy.
 
     Built from the closed-loop matrices alone, so it checks gains and a
@@ -912,8 +971,10 @@ def lmi_matrix(cl: ClosedLoop, X_tilde: np.ndarray, Y_tilde: np.ndarray, *,
     (32, 32)
     """
     if formulation not in FORMULATIONS:
-        raise InputError(f"formulation must be one of {FORMULATIONS}; got {formulation!r}",
-                         argument="formulation")
+        raise InputError(
+            f"formulation must be one of {FORMULATIONS}; got {formulation!r}",
+            argument="formulation",
+        )
     A = cl.A + decay_rate * np.eye(cl.order)
     Bd = np.exp(decay_rate * cl.delay) * cl.Ad
     X, Y, Z = X_tilde, Y_tilde, np.zeros_like(cl.A)
@@ -966,15 +1027,21 @@ def decoupled_residual(cl: ClosedLoop, formulation: str = "exact") -> float:
     """
     part = cl.partition
     not_xm = np.r_[0 : part["xm"].start]
-    not_noise = np.r_[np.arange(part["xo"].start, part["xo"].stop),
-                      np.arange(part["xe"].start, part["xe"].stop)]
-    return float(max(np.abs(cl.Ad[:, not_xm]).max(initial=0.0),
-                     np.abs(cl.Ad[not_xm, :]).max(initial=0.0),
-                     np.abs(cl.As[not_noise, :]).max(initial=0.0)))
+    not_noise = np.r_[
+        np.arange(part["xo"].start, part["xo"].stop), np.arange(part["xe"].start, part["xe"].stop)
+    ]
+    return float(
+        max(
+            np.abs(cl.Ad[:, not_xm]).max(initial=0.0),
+            np.abs(cl.Ad[not_xm, :]).max(initial=0.0),
+            np.abs(cl.As[not_noise, :]).max(initial=0.0),
+        )
+    )
 
 
-def complete_certificate(cl: ClosedLoop, X_tilde: np.ndarray, Y4: np.ndarray,
-                         delta: float) -> np.ndarray:
+def complete_certificate(
+    cl: ClosedLoop, X_tilde: np.ndarray, Y4: np.ndarray, delta: float
+) -> np.ndarray:
     """``Y~ = diag(Y1, Y2, Y3, Y4)`` with ``Yi = (2 / delta) X~i^2`` (reduction 2).
 
     If the reduced LMI is ``<= -delta I``, (E) holds with this ``Y~`` (its extra
@@ -1021,8 +1088,9 @@ def _ms_blocks(cl: ClosedLoop, decay_rate: float):
     return A, Bd, E
 
 
-def mean_square_matrix(cl: ClosedLoop, Pb: np.ndarray, Qm: np.ndarray, *,
-                       decay_rate: float = 0.0) -> np.ndarray:
+def mean_square_matrix(
+    cl: ClosedLoop, Pb: np.ndarray, Qm: np.ndarray, *, decay_rate: float = 0.0
+) -> np.ndarray:
     """``[[Pb A + A' Pb + E Qm E' + AS' Pb AS, Pb Bd], [*, -Qm]]`` in numpy (see below).
 
     The matrix of :func:`mean_square_lmi` at given values, for checking a
@@ -1053,8 +1121,9 @@ def mean_square_matrix(cl: ClosedLoop, Pb: np.ndarray, Qm: np.ndarray, *,
     return 0.5 * (M + M.T)
 
 
-def mean_square_lmi(cl: ClosedLoop, *, margin: float = 1e-6,
-                    decay_rate: float = 0.0) -> tuple[cp.Problem, cp.Variable, cp.Variable]:
+def mean_square_lmi(
+    cl: ClosedLoop, *, margin: float = 1e-6, decay_rate: float = 0.0
+) -> tuple[cp.Problem, cp.Variable, cp.Variable]:
     """A certificate of (19) with *full* ``Pb`` and ``Qb`` for fixed gains (analysis).
 
     ``[[Pb A + A' Pb + E Qm E' + AS' Pb AS, Pb E wm], [*, -Qm]] <= -margin I``

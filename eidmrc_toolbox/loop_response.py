@@ -57,14 +57,21 @@ __all__ = [
 def _static(D: np.ndarray, inputs: list[str], outputs: list[str], name: str):
     D = np.atleast_2d(np.asarray(D, dtype=float))
     return control.ss(
-        np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros((D.shape[0], 0)), D,
-        inputs=inputs, outputs=outputs, name=name,
+        np.zeros((0, 0)),
+        np.zeros((0, D.shape[1])),
+        np.zeros((D.shape[0], 0)),
+        D,
+        inputs=inputs,
+        outputs=outputs,
+        name=name,
     )
 
 
 def _check(plant, mrc, eid, gains, tracking) -> int:
     for key, value, cls in (
-        ("plant", plant, StochasticPlant), ("mrc", mrc, MRC), ("eid", eid, EIDFilter),
+        ("plant", plant, StochasticPlant),
+        ("mrc", mrc, MRC),
+        ("eid", eid, EIDFilter),
         ("gains", gains, Gains),
     ):
         if not isinstance(value, cls):
@@ -131,14 +138,20 @@ def cut_loop(
     T = tracking_matrix(plant, tracking)
     drive = "up" if break_at_input else "u"
     plant_sys = control.ss(
-        plant.A, np.hstack([plant.B1, plant.B2]), np.vstack([plant.C, np.eye(n)]),
+        plant.A,
+        np.hstack([plant.B1, plant.B2]),
+        np.vstack([plant.C, np.eye(n)]),
         np.zeros((q + n, m + p)),
         inputs=signal_names(drive, m) + signal_names("wd", p),
         outputs=signal_names("y", q) + signal_names("x", n),
         name="plant",
     )
-    error = _static(np.hstack([np.eye(k), -T]), signal_names("r", k) + signal_names("x", n),
-                    signal_names("e", k), "error")
+    error = _static(
+        np.hstack([np.eye(k), -T]),
+        signal_names("r", k) + signal_names("x", n),
+        signal_names("e", k),
+        "error",
+    )
     junction = control.summing_junction(inputs=["e", "v"], output="xm", dimension=k, name="xm")
     blocks = [plant_sys, error, mrc.lowpass(), junction]
     law = np.hstack([gains.Km, gains.Ko])
@@ -148,19 +161,27 @@ def cut_loop(
         law, law_in = np.hstack([law, -np.eye(m)]), law_in + signal_names("ye", m)
     else:
         LC = gains.L @ plant.C
-        blocks.append(control.ss(
-            plant.A - LC, np.hstack([plant.B1, gains.L]), np.eye(n), np.zeros((n, m + q)),
-            inputs=signal_names("u", m) + signal_names("y", q),
-            outputs=signal_names("xo", n), name="observer",
-        ))
+        blocks.append(
+            control.ss(
+                plant.A - LC,
+                np.hstack([plant.B1, gains.L]),
+                np.eye(n),
+                np.zeros((n, m + q)),
+                inputs=signal_names("u", m) + signal_names("y", q),
+                outputs=signal_names("xo", n),
+                name="observer",
+            )
+        )
     blocks.append(_static(law, law_in, signal_names("u", m), "control_law"))
     inputs = signal_names("xmd", k) + signal_names("r", k) + signal_names("wd", p)
     if break_at_input:
         inputs += signal_names("up", m)
     return control.interconnect(
-        blocks, inputs=inputs,
+        blocks,
+        inputs=inputs,
         outputs=signal_names("xm", k) + signal_names("e", k) + signal_names("u", m),
-        check_unused=False, name="eidmrc_cut",
+        check_unused=False,
+        name="eidmrc_cut",
     )
 
 
@@ -228,7 +249,8 @@ class LoopResponse:
         top = np.concatenate([self.r_to_e.frdata, self.wd_to_e.frdata], axis=1)
         bottom = np.concatenate([self.r_to_u.frdata, self.wd_to_u.frdata], axis=1)
         return control.frd(
-            np.concatenate([top, bottom], axis=0), self.omega,
+            np.concatenate([top, bottom], axis=0),
+            self.omega,
             inputs=self.r_to_e.input_labels + self.wd_to_e.input_labels,
             outputs=self.r_to_e.output_labels + self.r_to_u.output_labels,
             name="eidmrc_loop",
@@ -356,19 +378,34 @@ class HarmonicTracking:
     def to_text(self) -> str:
         """A fixed-width table, one row per harmonic."""
         k = self.S_re.shape[1]
-        head = (f"{'h':>3} {'omega':>9} " + " ".join(f"{'|S_re,' + str(i) + '|':>11}"
-                for i in range(k)) + f" {'||S_re||':>10} {'||S_wde||':>10}")
+        head = (
+            f"{'h':>3} {'omega':>9} "
+            + " ".join(f"{'|S_re,' + str(i) + '|':>11}" for i in range(k))
+            + f" {'||S_re||':>10} {'||S_wde||':>10}"
+        )
         rows = [
-            f"{h:>3d} {w:>9.4g} " + " ".join(f"{c:>11.3e}" for c in ch)
+            f"{h:>3d} {w:>9.4g} "
+            + " ".join(f"{c:>11.3e}" for c in ch)
             + f" {nr:>10.3e} {nd:>10.3e}"
-            for h, w, ch, nr, nd in zip(self.harmonics, self.omega, self.channel_error,
-                                        self.error_norm, self.disturbance_norm, strict=True)
+            for h, w, ch, nr, nd in zip(
+                self.harmonics,
+                self.omega,
+                self.channel_error,
+                self.error_norm,
+                self.disturbance_norm,
+                strict=True,
+            )
         ]
         mode = "with EID" if self.with_eid else "without EID"
         ramp = np.array2string(self.ramp_gain, precision=4)
         return "\n".join(
-            [f"Harmonic tracking ({self.tracking} tracking, {mode})", head, "-" * len(head),
-             *rows, f"ramp gain lim G_wd->e(s)/s:\n{ramp}"]
+            [
+                f"Harmonic tracking ({self.tracking} tracking, {mode})",
+                head,
+                "-" * len(head),
+                *rows,
+                f"ramp gain lim G_wd->e(s)/s:\n{ramp}",
+            ]
         )
 
     def __str__(self) -> str:
@@ -512,14 +549,20 @@ class LoopShape:
     def loop_at_a_time(self, channel: int) -> control.FrequencyResponseData:
         """``L_i``: channel ``i`` broken, the other input channels closed (SISO FRD)."""
         m = self.L.ninputs
-        if isinstance(channel, bool) or not isinstance(channel, (int, np.integer)) or not (
-            0 <= channel < m
+        if (
+            isinstance(channel, bool)
+            or not isinstance(channel, (int, np.integer))
+            or not (0 <= channel < m)
         ):
-            raise InputError(f"channel must be in 0..{m - 1}; got {channel!r}",
-                             argument="channel")
+            raise InputError(f"channel must be in 0..{m - 1}; got {channel!r}", argument="channel")
         data = _single_loop(-np.moveaxis(self.L.frdata, -1, 0), int(channel))
-        return control.frd(data, self.omega, inputs=[f"up[{channel}]"],
-                           outputs=[f"u[{channel}]"], name=f"L{channel}")
+        return control.frd(
+            data,
+            self.omega,
+            inputs=[f"up[{channel}]"],
+            outputs=[f"u[{channel}]"],
+            name=f"L{channel}",
+        )
 
 
 def _single_loop(H: np.ndarray, i: int) -> np.ndarray:
@@ -564,8 +607,12 @@ def _channel_margins(loop, w: np.ndarray, Li: np.ndarray, i: int) -> ChannelMarg
     lo, hi = w[max(j - 1, 0)], w[min(j + 1, w.size - 1)]
     wsm, sm = w[j], float(np.abs(1 + Li[j]))
     if hi > lo:
-        res = minimize_scalar(lambda x: np.abs(1 + loop(np.array([x]))[0]), bounds=(lo, hi),
-                              method="bounded", options={"xatol": 1e-12 * hi})
+        res = minimize_scalar(
+            lambda x: np.abs(1 + loop(np.array([x]))[0]),
+            bounds=(lo, hi),
+            method="bounded",
+            options={"xatol": 1e-12 * hi},
+        )
         if res.fun < sm:
             wsm, sm = float(res.x), float(res.fun)
     g = int(np.argmin(np.abs(np.log(gm_all)))) if gm_all.size else None
@@ -591,8 +638,9 @@ def _refine_peak(f, w: np.ndarray, values: np.ndarray) -> tuple[float, float]:
     best = (float(values[j]), float(w[j]))
     lo, hi = w[max(j - 1, 0)], w[min(j + 1, w.size - 1)]
     if hi > lo:
-        res = minimize_scalar(lambda x: -f(x), bounds=(lo, hi), method="bounded",
-                              options={"xatol": 1e-12 * hi})
+        res = minimize_scalar(
+            lambda x: -f(x), bounds=(lo, hi), method="bounded", options={"xatol": 1e-12 * hi}
+        )
         if -res.fun > best[0]:
             best = (float(-res.fun), float(res.x))
     return best
@@ -674,13 +722,15 @@ def loop_shape(
     k = _check(plant, mrc, eid, gains, tracking)
     w = loop_shape_grid(mrc) if omega is None else as_omega(omega)
     m, p = plant.m, plant.p
-    sys = cut_loop(plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid,
-                   break_at_input=True)
+    sys = cut_loop(
+        plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid, break_at_input=True
+    )
     eye = np.eye(m)
 
     def input_loop(x):  # u = H up at frequencies x
         return _close_delay(sys, k, mrc.period, 1j * np.asarray(x, dtype=float).reshape(-1))[
-            :, k:, k + p:]
+            :, k:, k + p :
+        ]
 
     def sigma(x, which):
         S = np.linalg.inv(eye - input_loop(x))
@@ -694,8 +744,9 @@ def loop_shape(
     sT = np.linalg.svd(T, compute_uv=False)
     peak_S = _refine_peak(lambda x: sigma([x], "S")[0], w, sS[:, 0])
     peak_T = _refine_peak(lambda x: sigma([x], "T")[0], w, sT[:, 0])
-    peak_ST = _refine_peak(lambda x: sigma([x], "S-T")[0], w,
-                           np.linalg.norm(S - T, ord=2, axis=(1, 2)))[0]
+    peak_ST = _refine_peak(
+        lambda x: sigma([x], "S-T")[0], w, np.linalg.norm(S - T, ord=2, axis=(1, 2))
+    )[0]
     alpha = 2.0 / peak_ST
     up, u = signal_names("up", m), signal_names("u", m)
     gm = ((2 - alpha) / (2 + alpha), (2 + alpha) / (2 - alpha)) if alpha < 2 else (0.0, np.inf)

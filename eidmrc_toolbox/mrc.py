@@ -544,9 +544,7 @@ def _unit_validity(order: int, tol: float) -> float:
     # The phase of R_N saturates at N pi, so the error reaches 2 > tol before (N + 1) pi.
     x = np.linspace(0.0, (order + 1) * np.pi, 64 * (order + 1))
     j = int(np.argmax(_unit_pade_error(order, x) > tol))
-    return float(
-        brentq(lambda t: _unit_pade_error(order, t) - tol, x[j - 1], x[j], xtol=1e-12)
-    )
+    return float(brentq(lambda t: _unit_pade_error(order, t) - tol, x[j - 1], x[j], xtol=1e-12))
 
 
 @lru_cache(maxsize=MAX_PADE_ORDER)

@@ -66,8 +66,10 @@ class LinearStateCoupling:
     def __post_init__(self):
         direction = as_vector("direction", self.direction)
         source = self.source
-        if isinstance(source, bool) or not isinstance(source, (int, np.integer)) or not (
-            0 <= source < direction.size
+        if (
+            isinstance(source, bool)
+            or not isinstance(source, (int, np.integer))
+            or not (0 <= source < direction.size)
         ):
             raise InputError(
                 f"source must be an integer index of a state (0 <= source < {direction.size}); "
@@ -144,8 +146,10 @@ class StochasticPlant:
         B1 = as_matrix("B1", self.B1, shape=(n, None))
         C = as_matrix("C", self.C, shape=(None, n))
         B2 = B1 if self.B2 is None else as_matrix("B2", self.B2, shape=(n, None))
-        AS = frozen_array(np.zeros((n, n))) if self.AS is None else as_matrix(
-            "AS", self.AS, shape=(n, n)
+        AS = (
+            frozen_array(np.zeros((n, n)))
+            if self.AS is None
+            else as_matrix("AS", self.AS, shape=(n, n))
         )
         if np.linalg.matrix_rank(B1) < B1.shape[1]:
             raise InputError(

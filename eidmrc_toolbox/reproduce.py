@@ -224,17 +224,32 @@ def reproduce_f18(
         without = simulate(ex, g, eid=False, **common)
         runs = {"With EID": with_eid, "Without EID": without}
         files = [
-            _save(plot_tracking(runs, channels=[0]), folder / "fig2_tracking_r1.png",
-                  "Fig. 2: tracking of r1 (angle of attack)"),
-            _save(plot_tracking(runs, channels=[1]), folder / "fig3_tracking_r2.png",
-                  "Fig. 3: tracking of r2 (pitch rate)"),
-            _save(plot_disturbance_estimates(with_eid), folder / "fig4_disturbance_estimates.png",
-                  "Fig. 4: disturbances and EID estimates"),
-            _save(plot_tracking_error(runs), folder / "fig5_tracking_error.png",
-                  "Fig. 5: tracking error"),
+            _save(
+                plot_tracking(runs, channels=[0]),
+                folder / "fig2_tracking_r1.png",
+                "Fig. 2: tracking of r1 (angle of attack)",
+            ),
+            _save(
+                plot_tracking(runs, channels=[1]),
+                folder / "fig3_tracking_r2.png",
+                "Fig. 3: tracking of r2 (pitch rate)",
+            ),
+            _save(
+                plot_disturbance_estimates(with_eid),
+                folder / "fig4_disturbance_estimates.png",
+                "Fig. 4: disturbances and EID estimates",
+            ),
+            _save(
+                plot_tracking_error(runs),
+                folder / "fig5_tracking_error.png",
+                "Fig. 5: tracking error",
+            ),
             _save(plot_control(runs), folder / "fig6_control.png", "Fig. 6: control signals"),
-            _save(plot_estimate_comparison(with_eid, sdo), folder / "fig7_eid_vs_sdo.png",
-                  "Fig. 7: EID vs SDO disturbance estimates"),
+            _save(
+                plot_estimate_comparison(with_eid, sdo),
+                folder / "fig7_eid_vs_sdo.png",
+                "Fig. 7: EID vs SDO disturbance estimates",
+            ),
         ]
         say(f"[{label}] stability analysis")
         summary["gain_sets"][label] = {

@@ -49,8 +49,9 @@ class TimeSeriesResult:
         try:
             a, b = (float(v) for v in window)
         except (TypeError, ValueError) as exc:
-            raise InputError(f"window must be (start, stop); got {window!r}",
-                             argument="window") from exc
+            raise InputError(
+                f"window must be (start, stop); got {window!r}", argument="window"
+            ) from exc
         if not a < b:
             raise InputError(f"window needs start < stop; got {window!r}", argument="window")
         mask = (self.t >= a) & (self.t < b)
@@ -133,7 +134,17 @@ class SimulationResult(TimeSeriesResult, RunInfo):
     """
 
     fields: ClassVar[tuple[str, ...]] = (
-        "x", "x_hat", "xe", "xm", "u", "w_hat", "ye", "e", "r", "wd", "d_eq",
+        "x",
+        "x_hat",
+        "xe",
+        "xm",
+        "u",
+        "w_hat",
+        "ye",
+        "e",
+        "r",
+        "wd",
+        "d_eq",
     )
 
     t: np.ndarray

@@ -57,8 +57,7 @@ def check_loop_dimensions(plant: StochasticPlant, mrc: MRC, eid: EIDFilter, trac
         )
     if eid.m != plant.m:
         raise DimensionError(
-            f"the EID filter must have m = {plant.m} channels (the plant's inputs); "
-            f"got {eid.m}",
+            f"the EID filter must have m = {plant.m} channels (the plant's inputs); got {eid.m}",
             argument="eid",
         )
 

@@ -300,9 +300,16 @@ def simulate_sdo(
     """
     system = sdo_system(scenario, sdo)
     opts = run_options(
-        dt=dt, t_final=scenario.t_final if t_final is None else t_final, method=method,
-        n_paths=n_paths, seed=seed, record_every=record_every, chunk_size=chunk_size,
-        noise=noise, executor=executor, progress=progress,
+        dt=dt,
+        t_final=scenario.t_final if t_final is None else t_final,
+        method=method,
+        n_paths=n_paths,
+        seed=seed,
+        record_every=record_every,
+        chunk_size=chunk_size,
+        noise=noise,
+        executor=executor,
+        progress=progress,
     )
     disc = discretise(system, opts.dt, opts.method, noise=opts.noise)
     chunks = run_chunks(make_job(system, disc, opts, record=_SDO_FIELDS), opts)

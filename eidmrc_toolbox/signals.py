@@ -309,4 +309,3 @@ def evaluate(signal: Signal, timepts) -> np.ndarray:
     """
     t = _times(timepts).reshape(-1)
     return signal._evaluate(t)
-

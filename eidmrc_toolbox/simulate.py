@@ -242,15 +242,30 @@ def simulate(
     ((1001, 1, 2), 1.0)
     """
     sc, system, opts, disc = _prepare(
-        scenario, gains, eid, t_final,
-        dict(dt=dt, method=method, n_paths=n_paths, seed=seed, record_every=record_every,
-             chunk_size=chunk_size, noise=noise, executor=executor, progress=progress),
+        scenario,
+        gains,
+        eid,
+        t_final,
+        dict(
+            dt=dt,
+            method=method,
+            n_paths=n_paths,
+            seed=seed,
+            record_every=record_every,
+            chunk_size=chunk_size,
+            noise=noise,
+            executor=executor,
+            progress=progress,
+        ),
     )
     chunks = run_chunks(make_job(system, disc, opts, record=_PATH_FIELDS), opts)
     recorded = concatenate_records(chunks, _PATH_FIELDS)
     recorded.update(deterministic_signals(sc, opts.recorded_times, opts.n_paths))
     return SimulationResult(
-        t=opts.recorded_times, **recorded, **opts.run_info(), eid=bool(eid),
+        t=opts.recorded_times,
+        **recorded,
+        **opts.run_info(),
+        eid=bool(eid),
         tracking=sc.tracking,
     )
 
@@ -261,8 +276,12 @@ def _quantile_levels(value) -> np.ndarray:
         levels = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError) as exc:
         raise InputError(message, argument="quantile_levels") from exc
-    if (levels.size == 0 or not np.all(np.isfinite(levels))
-            or np.any((levels < 0) | (levels > 1)) or np.any(np.diff(levels) <= 0)):
+    if (
+        levels.size == 0
+        or not np.all(np.isfinite(levels))
+        or np.any((levels < 0) | (levels > 1))
+        or np.any(np.diff(levels) <= 0)
+    ):
         raise InputError(message, argument="quantile_levels")
     return levels
 
@@ -334,8 +353,11 @@ def simulate_ensemble(
     >>> st.mean["e"].shape, st.rms["e"].shape
     ((501, 2), (1, 8, 2))
     """
-    for name, group in (("fields", fields), ("quantile_fields", quantile_fields),
-                        ("window_fields", window_fields)):
+    for name, group in (
+        ("fields", fields),
+        ("quantile_fields", quantile_fields),
+        ("window_fields", window_fields),
+    ):
         bad = [f for f in group if f not in _PATH_FIELDS]
         if bad or isinstance(group, str):
             raise InputError(
@@ -344,15 +366,40 @@ def simulate_ensemble(
             )
     levels = _quantile_levels(quantile_levels)
     _sc, system, opts, disc = _prepare(
-        scenario, gains, eid, t_final,
-        dict(dt=dt, method=method, n_paths=n_paths, seed=seed, record_every=record_every,
-             chunk_size=chunk_size, noise=noise, executor=executor, progress=progress),
+        scenario,
+        gains,
+        eid,
+        t_final,
+        dict(
+            dt=dt,
+            method=method,
+            n_paths=n_paths,
+            seed=seed,
+            record_every=record_every,
+            chunk_size=chunk_size,
+            noise=noise,
+            executor=executor,
+            progress=progress,
+        ),
     )
     wins = check_windows(windows, opts)
-    job = make_job(system, disc, opts, record=tuple(quantile_fields), moments=tuple(fields),
-                   windows=wins, window_fields=tuple(window_fields))
+    job = make_job(
+        system,
+        disc,
+        opts,
+        record=tuple(quantile_fields),
+        moments=tuple(fields),
+        windows=wins,
+        window_fields=tuple(window_fields),
+    )
     chunks = run_chunks(job, opts)
     return merge_statistics(
-        chunks, opts, moments=tuple(fields), quantile_fields=tuple(quantile_fields),
-        quantile_levels=levels, windows=wins, window_fields=tuple(window_fields), eid=bool(eid),
+        chunks,
+        opts,
+        moments=tuple(fields),
+        quantile_fields=tuple(quantile_fields),
+        quantile_levels=levels,
+        windows=wins,
+        window_fields=tuple(window_fields),
+        eid=bool(eid),
     )

@@ -513,11 +513,13 @@ def delay_spectrum_matrices(
     converged = not problems
     if strict and not converged:
         raise ConvergenceError(
-            "delay spectrum not converged: " + "; ".join(problems)
+            "delay spectrum not converged: "
+            + "; ".join(problems)
             + ". Pass more nodes (or strict=False to inspect the estimate)."
         )
-    return _result(roots, M, converged, max_change, be, smin, cut, bound, _window(M, tau), tau,
-                   U.shape[1])
+    return _result(
+        roots, M, converged, max_change, be, smin, cut, bound, _window(M, tau), tau, U.shape[1]
+    )
 
 
 def _frozen_complex(z: np.ndarray) -> np.ndarray:
@@ -693,8 +695,14 @@ def delay_independent_check_matrices(A, Ad, omega=None) -> DelayIndependentResul
         rho = np.zeros(omega.size) if hurwitz else np.full(omega.size, np.nan)
         peak, where, rho0 = (0.0, 0.0, 0.0) if hurwitz else (np.inf, np.nan, np.nan)
         return DelayIndependentResult(
-            hurwitz, hurwitz_0, peak, where, rho0,
-            bool(hurwitz and hurwitz_0), frozen_array(omega), frozen_array(rho),
+            hurwitz,
+            hurwitz_0,
+            peak,
+            where,
+            rho0,
+            bool(hurwitz and hurwitz_0),
+            frozen_array(omega),
+            frozen_array(rho),
         )
     rho = _rho(A, U, V, omega)
     rho0 = float(_rho(A, U, V, np.zeros(1))[0])
@@ -728,7 +736,9 @@ def _refine_peak(A, U, V, omega, i):
     best = (float(_rho(A, U, V, omega[i : i + 1])[0]), float(omega[i]))
     if hi > lo:
         res = minimize_scalar(
-            lambda w: -_rho(A, U, V, np.array([w]))[0], bounds=(lo, hi), method="bounded",
+            lambda w: -_rho(A, U, V, np.array([w]))[0],
+            bounds=(lo, hi),
+            method="bounded",
             options={"xatol": 1e-10 * hi},
         )
         if -res.fun > best[0]:
@@ -782,4 +792,3 @@ def delay_independent_check(cl, omega=None) -> DelayIndependentResult:
     """
     A, Ad, _ = _delay_matrices(cl)
     return delay_independent_check_matrices(A, Ad, omega)
-

@@ -37,8 +37,26 @@ def test_design_from_file_writes_verified_gains(f18_file, tmp_path):
 
 def test_simulate_and_check_with_paper_gains(tmp_path):
     sim = tmp_path / "sim"
-    assert main(["simulate", "--example", "f18", "--gains", "paper", "--out", str(sim),
-                 "--t-final", "1", "--dt", "1e-3", "--seed", "3"]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--example",
+                "f18",
+                "--gains",
+                "paper",
+                "--out",
+                str(sim),
+                "--t-final",
+                "1",
+                "--dt",
+                "1e-3",
+                "--seed",
+                "3",
+            ]
+        )
+        == 0
+    )
     arrays = np.load(sim / "simulation.npz")
     assert arrays["x"].shape == (1001, 1, 2)
     np.testing.assert_allclose(arrays["t"][[0, -1]], [0.0, 1.0])
@@ -47,8 +65,9 @@ def test_simulate_and_check_with_paper_gains(tmp_path):
     assert (sim / "tracking.png").stat().st_size > 1000
 
     chk = tmp_path / "chk"
-    assert main(["check", "--example", "f18", "--gains", "paper", "--quick",
-                 "--out", str(chk)]) == 0
+    assert (
+        main(["check", "--example", "f18", "--gains", "paper", "--quick", "--out", str(chk)]) == 0
+    )
     stab = json.loads((chk / "stability.json").read_text())
     # The paper's gains: rightmost root of the observer/EID block at -1.0495 (no delay).
     assert stab["spectral_abscissa"] == pytest.approx(-1.0495, abs=1e-3)
@@ -60,8 +79,25 @@ def test_simulate_reads_gains_written_by_design(tmp_path, f18_example):
     gains = tmp_path / "g.json"
     gains.write_text(json.dumps({"gains": f18_example.paper_gains.as_dict()}))
     out = tmp_path / "sim"
-    assert main(["simulate", "--example", "f18", "--gains", str(gains), "--out", str(out),
-                 "--t-final", "0.5", "--dt", "1e-3", "--no-eid"]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--example",
+                "f18",
+                "--gains",
+                str(gains),
+                "--out",
+                str(out),
+                "--t-final",
+                "0.5",
+                "--dt",
+                "1e-3",
+                "--no-eid",
+            ]
+        )
+        == 0
+    )
     assert json.loads((out / "summary.json").read_text())["eid"] is False
 
 
@@ -117,8 +153,12 @@ def test_infeasible_design_exits_3(tmp_path, capsys):
 
 
 def test_console_entry_point_runs():
-    done = subprocess.run([sys.executable, "-m", "eidmrc_toolbox.cli", "--help"],
-                          capture_output=True, text=True, check=False)
+    done = subprocess.run(
+        [sys.executable, "-m", "eidmrc_toolbox.cli", "--help"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert done.returncode == 0
     for command in ("reproduce", "design", "simulate", "check", "example-config"):
         assert command in done.stdout

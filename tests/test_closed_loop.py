@@ -46,10 +46,15 @@ def test_output_tracking_rows_pick_up_C():
 def test_drift_matches_signal_equations_for_random_mimo(rng):
     """Ahat psi + Bhat psi_d must equal the loop equations written signal by signal."""
     n, m, q = 4, 2, 3
-    plant = StochasticPlant(rng.normal(size=(n, n)), rng.normal(size=(n, m)),
-                            rng.normal(size=(q, n)), AS=rng.normal(size=(n, n)))
-    eid = EIDFilter(Ae=-np.diag([5.0, 6.0, 7.0]), Be=rng.normal(size=(3, m)),
-                    Ce=rng.normal(size=(m, 3)))
+    plant = StochasticPlant(
+        rng.normal(size=(n, n)),
+        rng.normal(size=(n, m)),
+        rng.normal(size=(q, n)),
+        AS=rng.normal(size=(n, n)),
+    )
+    eid = EIDFilter(
+        Ae=-np.diag([5.0, 6.0, 7.0]), Be=rng.normal(size=(3, m)), Ce=rng.normal(size=(m, 3))
+    )
     for tracking, k in (("state", n), ("output", q)):
         mrc = MRC(2.0, rng.uniform(1, 5, size=k))
         g = Gains(rng.normal(size=(m, n)), rng.normal(size=(m, k)), rng.normal(size=(n, q)))
@@ -66,10 +71,11 @@ def test_drift_matches_signal_equations_for_random_mimo(rng):
         dxm = -T @ dx - mrc.wm @ (xm - e) + mrc.wm @ xmd
         psi = np.concatenate([xo, xd, xe, xm])
         psid = np.concatenate([np.zeros(2 * n + 3), xmd])
-        np.testing.assert_allclose(cl.A @ psi + cl.Ad @ psid,
-                                   np.concatenate([dxo, dx - dxo, dxe, dxm]), atol=1e-10)
+        np.testing.assert_allclose(
+            cl.A @ psi + cl.Ad @ psid, np.concatenate([dxo, dx - dxo, dxe, dxm]), atol=1e-10
+        )
         diff = cl.As @ psi
-        np.testing.assert_allclose(diff[n:2 * n], plant.AS @ x)
+        np.testing.assert_allclose(diff[n : 2 * n], plant.AS @ x)
         np.testing.assert_allclose(diff[-k:], -T @ plant.AS @ x)
 
 
@@ -95,9 +101,12 @@ def test_linear_hf_matches_the_simulator_loop(rng):
     from eidmrc_toolbox.simulate import eid_mrc_system
 
     n, m, q = 3, 1, 2
-    plant = StochasticPlant(rng.normal(size=(n, n)), rng.normal(size=(n, m)),
-                            rng.normal(size=(q, n)),
-                            nonlinearity=LinearStateCoupling(2.5, 1, [1.0, -1.0, 0.5]))
+    plant = StochasticPlant(
+        rng.normal(size=(n, n)),
+        rng.normal(size=(n, m)),
+        rng.normal(size=(q, n)),
+        nonlinearity=LinearStateCoupling(2.5, 1, [1.0, -1.0, 0.5]),
+    )
     eid = EIDFilter.first_order([8.0])
     for tracking, k in (("state", n), ("output", q)):
         mrc = MRC(1.5, rng.uniform(1, 5, size=k))
@@ -108,14 +117,17 @@ def test_linear_hf_matches_the_simulator_loop(rng):
         without = closed_loop(plant, mrc, eid, g, tracking=tracking)
         eig_sim = np.sort_complex(np.linalg.eigvals(sysm.M + sysm.Bd @ sysm.Cy))
         np.testing.assert_allclose(
-            np.sort_complex(np.linalg.eigvals(with_h.A + with_h.Ad)), eig_sim, atol=1e-9)
+            np.sort_complex(np.linalg.eigvals(with_h.A + with_h.Ad)), eig_sim, atol=1e-9
+        )
         assert not np.allclose(
-            np.sort_complex(np.linalg.eigvals(without.A + without.Ad)), eig_sim, atol=1e-3)
+            np.sort_complex(np.linalg.eigvals(without.A + without.Ad)), eig_sim, atol=1e-3
+        )
         # Without a nonlinearity the two modes agree.
         bare = dataclasses.replace(plant, nonlinearity=None)
-        np.testing.assert_array_equal(closed_loop(bare, mrc, eid, g, tracking=tracking,
-                                                  hf="linear").A,
-                                      closed_loop(bare, mrc, eid, g, tracking=tracking).A)
+        np.testing.assert_array_equal(
+            closed_loop(bare, mrc, eid, g, tracking=tracking, hf="linear").A,
+            closed_loop(bare, mrc, eid, g, tracking=tracking).A,
+        )
 
 
 def test_closed_loop_rejects_wrong_types_and_general_hf(f18_example):
@@ -124,10 +136,12 @@ def test_closed_loop_rejects_wrong_types_and_general_hf(f18_example):
     from eidmrc_toolbox import InputError
 
     ex = f18_example
-    for args, name in (((ex.plant.A, ex.mrc, ex.eid, ex.paper_gains), "plant"),
-                       ((ex.plant, None, ex.eid, ex.paper_gains), "mrc"),
-                       ((ex.plant, ex.mrc, "eid", ex.paper_gains), "eid"),
-                       ((ex.plant, ex.mrc, ex.eid, ex.paper_gains.as_dict()), "gains")):
+    for args, name in (
+        ((ex.plant.A, ex.mrc, ex.eid, ex.paper_gains), "plant"),
+        ((ex.plant, None, ex.eid, ex.paper_gains), "mrc"),
+        ((ex.plant, ex.mrc, "eid", ex.paper_gains), "eid"),
+        ((ex.plant, ex.mrc, ex.eid, ex.paper_gains.as_dict()), "gains"),
+    ):
         with pytest.raises(InputError) as info:
             closed_loop(*args)
         assert info.value.argument == name

@@ -63,8 +63,7 @@ def test_unconstrained_design_is_feasible_at_the_top(f18_example):
 def test_infeasible_everywhere_raises(f18_example):
     ex = f18_example
     with pytest.raises(InfeasibleDesignError) as err:
-        select_cutoff(ex.plant, ex.mrc, ex.eid, scales=(0.5, 1.0), gain_bound=1.0,
-                      decay_rate=0.01)
+        select_cutoff(ex.plant, ex.mrc, ex.eid, scales=(0.5, 1.0), gain_bound=1.0, decay_rate=0.01)
     assert "scales[0]" in err.value.hint
 
 
@@ -91,8 +90,9 @@ def test_bad_arguments(f18_example, kw, argument):
     assert err.value.argument == argument
 
 
-@pytest.mark.parametrize("scales", [[0.5, -1.0], "a", [], [[0.1, 0.2], [0.3, 0.4]],
-                                    [0.1, float("nan")], None])
+@pytest.mark.parametrize(
+    "scales", [[0.5, -1.0], "a", [], [[0.1, 0.2], [0.3, 0.4]], [0.1, float("nan")], None]
+)
 def test_sweep_rejects_bad_scales(f18_example, scales):
     ex = f18_example
     with pytest.raises(InputError) as err:

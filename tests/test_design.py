@@ -32,8 +32,12 @@ def f18_exact(f18_example):
 
 
 def siso_output():
-    plant = StochasticPlant(A=[[0.0, 1.0], [-2.0, -0.5]], B1=[[0.0], [1.0]], C=[[1.0, 0.2]],
-                            AS=[[0.0, 0.0], [0.1, 0.05]])
+    plant = StochasticPlant(
+        A=[[0.0, 1.0], [-2.0, -0.5]],
+        B1=[[0.0], [1.0]],
+        C=[[1.0, 0.2]],
+        AS=[[0.0, 0.0], [0.1, 0.05]],
+    )
     return plant, MRC(2.0, 10.0), EIDFilter.first_order(50.0)
 
 
@@ -80,7 +84,8 @@ def test_f18_exact_design_is_verified(f18_exact, f18_example):
     assert res.solver.status == "optimal" and res.solver.solver == "CLARABEL"
     assert res.solver.lmi_dimension == 8 + 2 + 1 + 2  # psi, delayed xm, rank(AS) = 1, Q row
     assert res.timings.total == pytest.approx(
-        res.timings.build + res.timings.solve + res.timings.verify)
+        res.timings.build + res.timings.solve + res.timings.verify
+    )
     with pytest.raises(dataclasses.FrozenInstanceError):
         res.status = "x"
     digest = json.loads(json.dumps(res.summary()))
@@ -94,8 +99,9 @@ def _characteristic_root(cl, s, iterations=50):
     eye = np.eye(cl.order)
     for _ in range(iterations):
         E = np.exp(-s * cl.delay)
-        step = 1.0 / np.trace(np.linalg.solve(s * eye - cl.A - cl.Ad * E,
-                                              eye + cl.delay * cl.Ad * E))
+        step = 1.0 / np.trace(
+            np.linalg.solve(s * eye - cl.A - cl.Ad * E, eye + cl.delay * cl.Ad * E)
+        )
         s -= step
         if abs(step) < 1e-12 * abs(s):
             return s
@@ -110,8 +116,9 @@ def test_unconverged_spectrum_is_only_an_estimate(f18_exact):
     assert v.spectral_abscissa_estimate == pytest.approx(-1.002, abs=5e-3)
     # a true root to the right of the estimate (independent Newton on the characteristic matrix)
     root = _characteristic_root(res.closed_loop, -0.9 + 474.0j)
-    assert root.real == pytest.approx(-0.8598, abs=1e-3) and root.imag == pytest.approx(474.28,
-                                                                                       abs=0.01)
+    assert root.real == pytest.approx(-0.8598, abs=1e-3) and root.imag == pytest.approx(
+        474.28, abs=0.01
+    )
     assert root.real > v.spectral_abscissa_estimate
     # stability is decided by the delay-independent check, and the notes say so
     assert v.passed and v.delay_independent
@@ -130,11 +137,13 @@ def test_sigma_rho_gamma_do_not_change_the_exact_design(f18_exact, f18_example):
     """They only rescale the blocks of X~, and the solver works in the scaled blocks."""
     ex = f18_example
     res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, sigma=3.0, rho=0.2, gamma=1.0)
-    for a, b in zip((res.Ko, res.Km, res.L), (f18_exact.Ko, f18_exact.Km, f18_exact.L),
-                    strict=True):
+    for a, b in zip(
+        (res.Ko, res.Km, res.L), (f18_exact.Ko, f18_exact.Km, f18_exact.L), strict=True
+    ):
         np.testing.assert_allclose(a, b, rtol=1e-6)
-    np.testing.assert_allclose(res.certificate.blocks["X4"] * 1.0,
-                               f18_exact.certificate.blocks["X4"] * 1e-6, rtol=1e-6)
+    np.testing.assert_allclose(
+        res.certificate.blocks["X4"] * 1.0, f18_exact.certificate.blocks["X4"] * 1e-6, rtol=1e-6
+    )
 
 
 def test_paper_formulation_on_f18_is_refused_honestly(f18_example):
@@ -182,8 +191,9 @@ def test_decay_rate_is_certified(f18_example):
     assert v.passed and v.delay_independent
     # independently: the loop shifted by 0.2 is stable for every delay, so Re s < -0.2
     cl = res.closed_loop
-    shifted = delay_independent_check_matrices(cl.A + 0.2 * np.eye(8),
-                                               np.exp(0.2 * cl.delay) * cl.Ad)
+    shifted = delay_independent_check_matrices(
+        cl.A + 0.2 * np.eye(8), np.exp(0.2 * cl.delay) * cl.Ad
+    )
     assert shifted.stable_for_all_delays
     # the EID modes Ae + Be Ce = -1 cannot be moved: a decay rate of 1 is structural
     with pytest.raises(InfeasibleDesignError) as err:
@@ -205,8 +215,7 @@ def test_siso_output_tracking_design_is_verified():
 
 def test_more_states_than_inputs_output_tracking_is_verified():
     plant, mrc, eid = three_state_two_input()
-    res = design_eid_mrc(plant, mrc, eid, tracking="output", objective="min_gain",
-                         decay_rate=0.05)
+    res = design_eid_mrc(plant, mrc, eid, tracking="output", objective="min_gain", decay_rate=0.05)
     assert res.success
     assert res.verification.structure_residual < 1e-12  # q = 2 < n = 3: X22 is 1 x 1
     assert res.certificate.blocks["X22"].shape == (1, 1)
@@ -231,8 +240,16 @@ def test_scs_agrees_with_clarabel_on_feasibility():
         # (SCS only reaches "infeasible_inaccurate"; it would iterate 1e5 times for it)
         options = {"max_iters": 2000} if solver == "SCS" else {}
         with pytest.raises(InfeasibleDesignError) as err:
-            design_eid_mrc(plant, mrc, eid, tracking="output", solver=solver, gain_bound=0.1,
-                           decay_rate=0.05, solver_options=options)
+            design_eid_mrc(
+                plant,
+                mrc,
+                eid,
+                tracking="output",
+                solver=solver,
+                gain_bound=0.1,
+                decay_rate=0.05,
+                solver_options=options,
+            )
         assert err.value.status.startswith("infeasible")
     # SCS's looser solution still passes the solver-independent LMI check by a wide margin
     assert results["SCS"].verification.lmi_max_eig < -1e-3
@@ -246,7 +263,9 @@ def hf_plant(nonlinearity=None):
     """3 states, 1 input, 1 output; Hf = 10 x1 along (1, 1, 1) destabilises the design."""
     plant = StochasticPlant(
         A=[[0.13, -0.13, 0.64], [0.1, -0.54, 0.36], [1.3, 0.95, -0.7]],
-        B1=[[-1.27], [-0.62], [0.04]], C=[[-2.33, -0.22, -1.25]], AS=0.05 * np.eye(3),
+        B1=[[-1.27], [-0.62], [0.04]],
+        C=[[-2.33, -0.22, -1.25]],
+        AS=0.05 * np.eye(3),
         nonlinearity=nonlinearity,
     )
     return plant, MRC(2.0, 5.0), EIDFilter.first_order(30.0)
@@ -273,8 +292,7 @@ def test_linear_hf_that_destabilises_the_simulated_loop_fails_verification():
     assert plain.verification.hf_loop is None
     np.testing.assert_allclose(plain.Km, res.Km, rtol=1e-9)
     # without a spectrum only the delay-independent check is left, and it fails
-    res = design_eid_mrc(plant, mrc, eid, tracking="output", raise_on_failure=False,
-                         spectrum=False)
+    res = design_eid_mrc(plant, mrc, eid, tracking="output", raise_on_failure=False, spectrum=False)
     assert res.status == "failed" and res.verification.hf_loop.spectral_abscissa is None
     assert "no stability evidence for the loop as simulated" in res.verification.reasons[0]
     assert "skipped (spectrum=False)" in res.verification.notes[0]
@@ -321,8 +339,7 @@ def test_structural_refusals():
     with pytest.raises(InfeasibleDesignError, match="C B1 has rank 1"):  # relative degree 2
         design_eid_mrc(bad_c, mrc, eid, tracking="output")
     with pytest.raises(InfeasibleDesignError, match="Ae \\+ Be Ce") as err:  # marginal EID loop
-        design_eid_mrc(plant, mrc, EIDFilter.first_order([40.0, 30.0], leak=0.0),
-                       tracking="output")
+        design_eid_mrc(plant, mrc, EIDFilter.first_order([40.0, 30.0], leak=0.0), tracking="output")
     assert err.value.status == "structural" and "leak" in err.value.hint
     # the paper formulation drops the term behind the rank argument: no refusal there
     check_structure(bad_c, mrc, eid, tracking="output", formulation="paper")
@@ -415,9 +432,14 @@ def test_type_error_without_solver_options_is_not_blamed_on_the_user(f18_example
     assert err.value.argument == "solver_options" and "internal" in str(err.value)
 
 
-@pytest.mark.parametrize(("status", "words"), [("optimal_inaccurate", "accept_inaccurate"),
-                                               ("solver_error", "another solver"),
-                                               ("unbounded", "another solver")])
+@pytest.mark.parametrize(
+    ("status", "words"),
+    [
+        ("optimal_inaccurate", "accept_inaccurate"),
+        ("solver_error", "another solver"),
+        ("unbounded", "another solver"),
+    ],
+)
 def test_bad_solver_statuses_never_return_gains(f18_example, monkeypatch, status, words):
     import eidmrc_toolbox.design as design
 
@@ -432,8 +454,9 @@ def test_accepted_inaccurate_solve_still_goes_through_verification(f18_example, 
     import eidmrc_toolbox.design as design
 
     real = design._solve
-    monkeypatch.setattr(design, "_solve", lambda lmi, opts: real(lmi, opts) and
-                        "optimal_inaccurate")
+    monkeypatch.setattr(
+        design, "_solve", lambda lmi, opts: real(lmi, opts) and "optimal_inaccurate"
+    )
     ex = f18_example
     res = design.design_eid_mrc(ex.plant, ex.mrc, ex.eid, accept_inaccurate=True)
     assert res.success and res.verification.passed

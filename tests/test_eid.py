@@ -80,8 +80,13 @@ def test_estimator_matches_an_interconnection_of_its_parts():
         name="observer",
     )
     law = control.ss(
-        [], [], [], np.hstack([PLANT3.B1_pinv @ L3, np.eye(1)]),
-        inputs=["innov[0]", "innov[1]", "ye[0]"], outputs=["w_hat[0]"], name="law",
+        [],
+        [],
+        [],
+        np.hstack([PLANT3.B1_pinv @ L3, np.eye(1)]),
+        inputs=["innov[0]", "innov[1]", "ye[0]"],
+        outputs=["w_hat[0]"],
+        name="law",
     )
     ue = control.summing_junction(inputs=["u", "ye"], output="ue", dimension=1, name="ue")
     parts = control.interconnect(

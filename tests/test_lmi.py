@@ -99,8 +99,9 @@ def test_lyapunov_block_output_tracking_with_more_states_than_outputs():
 def test_relaxed_structure_only_approximates_W2_C():
     """With the beta LMI the solver's block uses W2 C, the loop L C X~2: they differ."""
     plant, mrc, eid = output_plant()
-    prob = DesignLMI(plant, mrc, eid, tracking="output", structure="relaxed",
-                     formulation="paper", beta=1e-3)
+    prob = DesignLMI(
+        plant, mrc, eid, tracking="output", structure="relaxed", formulation="paper", beta=1e-3
+    )
     assert prob.solve() == "optimal"
     Xt2, X2 = prob.value("Xt2"), prob.value("X2")
     mismatch = plant.C @ Xt2 - X2 @ plant.C
@@ -174,8 +175,7 @@ def test_completed_certificate_satisfies_the_full_lmi(f18_example):
 
 
 def test_paper_lmi_has_no_Q_row(f18_example):
-    cl = closed_loop(f18_example.plant, f18_example.mrc, f18_example.eid,
-                     f18_example.paper_gains)
+    cl = closed_loop(f18_example.plant, f18_example.mrc, f18_example.eid, f18_example.paper_gains)
     M = lmi_matrix(cl, np.eye(8), np.eye(8), formulation="paper")
     assert M.shape == (24, 24)
     assert reduced_indices(cl, "paper").size == 8 + 2 + 2 + 2
@@ -197,16 +197,18 @@ def test_parametric_problem_is_dpp_and_resolves_like_a_fresh_build(f18_example):
     mrc = ex.mrc.with_cutoff_scale(0.5)
     fresh = DesignLMI(ex.plant, mrc, ex.eid, gamma=1e-6, decay_rate=0.02)
     # same LMI data: the parametric main LMI at the solution equals the fresh one there
-    np.testing.assert_allclose(par.main_lmi_value(), fresh._numeric_main[0][1].value(
-        np.asarray(par.x.value)), atol=1e-9 * np.abs(par.main_lmi_value()).max())
+    np.testing.assert_allclose(
+        par.main_lmi_value(),
+        fresh._numeric_main[0][1].value(np.asarray(par.x.value)),
+        atol=1e-9 * np.abs(par.main_lmi_value()).max(),
+    )
     cl = closed_loop(ex.plant, mrc, ex.eid, par.gains())
     assert delay_spectrum(cl, count=2).abscissa < -0.02
 
 
 def test_gain_caps_bound_the_gains(f18_example):
     ex = f18_example
-    prob = DesignLMI(ex.plant, ex.mrc, ex.eid, gain_bound=(800.0, 600.0, 300.0),
-                     decay_rate=1e-3)
+    prob = DesignLMI(ex.plant, ex.mrc, ex.eid, gain_bound=(800.0, 600.0, 300.0), decay_rate=1e-3)
     assert prob.solve() == "optimal"
     g = prob.gains()
     for K, cap in zip((g.Ko, g.Km, g.L), (800.0, 600.0, 300.0), strict=True):

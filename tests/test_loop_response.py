@@ -81,8 +81,9 @@ def test_without_eid_matches_the_augmented_system_with_a_silent_filter(f18_examp
 def tall_plant(rng):
     """3 states, 1 input, 2 outputs (not a 2x2 case)."""
     A = np.array([[-1.0, 2.0, 0.0], [0.0, -2.0, 1.0], [0.5, 0.0, -3.0]])
-    return StochasticPlant(A, [[0.0], [1.0], [0.5]], [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
-                           B2=rng.normal(size=(3, 2)))
+    return StochasticPlant(
+        A, [[0.0], [1.0], [0.5]], [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], B2=rng.normal(size=(3, 2))
+    )
 
 
 @pytest.mark.parametrize(("tracking", "k"), [("output", 2), ("state", 3)])
@@ -102,8 +103,7 @@ def test_scalar_loop_without_eid_has_the_closed_form():
     a, b, ko, km, l, wm, P = 0.5, 2.0, -3.0, 1.5, 4.0, 30.0, 1.0
     plant = StochasticPlant([[a]], [[b]], [[1.0]], B2=[[0.7]])
     mrc, gains = MRC(P, wm), Gains([[ko]], [[km]], [[l]])
-    resp = loop_response(plant, mrc, EIDFilter.first_order(5.0), gains, omega=OMEGA,
-                         with_eid=False)
+    resp = loop_response(plant, mrc, EIDFilter.first_order(5.0), gains, omega=OMEGA, with_eid=False)
     s = 1j * OMEGA
     Q = 1 / (1 - wm / (s + wm) * np.exp(-s * P))
     den = s - a - b * ko + b * km * Q
@@ -118,8 +118,9 @@ def test_harmonic_tracking_agrees_with_the_response_and_the_low_frequency_limit(
     np.testing.assert_allclose(ht.omega, np.pi * np.arange(1, 6))
     resp = loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=ht.omega)
     np.testing.assert_allclose(ht.S_re, np.moveaxis(resp.r_to_e.frdata, -1, 0), rtol=1e-12)
-    np.testing.assert_allclose(ht.error_norm,
-                               [np.linalg.svd(S, compute_uv=False)[0] for S in ht.S_re])
+    np.testing.assert_allclose(
+        ht.error_norm, [np.linalg.svd(S, compute_uv=False)[0] for S in ht.S_re]
+    )
     # the internal model's pole at s = 0: zero DC gain, the ramp gain is the slope
     assert np.abs(ht.dc_gain).max() < 1e-8
     low = loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=[1e-4, 2e-4])
@@ -135,8 +136,14 @@ def test_harmonic_tracking_agrees_with_the_response_and_the_low_frequency_limit(
 def test_scalar_harmonic_error_has_the_closed_form():
     a, b, ko, km, l, wm, P = -1.0, 1.0, -2.0, 3.0, 2.0, 40.0, 2.0
     plant = StochasticPlant([[a]], [[b]], [[1.0]])
-    ht = harmonic_tracking(plant, MRC(P, wm), EIDFilter.first_order(5.0),
-                           Gains([[ko]], [[km]], [[l]]), harmonics=[1, 3], with_eid=False)
+    ht = harmonic_tracking(
+        plant,
+        MRC(P, wm),
+        EIDFilter.first_order(5.0),
+        Gains([[ko]], [[km]], [[l]]),
+        harmonics=[1, 3],
+        with_eid=False,
+    )
     s = 1j * np.pi * np.array([1, 3])
     Q = 1 / (1 - wm / (s + wm))  # e^{-sP} = 1 at the harmonics
     exact = np.abs((s - a - b * ko) / (s - a - b * ko + b * km * Q))
@@ -156,11 +163,20 @@ def input_gain_loop(plant, mrc, eid, gains, kappa):
     """``(A, Ad)`` of ``psi' = A psi + Ad psi(t - P)``, plant inputs scaled by diag(kappa)."""
     sys = cut_loop(plant, mrc, eid, gains, break_at_input=True)
     m, k = plant.m, mrc.channels
-    gain = control.ss(np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0)), np.diag(kappa),
-                      inputs=[f"u[{i}]" for i in range(m)],
-                      outputs=[f"up[{i}]" for i in range(m)])
-    loop = control.interconnect([sys, gain], inputs=[f"xmd[{i}]" for i in range(k)],
-                                outputs=[f"xm[{i}]" for i in range(k)], check_unused=False)
+    gain = control.ss(
+        np.zeros((0, 0)),
+        np.zeros((0, m)),
+        np.zeros((m, 0)),
+        np.diag(kappa),
+        inputs=[f"u[{i}]" for i in range(m)],
+        outputs=[f"up[{i}]" for i in range(m)],
+    )
+    loop = control.interconnect(
+        [sys, gain],
+        inputs=[f"xmd[{i}]" for i in range(k)],
+        outputs=[f"xm[{i}]" for i in range(k)],
+        check_unused=False,
+    )
     assert np.all(loop.D == 0)
     return np.asarray(loop.A), np.asarray(loop.B @ loop.C)
 
@@ -195,8 +211,11 @@ def test_input_gain_margins_are_where_the_spectrum_crosses_the_axis():
         inside = input_gain_loop(*spec, scaled(ch.channel, 1 + 0.9 * (gm - 1)))
         outside = input_gain_loop(*spec, scaled(ch.channel, 1 + 1.1 * (gm - 1)))
         # 40 nodes resolve |Im s| <= 13.9, above the frequency bound (strict: else it raises)
-        assert (delay_spectrum_matrices(*inside, period, count=2, nodes=40).abscissa < 0
-                < delay_spectrum_matrices(*outside, period, count=2, nodes=40).abscissa)
+        assert (
+            delay_spectrum_matrices(*inside, period, count=2, nodes=40).abscissa
+            < 0
+            < delay_spectrum_matrices(*outside, period, count=2, nodes=40).abscissa
+        )
         at_margin = input_gain_loop(*spec, scaled(ch.channel, gm))
         backward, _ = _residuals(*at_margin, period, np.array([1j * ch.phase_crossover]))
         assert backward[0] < 1e-12
@@ -246,7 +265,8 @@ def test_loop_at_a_time_margins_match_python_control_on_a_smooth_loop():
     ch = ls.channels[0]
     np.testing.assert_allclose(
         [ch.gain_margin, ch.phase_margin, ch.stability_margin],
-        [ref[0], ref[1], ref[2]], rtol=1e-3,
+        [ref[0], ref[1], ref[2]],
+        rtol=1e-3,
     )
     # SISO: the disk margin is 2 / max |S - T| = 1 / max |S - 1/2|
     S = ls.S.frdata[0, 0]
@@ -261,8 +281,12 @@ def test_default_grid_is_fine_below_twice_the_cutoff(f18_example):
 
 
 # --- input errors -----------------------------------------------------------------------
-SCALAR_LOOP = (StochasticPlant([[-1.0]], [[1.0]], [[1.0]]), MRC(2.0, 2.0),
-               EIDFilter.first_order(3.0), Gains([[-0.5]], [[0.8]], [[2.0]]))
+SCALAR_LOOP = (
+    StochasticPlant([[-1.0]], [[1.0]], [[1.0]]),
+    MRC(2.0, 2.0),
+    EIDFilter.first_order(3.0),
+    Gains([[-0.5]], [[0.8]], [[2.0]]),
+)
 
 
 def test_bad_arguments(f18_example):
@@ -339,8 +363,11 @@ def test_sensitivity_plot_draws_the_singular_values(small_shape, tmp_path):
 
 def test_loop_gain_plot_draws_each_loop(small_shape):
     cplt = plot_loop_gains(small_shape, channels=[1])
-    np.testing.assert_allclose(cplt.lines[0, 0][0].get_ydata(),
-                               np.abs(small_shape.loop_at_a_time(1).frdata[0, 0]), rtol=1e-10)
+    np.testing.assert_allclose(
+        cplt.lines[0, 0][0].get_ydata(),
+        np.abs(small_shape.loop_at_a_time(1).frdata[0, 0]),
+        rtol=1e-10,
+    )
     texts = [t.get_text() for t in cplt.axes[0, 0].get_legend().texts]
     assert any(t.startswith("L1: GM") for t in texts)
 
@@ -351,8 +378,9 @@ def test_loop_response_plot(f18_example):
     cplt = plot_loop_response(resp, harmonics=3)
     sigma = np.linalg.svd(np.moveaxis(resp.wd_to_e.frdata, -1, 0), compute_uv=False)
     np.testing.assert_allclose(cplt.lines[1][0].get_ydata(), sigma[:, 0], rtol=1e-10)
-    vlines = [ln.get_xdata()[0] for ln in cplt.axes[0, 0].get_lines()
-              if np.ptp(ln.get_xdata()) == 0]
+    vlines = [
+        ln.get_xdata()[0] for ln in cplt.axes[0, 0].get_lines() if np.ptp(ln.get_xdata()) == 0
+    ]
     np.testing.assert_allclose(vlines, np.pi * np.arange(1, 4))
     with pytest.raises(InputError, match="harmonics"):
         plot_loop_response(resp, harmonics=-1)
@@ -360,8 +388,10 @@ def test_loop_response_plot(f18_example):
 
 def test_harmonic_plot_bars(f18_example):
     ex = f18_example
-    tables = [harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, 3, with_eid=flag)
-              for flag in (True, False)]
+    tables = [
+        harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, 3, with_eid=flag)
+        for flag in (True, False)
+    ]
     fig = plot_harmonic_tracking(*tables)
     ax_e, ax_d = fig.axes
     heights = np.array([p.get_height() for p in ax_e.patches]).reshape(2, 2, 3)  # table, ch, h

@@ -177,9 +177,8 @@ def test_exact_internal_model_against_formula():
     mrc = MRC(1.0, FULL_WM)
     gf = mrc.internal_model(omega=W)
     ref = [
-        np.linalg.inv(np.eye(2) - m * np.exp(-1j * x)) for m, x in zip(
-            analytic_lowpass(FULL_WM, W), W, strict=True
-        )
+        np.linalg.inv(np.eye(2) - m * np.exp(-1j * x))
+        for m, x in zip(analytic_lowpass(FULL_WM, W), W, strict=True)
     ]
     np.testing.assert_allclose(np.moveaxis(gf.frdata, -1, 0), ref, rtol=1e-10)
 

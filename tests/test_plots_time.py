@@ -68,10 +68,12 @@ def test_error_and_control_plots_overlay_the_results(runs):
         for i, ax in enumerate(fig.axes):
             got = lines(ax)
             assert set(got) == {"With EID", "Without EID"}
-            np.testing.assert_array_equal(got["With EID"].get_ydata(),
-                                          runs["with"].signal(name)[:, 0, i])
-            np.testing.assert_array_equal(got["Without EID"].get_ydata(),
-                                          runs["without"].signal(name)[:, 0, i])
+            np.testing.assert_array_equal(
+                got["With EID"].get_ydata(), runs["with"].signal(name)[:, 0, i]
+            )
+            np.testing.assert_array_equal(
+                got["Without EID"].get_ydata(), runs["without"].signal(name)[:, 0, i]
+            )
             assert ax.get_ylabel() == f"{name}[{i}]"
 
 

@@ -26,11 +26,21 @@ def constant_disturbance(values, start=0.0):
 
 
 def test_parameters_check_mutual_shapes():
-    good = dict(K=np.zeros((2, 3)), L=np.zeros((4, 3)), G=-np.eye(4), H2=np.eye(4),
-                V=np.zeros((2, 4)), H1=np.eye(2))
+    good = dict(
+        K=np.zeros((2, 3)),
+        L=np.zeros((4, 3)),
+        G=-np.eye(4),
+        H2=np.eye(4),
+        V=np.zeros((2, 4)),
+        H1=np.eye(2),
+    )
     assert SDOParameters(**good).order == 4
-    for key, bad in (("L", np.zeros((3, 3))), ("V", np.zeros((2, 3))), ("H2", np.eye(3)),
-                     ("G", np.zeros((4, 3)))):
+    for key, bad in (
+        ("L", np.zeros((3, 3))),
+        ("V", np.zeros((2, 3))),
+        ("H2", np.eye(3)),
+        ("G", np.zeros((4, 3))),
+    ):
         with pytest.raises(DimensionError) as err:
             SDOParameters(**{**good, key: bad})
         assert err.value.argument == key
@@ -44,10 +54,15 @@ def test_paper_sdo_loop_factorises_into_regulator_and_estimator(f18_example):
     ex, sdo = f18_example, f18_example.sdo
     M = sdo_system(ex, sdo).M
     H = linear_coupling_matrix(ex.plant.nonlinearity, 2)
-    expected = np.concatenate([np.linalg.eigvals(ex.plant.A + H + ex.plant.B1 @ sdo.K),
-                               np.linalg.eigvals(sdo.error_matrix(ex.plant))])
-    np.testing.assert_allclose(np.sort(np.linalg.eigvals(M).real), np.sort(expected.real),
-                               rtol=1e-7)
+    expected = np.concatenate(
+        [
+            np.linalg.eigvals(ex.plant.A + H + ex.plant.B1 @ sdo.K),
+            np.linalg.eigvals(sdo.error_matrix(ex.plant)),
+        ]
+    )
+    np.testing.assert_allclose(
+        np.sort(np.linalg.eigvals(M).real), np.sort(expected.real), rtol=1e-7
+    )
     assert np.all(expected.real < 0)
     assert np.sort(expected.real)[0] == pytest.approx(-1.2315e5, rel=1e-3)
 
@@ -67,10 +82,22 @@ def test_paper_sdo_estimate_of_a_constant_disturbance_matches_the_static_map(f18
 def test_well_conditioned_sdo_recovers_a_model_disturbance_exactly():
     """G = 0 (constant model), L B1 V Hurwitz: d_hat -> d with no bias (noise-free)."""
     plant = StochasticPlant(A=[[0.0, 1.0], [-2.0, -1.0]], B1=np.eye(2), C=np.eye(2))
-    sc = Scenario(plant=plant, mrc=MRC(1.0, [5.0, 5.0]), eid=EIDFilter.first_order([9.0, 9.0]),
-                  disturbance=constant_disturbance([1.5, -0.5]), x0=[0.2, 0.0], t_final=4.0)
-    sdo = SDOParameters(K=-3 * np.eye(2), L=-8 * np.eye(2), G=np.zeros((2, 2)), H2=np.eye(2),
-                        V=np.eye(2), H1=np.eye(2))
+    sc = Scenario(
+        plant=plant,
+        mrc=MRC(1.0, [5.0, 5.0]),
+        eid=EIDFilter.first_order([9.0, 9.0]),
+        disturbance=constant_disturbance([1.5, -0.5]),
+        x0=[0.2, 0.0],
+        t_final=4.0,
+    )
+    sdo = SDOParameters(
+        K=-3 * np.eye(2),
+        L=-8 * np.eye(2),
+        G=np.zeros((2, 2)),
+        H2=np.eye(2),
+        V=np.eye(2),
+        H1=np.eye(2),
+    )
     res = simulate_sdo(sc, sdo, dt=1e-3, noise=False, record_every=100)
     np.testing.assert_allclose(res.d_hat[-1, 0], [1.5, -0.5], atol=1e-10)
     np.testing.assert_allclose(res.d_hat[0, 0], 0.0, atol=1e-15)  # starts with no estimate

@@ -36,8 +36,13 @@ F18_WINDOWS = [(10.0, 15.0), (35.0, 45.0), (55.0, 60.0)]
 def scalar_sde_scenario(a, s, x0, t_final):
     """A scalar plant with zero gains: x obeys dx = a x dt + s x dw exactly."""
     plant = StochasticPlant(A=[[a]], B1=[[1.0]], C=[[1.0]], AS=[[s]])
-    sc = Scenario(plant=plant, mrc=MRC(period=0.5, cutoff=5.0),
-                  eid=EIDFilter(Ae=[[-3.0]], Be=[[1.0]], Ce=[[1.0]]), x0=[x0], t_final=t_final)
+    sc = Scenario(
+        plant=plant,
+        mrc=MRC(period=0.5, cutoff=5.0),
+        eid=EIDFilter(Ae=[[-3.0]], Be=[[1.0]], Ce=[[1.0]]),
+        x0=[x0],
+        t_final=t_final,
+    )
     return sc, Gains(Ko=[[0.0]], Km=[[0.0]], L=[[0.0]])
 
 
@@ -57,10 +62,17 @@ def three_state_case(nonlinearity=None, tracking="output"):
     k = 2 if tracking == "output" else 3
     gains = Gains(Ko=-K, Km=np.full((1, k), 0.3), L=Lt.T)
     ref = Stack(tuple(Sinusoid(0.5 - 0.1 * i, 2 * np.pi, phase=i) for i in range(k)))
-    sc = Scenario(plant=plant, mrc=MRC(period=1.0, cutoff=np.linspace(20.0, 10.0, k)),
-                  eid=EIDFilter(Ae=[[-6.0]], Be=[[5.0]], Ce=[[1.0]]), reference=ref,
-                  disturbance=Sinusoid(0.4, 3.0), x0=[0.1, 0.0, 0.0], xo0=[0.0, 0.0, 0.0],
-                  t_final=3.0, tracking=tracking)
+    sc = Scenario(
+        plant=plant,
+        mrc=MRC(period=1.0, cutoff=np.linspace(20.0, 10.0, k)),
+        eid=EIDFilter(Ae=[[-6.0]], Be=[[5.0]], Ce=[[1.0]]),
+        reference=ref,
+        disturbance=Sinusoid(0.4, 3.0),
+        x0=[0.1, 0.0, 0.0],
+        xo0=[0.0, 0.0, 0.0],
+        t_final=3.0,
+        tracking=tracking,
+    )
     return sc, gains
 
 
@@ -84,21 +96,31 @@ def signal_equation_solution(sc, gains, n_periods):
             dx = plant.A @ x + plant.B1 @ u + plant.B2 @ sc.disturbance(t)
             dx += plant.drift_nonlinearity(t, x)
             dxo = plant.A @ xo + gains.L @ plant.C @ (x - xo) + plant.B1 @ ue
-            return np.concatenate([dx, dxo, sc.eid.Ae @ xe + sc.eid.Be @ w_hat,
-                                   -sc.mrc.wm @ v + sc.mrc.wm @ xmd])
+            return np.concatenate(
+                [dx, dxo, sc.eid.Ae @ xe + sc.eid.Be @ w_hat, -sc.mrc.wm @ v + sc.mrc.wm @ xmd]
+            )
+
         return f
 
     y0 = np.concatenate([sc.x0, sc.xo0, np.zeros(ne + k)])
     sols, prev = [], None
     for j in range(n_periods):
-        sol = solve_ivp(rhs(prev), (j * P, (j + 1) * P), y0, method="DOP853", rtol=1e-11,
-                        atol=1e-13, dense_output=True)
+        sol = solve_ivp(
+            rhs(prev),
+            (j * P, (j + 1) * P),
+            y0,
+            method="DOP853",
+            rtol=1e-11,
+            atol=1e-13,
+            dense_output=True,
+        )
         assert sol.success
         sols.append(sol)
         y0 = sol.y[:, -1]
 
         def prev(s, sol=sol):  # xm on the last interval
             return sc.reference(s) - T @ sol.sol(s)[:n] + sol.sol(s)[-k:]
+
     return lambda t: sols[min(int(t // P + 1e-9), n_periods - 1)].sol(t)[:n]
 
 
@@ -106,11 +128,21 @@ def psi_method_of_steps(cl, psi0, n_periods):
     """``dpsi = Ahat psi + Bhat psi(t - P)``, psi(s) = 0 for s < 0, with Radau (stiff)."""
     P, sols, prev, y0 = cl.delay, [], None, psi0
     for j in range(n_periods):
+
         def f(t, y, prev=prev):
             d = cl.A @ y
             return d if prev is None else d + cl.Ad @ prev(t - P)
-        sol = solve_ivp(f, (j * P, (j + 1) * P), y0, method="Radau", rtol=1e-10, atol=1e-12,
-                        dense_output=True, jac=cl.A)
+
+        sol = solve_ivp(
+            f,
+            (j * P, (j + 1) * P),
+            y0,
+            method="Radau",
+            rtol=1e-10,
+            atol=1e-12,
+            dense_output=True,
+            jac=cl.A,
+        )
         assert sol.success
         sols.append(sol)
         prev, y0 = sol.sol, sol.y[:, -1]
@@ -164,8 +196,7 @@ def test_f18_delay_loop_matches_method_of_steps_on_the_augmented_system():
     ex = f18(hf_gain=0.0, t_final=6.0)
     sc = dataclasses.replace(ex, reference=None, disturbance=None)
     cl = closed_loop(sc.plant, sc.mrc, sc.eid, ex.paper_gains)
-    psi = psi_method_of_steps(
-        cl, np.concatenate([sc.xo0, sc.x0 - sc.xo0, np.zeros(2), -sc.x0]), 3)
+    psi = psi_method_of_steps(cl, np.concatenate([sc.xo0, sc.x0 - sc.xo0, np.zeros(2), -sc.x0]), 3)
     errors = []
     for dt in (5e-4, 2.5e-4):
         res = simulate(sc, ex.paper_gains, dt=dt, noise=False, record_every=4)
@@ -208,8 +239,9 @@ def test_methods_converge_with_their_orders(nonlinearity, expected_order):
     errors = {"exponential": [], "euler": []}
     for method, errs in errors.items():
         for dt in (2e-3, 1e-3, 5e-4):
-            res = simulate(sc, gains, dt=dt, noise=False, method=method,
-                           record_every=round(0.05 / dt))
+            res = simulate(
+                sc, gains, dt=dt, noise=False, method=method, record_every=round(0.05 / dt)
+            )
             ref = np.array([x_ref(t) for t in res.t])
             errs.append(np.abs(res.x[:, 0] - ref).max())
     ratio_exp = np.array(errors["exponential"][:-1]) / errors["exponential"][1:]
@@ -246,8 +278,7 @@ def test_state_tracking_signals_obey_the_loop_equations():
         ye = res.xe @ sc.eid.Ce.T
         np.testing.assert_allclose(res.ye, ye, atol=1e-12)
         np.testing.assert_allclose(res.u, ue - ye if eid else ue, atol=1e-10)
-        np.testing.assert_allclose(res.w_hat, (res.x - res.x_hat) @ EL.T + ue - res.u,
-                                   atol=1e-10)
+        np.testing.assert_allclose(res.w_hat, (res.x - res.x_hat) @ EL.T + ue - res.u, atol=1e-10)
         np.testing.assert_allclose(res.e, res.r - res.x, atol=1e-12)
         assert not np.allclose(res.ye, 0)  # the filter runs (for display) without EID too
 
@@ -271,8 +302,10 @@ def test_f18_with_eid_rejects_the_disturbance_much_better(f18_example):
     with EID    [10,15) 0.027/0.004  [35,45) 0.019/0.003  [55,60) 0.022/0.003
     without EID [10,15) 0.025/0.003  [35,45) 0.187/0.030  [55,60) 0.021/0.003
     """
-    runs = {eid: simulate(f18_example, f18_example.paper_gains, eid=eid, dt=5e-4, seed=2026)
-            for eid in (True, False)}
+    runs = {
+        eid: simulate(f18_example, f18_example.paper_gains, eid=eid, dt=5e-4, seed=2026)
+        for eid in (True, False)
+    }
     rms = {eid: np.array([r.rms(w)[0] for w in F18_WINDOWS]) for eid, r in runs.items()}
     assert np.all(rms[True][0] < 0.05) and np.all(rms[False][0] < 0.05)  # before: alike
     assert np.all(rms[True][1] < 0.2 * rms[False][1])  # during the ramps
@@ -299,8 +332,9 @@ def test_seeds_reproducible_across_executors_chunks_and_path_counts():
     fewer = simulate(ex, ex.paper_gains, **{**kw, "n_paths": 2})
     np.testing.assert_array_equal(fewer.x, serial.x[:, :2])
     assert not np.allclose(serial.x[:, 0], serial.x[:, 1])  # paths differ
-    again = simulate(ex, ex.paper_gains, dt=1e-3, n_paths=2,
-                     seed=np.random.SeedSequence(serial.seed_entropy))
+    again = simulate(
+        ex, ex.paper_gains, dt=1e-3, n_paths=2, seed=np.random.SeedSequence(serial.seed_entropy)
+    )
     np.testing.assert_array_equal(again.x, fewer.x)
     unseeded = simulate(ex, ex.paper_gains, dt=1e-3, n_paths=2)
     replay = simulate(ex, ex.paper_gains, dt=1e-3, n_paths=2, seed=unseeded.seed_entropy)
@@ -319,8 +353,9 @@ def test_ensemble_statistics_equal_those_of_the_kept_paths():
     kw = dict(dt=1e-3, n_paths=9, seed=8, record_every=1, chunk_size=4)
     full = simulate(ex, ex.paper_gains, **kw)
     windows = [(0.1, 0.3), (0.3, np.inf), (0.5, 6.0)]  # the last two are clipped at 0.6
-    st = simulate_ensemble(ex, ex.paper_gains, windows=windows, quantile_levels=(0.1, 0.5, 0.9),
-                           **kw)
+    st = simulate_ensemble(
+        ex, ex.paper_gains, windows=windows, quantile_levels=(0.1, 0.5, 0.9), **kw
+    )
     np.testing.assert_allclose(st.t, full.t)
     for name in ("x", "e", "u", "w_hat", "ye"):
         np.testing.assert_allclose(st.mean[name], full.mean(name), rtol=1e-10, atol=1e-12)
@@ -368,7 +403,8 @@ def test_explicit_nonlinearity_matches_the_folded_linear_one():
     ex = f18(t_final=2.0)
     coupling = ex.plant.nonlinearity
     explicit = dataclasses.replace(
-        ex, plant=dataclasses.replace(ex.plant, nonlinearity=lambda t, x: coupling(t, x)))
+        ex, plant=dataclasses.replace(ex.plant, nonlinearity=lambda t, x: coupling(t, x))
+    )
     a = simulate(ex, ex.paper_gains, dt=1e-4, seed=3, record_every=100)
     b = simulate(explicit, ex.paper_gains, dt=1e-4, seed=3, record_every=100)
     np.testing.assert_allclose(b.x, a.x, atol=2e-3)
@@ -452,13 +488,23 @@ def test_bad_gains_and_scenario(f18_example):
 
 
 @pytest.mark.parametrize(
-    "windows", [[(5.0, 6.0)], [(0.2001, 1.0)], [(-2.0, -1.0)], [(0.1, 0.2), (0.1005, 0.1009)],
-                [(0.0, "b")], [(np.nan, 1.0)], "ab", [(0.1,)]],
+    "windows",
+    [
+        [(5.0, 6.0)],
+        [(0.2001, 1.0)],
+        [(-2.0, -1.0)],
+        [(0.1, 0.2), (0.1005, 0.1009)],
+        [(0.0, "b")],
+        [(np.nan, 1.0)],
+        "ab",
+        [(0.1,)],
+    ],
 )
 def test_windows_without_a_step_of_the_run_are_refused(f18_example, windows):
     with pytest.raises(InputError) as err:
-        simulate_ensemble(f18_example, f18_example.paper_gains, dt=1e-3, t_final=0.2,
-                          n_paths=2, windows=windows)
+        simulate_ensemble(
+            f18_example, f18_example.paper_gains, dt=1e-3, t_final=0.2, n_paths=2, windows=windows
+        )
     assert err.value.argument == "windows"
 
 
@@ -466,10 +512,12 @@ def test_windows_are_clipped_to_the_run():
     """Parts of a window beyond [0, t_final] hold no step: the statistics are the clipped ones."""
     ex = f18(t_final=0.2)
     kw = dict(dt=1e-3, n_paths=2, seed=5)
-    st = simulate_ensemble(ex, ex.paper_gains, windows=[(-1.0, 0.05), (0.15, 9.0), (0.2, 0.3)],
-                           **kw)
-    ref = simulate_ensemble(ex, ex.paper_gains, windows=[(0.0, 0.05), (0.15, np.inf),
-                                                          (0.2, np.inf)], **kw)
+    st = simulate_ensemble(
+        ex, ex.paper_gains, windows=[(-1.0, 0.05), (0.15, 9.0), (0.2, 0.3)], **kw
+    )
+    ref = simulate_ensemble(
+        ex, ex.paper_gains, windows=[(0.0, 0.05), (0.15, np.inf), (0.2, np.inf)], **kw
+    )
     assert st.window_samples.tolist() == ref.window_samples.tolist() == [50, 51, 1]
     np.testing.assert_array_equal(st.rms["e"], ref.rms["e"])
     np.testing.assert_array_equal(st.peak["e"], ref.peak["e"])
@@ -482,8 +530,13 @@ def test_windows_are_clipped_to_the_run():
 def test_a_diverging_loop_raises_instead_of_returning_nan(method, dt):
     """dx = 1000 x dt from x0 = 1 overflows at t = ln(max float) / 1000 = 0.7098 s."""
     plant = StochasticPlant(A=[[1000.0]], B1=[[1.0]], C=[[1.0]])
-    sc = Scenario(plant=plant, mrc=MRC(period=0.5, cutoff=5.0),
-                  eid=EIDFilter(Ae=[[-3.0]], Be=[[1.0]], Ce=[[1.0]]), x0=[1.0], t_final=2.0)
+    sc = Scenario(
+        plant=plant,
+        mrc=MRC(period=0.5, cutoff=5.0),
+        eid=EIDFilter(Ae=[[-3.0]], Be=[[1.0]], Ce=[[1.0]]),
+        x0=[1.0],
+        t_final=2.0,
+    )
     gains = Gains(Ko=[[0.0]], Km=[[0.0]], L=[[0.0]])
     with pytest.raises(ConvergenceError, match="diverged") as err:
         simulate(sc, gains, dt=dt, method=method, noise=False, record_every=10)

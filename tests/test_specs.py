@@ -114,8 +114,11 @@ def test_eid_filter_values_and_validation():
     h = EIDFilter.first_order(10.0, leak=0.0, gain=0.9)
     np.testing.assert_allclose(h.effective_A, [[-1.0]])
     np.testing.assert_allclose(h.dc_gain, [[0.9]])
-    for kwargs, name in ((dict(leak=-1.0), "leak"), (dict(gain=0.0), "gain"),
-                         (dict(leak=[1.0, 2.0]), "leak")):
+    for kwargs, name in (
+        (dict(leak=-1.0), "leak"),
+        (dict(gain=0.0), "gain"),
+        (dict(leak=[1.0, 2.0]), "leak"),
+    ):
         with pytest.raises(InputError) as info:
             EIDFilter.first_order(5.0, **kwargs)
         assert info.value.argument == name
@@ -144,9 +147,11 @@ def test_linear_state_coupling_batches():
     np.testing.assert_allclose(hf(0.0, batch), [[0.1, 0.1], [0.3, 0.3]])
     with pytest.raises(InputError):
         LinearStateCoupling(0.1, 2, [1.0, 1.0])
-    for kwargs, name in ((dict(gain="a", source=0, direction=[1.0]), "gain"),
-                         (dict(gain=1.0, source=0.5, direction=[1.0, 1.0]), "source"),
-                         (dict(gain=1.0, source=0, direction=[np.nan]), "direction")):
+    for kwargs, name in (
+        (dict(gain="a", source=0, direction=[1.0]), "gain"),
+        (dict(gain=1.0, source=0.5, direction=[1.0, 1.0]), "source"),
+        (dict(gain=1.0, source=0, direction=[np.nan]), "direction"),
+    ):
         with pytest.raises(InputError) as info:
             LinearStateCoupling(**kwargs)
         assert info.value.argument == name
@@ -157,8 +162,10 @@ def test_f18_scenario_matches_paper_and_pickles():
     ex = f18()
     assert ex.plant.n == 2 and ex.mrc.period == 2.0
     np.testing.assert_allclose(ex.reference(0.5), [0.5, 0.0], atol=1e-12)
-    np.testing.assert_allclose(ex.disturbance([15.0, 15.5, 45.0, 45.1]),
-                               [[0, 0], [2.9 * 15.5, 0.6 * 15.5], [2.9 * 45, 0.6 * 45], [0, 0]])
+    np.testing.assert_allclose(
+        ex.disturbance([15.0, 15.5, 45.0, 45.1]),
+        [[0, 0], [2.9 * 15.5, 0.6 * 15.5], [2.9 * 45, 0.6 * 45], [0, 0]],
+    )
     assert ex.paper_gains.Km[1, 0] == 1134100.0
     assert ex.paper_parameters.gamma == 1e-6
     clone = pickle.loads(pickle.dumps(ex))

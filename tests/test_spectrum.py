@@ -218,8 +218,12 @@ def test_paper_gains_are_stable_for_every_delay(paper_loop):
 
 @pytest.mark.parametrize(
     ("a", "b", "verdict", "peak"),
-    [(-2.0, 1.0, True, 0.5), (-2.0, -1.0, True, 0.5), (-1.0, -2.0, False, 2.0),
-     (-1.0, 2.0, False, 2.0)],
+    [
+        (-2.0, 1.0, True, 0.5),
+        (-2.0, -1.0, True, 0.5),
+        (-1.0, -2.0, False, 2.0),
+        (-1.0, 2.0, False, 2.0),
+    ],
 )
 def test_scalar_delay_independence(a, b, verdict, peak):
     r = delay_independent_check_matrices([[a]], [[b]])

@@ -77,8 +77,10 @@ fig_fe  # noqa: B018 -- shown when run as a notebook
 # %%
 for tol in (0.01, 0.05, 0.1):
     bw = mrc.bandwidth(tol)
-    print(f"tol = {tol:4.2f}: band = {np.round(bw, 2)} rad/s "
-          f"= {np.round(bw / mrc.fundamental, 1)} harmonics")
+    print(
+        f"tol = {tol:4.2f}: band = {np.round(bw, 2)} rad/s "
+        f"= {np.round(bw / mrc.fundamental, 1)} harmonics"
+    )
 
 # %% [markdown]
 # ## 3. Harmonic precision
@@ -121,8 +123,12 @@ with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always", PadeRangeWarning)
     G_pade = mrc.internal_model("pade", order=MAX_PADE_ORDER)
 print("warning:", caught[0].message if caught else "none")
-print("Padé internal model:", G_pade.nstates, "states; is a StateSpace:",
-      isinstance(G_pade, control.StateSpace))
+print(
+    "Padé internal model:",
+    G_pade.nstates,
+    "states; is a StateSpace:",
+    isinstance(G_pade, control.StateSpace),
+)
 
 # %% [markdown]
 # Exact (solid) against Padé order 12 (dashed): they agree up to the marked validity

@@ -47,8 +47,9 @@ print(params)
 
 
 def norms(g):
-    return "  ".join(f"||{k}|| = {np.linalg.norm(getattr(g, k), 2):9.3g}"
-                     for k in ("Ko", "Km", "L"))
+    return "  ".join(
+        f"||{k}|| = {np.linalg.norm(getattr(g, k), 2):9.3g}" for k in ("Ko", "Km", "L")
+    )
 
 
 # %% [markdown]
@@ -58,16 +59,26 @@ def norms(g):
 res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, **params)
 v = res.verification
 print("status:", res.status, "| solver:", res.solver.solver, res.solver.status)
-print(f"reduced LMI: {res.solver.lmi_dimension} x {res.solver.lmi_dimension}, "
-      f"{res.solver.num_variables} scalar variables")
-print(f"timings: build {1e3 * res.timings.build:.1f} ms, solve {1e3 * res.timings.solve:.1f} ms, "
-      f"verify {1e3 * res.timings.verify:.1f} ms")
-print(f"LMI rebuilt from the closed loop: max eigenvalue {v.lmi_max_eig:.3g} "
-      f"(margin {v.margin:g})")
-print(f"solver block vs Ahat X~ + X~ Ahat' of the rebuilt loop: relative gap "
-      f"{v.derivation_residual:.1e}")
-print("stable for every delay:", v.delay_independent, "| mean-square certified:",
-      v.mean_square_certified, f"({v.mean_square_source})")
+print(
+    f"reduced LMI: {res.solver.lmi_dimension} x {res.solver.lmi_dimension}, "
+    f"{res.solver.num_variables} scalar variables"
+)
+print(
+    f"timings: build {1e3 * res.timings.build:.1f} ms, solve {1e3 * res.timings.solve:.1f} ms, "
+    f"verify {1e3 * res.timings.verify:.1f} ms"
+)
+print(f"LMI rebuilt from the closed loop: max eigenvalue {v.lmi_max_eig:.3g} (margin {v.margin:g})")
+print(
+    f"solver block vs Ahat X~ + X~ Ahat' of the rebuilt loop: relative gap "
+    f"{v.derivation_residual:.1e}"
+)
+print(
+    "stable for every delay:",
+    v.delay_independent,
+    "| mean-square certified:",
+    v.mean_square_certified,
+    f"({v.mean_square_source})",
+)
 print("notes:", *v.notes, sep="\n  ")
 print(norms(res.gains))
 
@@ -81,8 +92,10 @@ print(norms(res.gains))
 # abscissa, at a cost of seconds to a minute.)
 
 # %%
-print(f"spectrum converged: {v.spectrum_converged}; spectral_abscissa = {v.spectral_abscissa}; "
-      f"estimate (48 nodes) = {v.spectral_abscissa_estimate:.4f}")
+print(
+    f"spectrum converged: {v.spectrum_converged}; spectral_abscissa = {v.spectral_abscissa}; "
+    f"estimate (48 nodes) = {v.spectral_abscissa_estimate:.4f}"
+)
 
 # %% [markdown]
 # **The nonlinearity.** Theorem 3.1 certifies the loop (14) with $H_f = 0$: the paper counts
@@ -93,8 +106,10 @@ print(f"spectrum converged: {v.spectrum_converged}; spectral_abscissa = {v.spect
 
 # %%
 hv = v.hf_loop
-print(f"Hf model: {v.hf_model}; loop with Hf stable for every delay: {hv.delay_independent} "
-      f"(peak {hv.delay_independent_peak:.3f}); spectrum converged: {hv.spectrum_converged}")
+print(
+    f"Hf model: {v.hf_model}; loop with Hf stable for every delay: {hv.delay_independent} "
+    f"(peak {hv.delay_independent_peak:.3f}); spectrum converged: {hv.spectrum_converged}"
+)
 
 # %% [markdown]
 # ## 2. Against the paper's printed gains
@@ -111,9 +126,12 @@ print("paper:   ", norms(paper))
 cl_paper = closed_loop(ex.plant, ex.mrc, ex.eid, paper)
 prob, _, _ = mean_square_lmi(cl_paper)
 prob.solve(solver="CLARABEL")
-print("paper gains: stable for every delay:",
-      delay_independent_check(cl_paper).stable_for_all_delays,
-      "| analysis LMI:", prob.status)
+print(
+    "paper gains: stable for every delay:",
+    delay_independent_check(cl_paper).stable_for_all_delays,
+    "| analysis LMI:",
+    prob.status,
+)
 
 # %% [markdown]
 # ## 3. The paper's formulation, honestly
@@ -124,14 +142,19 @@ print("paper gains: stable for every delay:",
 # **unstable**; the verification says so instead of returning them.
 
 # %%
-bad = design_eid_mrc(ex.plant, ex.mrc, ex.eid, formulation="paper", structure="svd",
-                     raise_on_failure=False, **params)
+bad = design_eid_mrc(
+    ex.plant, ex.mrc, ex.eid, formulation="paper", structure="svd", raise_on_failure=False, **params
+)
 bv = bad.verification
 print("status:", bad.status)
-print(f"printed LMI (rebuilt): {bv.lmi_max_eig:.3g}   exact LMI with its certificate: "
-      f"{bv.exact_lmi_max_eig:.3g}")
-print(f"spectral abscissa: {bv.spectral_abscissa:.4f} (the spectrum converged: "
-      f"{bv.spectrum_converged})")
+print(
+    f"printed LMI (rebuilt): {bv.lmi_max_eig:.3g}   exact LMI with its certificate: "
+    f"{bv.exact_lmi_max_eig:.3g}"
+)
+print(
+    f"spectral abscissa: {bv.spectral_abscissa:.4f} (the spectrum converged: "
+    f"{bv.spectrum_converged})"
+)
 print("reasons:", *bv.reasons, sep="\n  ")
 
 # %% [markdown]
@@ -144,7 +167,7 @@ print("reasons:", *bv.reasons, sep="\n  ")
 # internal model), so ask for one: `decay_rate` $= \alpha$ certifies $\mathrm{Re}\,s \le -\alpha$.
 
 # %%
-for alpha in ((0.01,) if QUICK else (1e-3, 0.01, 0.1)):
+for alpha in (0.01,) if QUICK else (1e-3, 0.01, 0.1):
     mg = design_eid_mrc(ex.plant, ex.mrc, ex.eid, objective="min_gain", decay_rate=alpha)
     mv = mg.verification
     if mv.spectrum_converged:
@@ -153,8 +176,10 @@ for alpha in ((0.01,) if QUICK else (1e-3, 0.01, 0.1)):
         absc = f"~{mv.spectral_abscissa_estimate:.4f} (unconverged estimate)"
     else:
         absc = "not computed"
-    print(f"decay_rate {alpha:5g}: {mg.status}, kappa = {mg.solver.gain_scale:8.3g} "
-          f"({mg.solver.num_solves} solves), abscissa {absc}\n   {norms(mg.gains)}")
+    print(
+        f"decay_rate {alpha:5g}: {mg.status}, kappa = {mg.solver.gain_scale:8.3g} "
+        f"({mg.solver.num_solves} solves), abscissa {absc}\n   {norms(mg.gains)}"
+    )
 
 # %% [markdown]
 # ## 5. Cutoff selection
@@ -167,15 +192,21 @@ for alpha in ((0.01,) if QUICK else (1e-3, 0.01, 0.1)):
 # %%
 kw = dict(gain_bound=100.0, decay_rate=1e-3)
 sel = select_cutoff(ex.plant, ex.mrc, ex.eid, scales=(0.01, 1.0), **kw)
-print(f"selected scale {sel.scale:.4f}: wm = {np.diag(sel.mrc.wm).round(2)} rad/s, "
-      f"bracket {sel.bracket}, {len(sel.history)} solves, design {sel.design.status}")
+print(
+    f"selected scale {sel.scale:.4f}: wm = {np.diag(sel.mrc.wm).round(2)} rad/s, "
+    f"bracket {sel.bracket}, {len(sel.history)} solves, design {sel.design.status}"
+)
 print(norms(sel.design.gains))
 
 sw = sweep_cutoff(ex.plant, ex.mrc, ex.eid, np.geomspace(0.01, 1.0, SWEEP_POINTS), **kw)
 fig, ax = plt.subplots(figsize=(6, 3.5))
 for i, name in enumerate(("Ko", "Km", "L")):
-    ax.semilogx(sw.scales[sw.feasible], [p.gain_norms[i] for p in sw.points if p.feasible],
-                "o-", label=f"||{name}||")
+    ax.semilogx(
+        sw.scales[sw.feasible],
+        [p.gain_norms[i] for p in sw.points if p.feasible],
+        "o-",
+        label=f"||{name}||",
+    )
 ax.axvline(sel.scale, color="k", ls="--", lw=1, label="selected")
 ax.set_xlabel("cutoff scale s (wm -> s wm)")
 ax.set_ylabel("gain norm (feasible points)")
@@ -183,5 +214,7 @@ ax.set_title("F-18: certified gains under cap 100, decay 1e-3")
 ax.legend()
 fig.tight_layout()
 fig.savefig("02_cutoff_sweep.png", dpi=110)
-print(f"feasible at {int(sw.feasible.sum())} of {sw.scales.size} scales; "
-      f"median re-solve {1e3 * np.median(sw.wall_times):.1f} ms")
+print(
+    f"feasible at {int(sw.feasible.sum())} of {sw.scales.size} scales; "
+    f"median re-solve {1e3 * np.median(sw.wall_times):.1f} ms"
+)

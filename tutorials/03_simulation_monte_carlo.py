@@ -122,11 +122,19 @@ print("max |x_exponential - x_euler| =", float(np.abs(fine.x - em.x).max()))
 # `Client.get_executor()`).
 
 # %%
-stats = simulate_ensemble(ex, gains, dt=DT, n_paths=N_PATHS, seed=7, windows=WINDOWS,
-                          progress=not QUICK)
+stats = simulate_ensemble(
+    ex, gains, dt=DT, n_paths=N_PATHS, seed=7, windows=WINDOWS, progress=not QUICK
+)
 for row in stats.window_table("e"):
-    print(row["window"], "RMS e mean over paths:", np.round(row["rms_mean"], 4),
-          "spread:", np.round(row["rms_std"], 4), "worst peak:", np.round(row["peak_max"], 3))
+    print(
+        row["window"],
+        "RMS e mean over paths:",
+        np.round(row["rms_mean"], 4),
+        "spread:",
+        np.round(row["rms_std"], 4),
+        "worst peak:",
+        np.round(row["peak_max"], 3),
+    )
 fig_band = plot_ensemble(stats, "e", kind="quantile")
 fig_band.savefig("03_ensemble_error_band.png")
 fig_band  # noqa: B018 -- shown when run as a notebook

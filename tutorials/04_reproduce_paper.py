@@ -46,9 +46,11 @@ for label, gs in summary["gain_sets"].items():
 # %%
 for label, gs in summary["gain_sets"].items():
     st = gs["stability"]
-    print(f"{label:>6}: abscissa {st['spectral_abscissa']:.4f}, "
-          f"stable for all delays {st['stable_for_all_delays']}, "
-          f"fastest mode {st['fastest_mode']:.3g}")
+    print(
+        f"{label:>6}: abscissa {st['spectral_abscissa']:.4f}, "
+        f"stable for all delays {st['stable_for_all_delays']}, "
+        f"fastest mode {st['fastest_mode']:.3g}"
+    )
 
 # %% [markdown]
 # ## Disturbance estimates: EID against SDO (Fig. 7)

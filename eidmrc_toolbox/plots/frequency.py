@@ -168,8 +168,12 @@ def plot_cutoff_tradeoff(table: CutoffTradeoff) -> Figure:
     FigureCanvasAgg(fig)
     ax_att, ax_lag = fig.subplots(1, 2)
     for c, bw, ph, att, lag in zip(
-        table.cutoffs, table.bandwidth, table.delay_phase_in_band, table.attenuation,
-        table.phase_lag, strict=True,
+        table.cutoffs,
+        table.bandwidth,
+        table.delay_phase_in_band,
+        table.attenuation,
+        table.phase_lag,
+        strict=True,
     ):
         label = f"wm = {c:.4g} (w_c = {bw:.3g} rad/s, w_c P = {ph:.3g} rad)"
         ax_att.semilogy(table.harmonics, att, "o-", label=label)

@@ -36,8 +36,9 @@ def _axes(rows: int, cols: int = 1, size=(6.4, 4.8)) -> np.ndarray:
 
 def _check(name: str, value, cls) -> None:
     if not isinstance(value, cls):
-        raise InputError(f"{name} must be a {cls.__name__}; got {type(value).__name__}",
-                         argument=name)
+        raise InputError(
+            f"{name} must be a {cls.__name__}; got {type(value).__name__}", argument=name
+        )
 
 
 def _title(cplt: control.ControlPlot, text: str) -> None:
@@ -65,13 +66,26 @@ def plot_sensitivities(shape: LoopShape) -> control.ControlPlot:
     resp = control.singular_values_response([shape.S, shape.T])
     cplt = control.singular_values_plot(resp, ax=ax, label=["S", "T"], title=False)
     a = cplt.axes[0, 0]
-    a.plot([shape.peak_S_frequency], [shape.peak_S], "v", color="C0",
-           label=f"max sigma(S) = {shape.peak_S:.3g}")
-    a.plot([shape.peak_T_frequency], [shape.peak_T], "^", color="C1",
-           label=f"max sigma(T) = {shape.peak_T:.3g}")
+    a.plot(
+        [shape.peak_S_frequency],
+        [shape.peak_S],
+        "v",
+        color="C0",
+        label=f"max sigma(S) = {shape.peak_S:.3g}",
+    )
+    a.plot(
+        [shape.peak_T_frequency],
+        [shape.peak_T],
+        "^",
+        color="C1",
+        label=f"max sigma(T) = {shape.peak_T:.3g}",
+    )
     a.legend(loc="best", fontsize="small")
-    _title(cplt, f"Plant-input sensitivities (disk margin {shape.disk_margin:.3g}, "
-                 f"{shape.disk_phase_margin:.3g} deg)")
+    _title(
+        cplt,
+        f"Plant-input sensitivities (disk margin {shape.disk_margin:.3g}, "
+        f"{shape.disk_phase_margin:.3g} deg)",
+    )
     return cplt
 
 
@@ -100,11 +114,21 @@ def plot_loop_gains(shape: LoopShape, channels=None) -> control.ControlPlot:
         ch = shape.channels[i]
         color = cplt.lines[0, 0][j].get_color()
         if np.isfinite(ch.gain_crossover):
-            mag.plot([ch.gain_crossover], [1.0], "o", color=color,
-                     label=f"L{i}: PM {ch.phase_margin:.3g} deg")
+            mag.plot(
+                [ch.gain_crossover],
+                [1.0],
+                "o",
+                color=color,
+                label=f"L{i}: PM {ch.phase_margin:.3g} deg",
+            )
         if np.isfinite(ch.phase_crossover):
-            mag.plot([ch.phase_crossover], [1.0 / ch.gain_margin], "s", color=color,
-                     label=f"L{i}: GM {ch.gain_margin:.4g}")
+            mag.plot(
+                [ch.phase_crossover],
+                [1.0 / ch.gain_margin],
+                "s",
+                color=color,
+                label=f"L{i}: GM {ch.gain_margin:.4g}",
+            )
     mag.legend(loc="best", fontsize="small")
     _title(cplt, "Loop gain at the plant input, one channel at a time")
     return cplt
@@ -126,14 +150,16 @@ def plot_loop_response(response: LoopResponse, harmonics: int = 10) -> control.C
         ``lines[0]``: ``sigma(r -> e)``; ``lines[1]``: ``sigma(wd -> e)``.
     """
     _check("response", response, LoopResponse)
-    if isinstance(harmonics, bool) or not isinstance(harmonics, (int, np.integer)) or (
-        harmonics < 0
+    if (
+        isinstance(harmonics, bool)
+        or not isinstance(harmonics, (int, np.integer))
+        or (harmonics < 0)
     ):
-        raise InputError(f"harmonics must be a non-negative integer; got {harmonics!r}",
-                         argument="harmonics")
+        raise InputError(
+            f"harmonics must be a non-negative integer; got {harmonics!r}", argument="harmonics"
+        )
     resp = control.singular_values_response([response.r_to_e, response.wd_to_e])
-    cplt = control.singular_values_plot(resp, ax=_axes(1), label=["r -> e", "wd -> e"],
-                                        title=False)
+    cplt = control.singular_values_plot(resp, ax=_axes(1), label=["r -> e", "wd -> e"], title=False)
     a = cplt.axes[0, 0]
     w0 = 2 * np.pi / response.period
     for h in range(1, harmonics + 1):
@@ -180,14 +206,20 @@ def plot_harmonic_tracking(*tables: HarmonicTracking, labels=None) -> Figure:
         for c in range(k):
             offset = (ti * k + c - (groups - 1) / 2) * width
             ax_e.bar(h + offset, t.channel_error[:, c], width, label=f"{lab}, e[{c}]")
-        ax_d.bar(h + (ti - (len(tables) - 1) / 2) * 0.8 / len(tables), t.disturbance_norm,
-                 0.8 / len(tables), label=lab)
+        ax_d.bar(
+            h + (ti - (len(tables) - 1) / 2) * 0.8 / len(tables),
+            t.disturbance_norm,
+            0.8 / len(tables),
+            label=lab,
+        )
     for ax, name in ((ax_e, "|S_re,ii(j h w0)|"), (ax_d, "||S_wd->e(j h w0)||")):
         ax.set_yscale("log")
         ax.set_xticks(h)
         ax.set_xlabel("harmonic h")
         ax.set_ylabel(name)
         ax.legend(fontsize="small")
-    fig.suptitle(f"Tracking and disturbance rejection at the harmonics of "
-                 f"w0 = {tables[0].omega[0] / h[0]:.4g} rad/s")
+    fig.suptitle(
+        f"Tracking and disturbance rejection at the harmonics of "
+        f"w0 = {tables[0].omega[0] / h[0]:.4g} rad/s"
+    )
     return fig

@@ -55,8 +55,10 @@ def _as_mapping(results) -> dict[str, SimulationResult]:
 
 
 def _check_path(result: TimeSeriesResult, path: int) -> int:
-    if isinstance(path, bool) or not isinstance(path, (int, np.integer)) or not (
-        0 <= path < result.n_paths
+    if (
+        isinstance(path, bool)
+        or not isinstance(path, (int, np.integer))
+        or not (0 <= path < result.n_paths)
     ):
         raise InputError(
             f"path must be an integer in [0, {result.n_paths}); got {path!r}", argument="path"
@@ -70,13 +72,17 @@ def _check_channels(channels, k: int) -> list[int]:
     try:
         shown = [int(c) for c in channels]
     except (TypeError, ValueError) as exc:
-        raise InputError(f"channels must be a sequence of ints; got {channels!r}",
-                         argument="channels") from exc
-    if not shown or any(not 0 <= c < k for c in shown) or any(
-        c != orig for c, orig in zip(shown, channels, strict=True)
+        raise InputError(
+            f"channels must be a sequence of ints; got {channels!r}", argument="channels"
+        ) from exc
+    if (
+        not shown
+        or any(not 0 <= c < k for c in shown)
+        or any(c != orig for c, orig in zip(shown, channels, strict=True))
     ):
-        raise InputError(f"channels must be non-empty indices in [0, {k}); got {channels!r}",
-                         argument="channels")
+        raise InputError(
+            f"channels must be non-empty indices in [0, {k}); got {channels!r}", argument="channels"
+        )
     return shown
 
 
@@ -225,7 +231,10 @@ def plot_disturbance_estimates(
 
 
 def plot_estimate_comparison(
-    eid_result: SimulationResult, sdo_result: SDOResult, *, path: int = 0,
+    eid_result: SimulationResult,
+    sdo_result: SDOResult,
+    *,
+    path: int = 0,
     eid_estimate: str = "ye",
 ) -> Figure:
     """EID against SDO disturbance estimates, per input channel (Fig. 7).
@@ -262,13 +271,15 @@ def plot_estimate_comparison(
     if not isinstance(sdo_result, SDOResult):
         raise InputError("sdo_result must be an SDOResult", argument="sdo_result")
     if eid_estimate not in ("ye", "w_hat"):
-        raise InputError(f"eid_estimate must be 'ye' or 'w_hat'; got {eid_estimate!r}",
-                         argument="eid_estimate")
+        raise InputError(
+            f"eid_estimate must be 'ye' or 'w_hat'; got {eid_estimate!r}", argument="eid_estimate"
+        )
     p, q = _check_path(eid_result, path), _check_path(sdo_result, path)
     m = eid_result.d_eq.shape[2]
     if sdo_result.d_hat.shape[2] != m:
-        raise InputError("the two results have different numbers of input channels",
-                         argument="sdo_result")
+        raise InputError(
+            "the two results have different numbers of input channels", argument="sdo_result"
+        )
     fig, axes = _grid(m)
     for i in range(m):
         ax = axes[i, 0]
@@ -312,8 +323,9 @@ def plot_ensemble(source, name: str = "e", *, kind: str = "std", k: float = 1.0)
             raise InputError(f"kind must be 'std' or 'quantile'; got {kind!r}", argument="kind")
         t, n_paths = source.t, source.n_paths
     else:
-        raise InputError("source must be EnsembleStatistics or a simulation result",
-                         argument="source")
+        raise InputError(
+            "source must be EnsembleStatistics or a simulation result", argument="source"
+        )
     what = "mean" if kind == "std" else "median"
     band = f"± {k:g} std" if kind == "std" else "quantile band"
     fig, axes = _grid(centre.shape[1])
