@@ -47,8 +47,10 @@ import time
 import numpy as np
 
 from eidmrc_toolbox import MRC, EIDFilter, StochasticPlant
-from eidmrc_toolbox.cutoff import select_cutoff, sweep_cutoff
-from eidmrc_toolbox.design import build_design_lmi, design_eid_mrc, design_options
+from eidmrc_toolbox.design.cutoff import select_cutoff, sweep_cutoff
+from eidmrc_toolbox.design.designer import design_eid_mrc
+from eidmrc_toolbox.design.options import DesignOptions
+from eidmrc_toolbox.design.problem import build_problem
 from eidmrc_toolbox.examples import f18
 
 
@@ -150,9 +152,9 @@ def f18_designs(repeats: int) -> None:
 
 def resolve_ratio(count: int) -> None:
     ex = f18()
-    opts = design_options(ex.plant, ex.mrc, ex.eid, gain_bound=100.0, decay_rate=1e-3)
+    opts = DesignOptions(gain_bound=100.0, decay_rate=1e-3)
     t0 = time.perf_counter()
-    lmi = build_design_lmi(ex.plant, ex.mrc, ex.eid, opts, parametric=True)
+    lmi = build_problem(ex.plant, ex.mrc, ex.eid, opts, parametric=True)
     lmi.solve()  # compiles
     first = time.perf_counter() - t0
     walls, solver = [], []

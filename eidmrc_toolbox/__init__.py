@@ -7,7 +7,8 @@ systems with aperiodic disturbances" (F-18 example) on python-control and cvxpy:
   :class:`Gains`, :class:`Scenario`, signals;
 * frequency domain: ``MRC.lowpass/delay/internal_model/bandwidth``,
   :func:`harmonic_precision`, :func:`cutoff_tradeoff`, :func:`eid_estimator`;
-* design: :func:`design_eid_mrc` (Theorem 3.1, verified), :func:`select_cutoff`;
+* design (:mod:`eidmrc_toolbox.design`): :func:`design_eid_mrc` (Theorem 3.1),
+  :func:`verify` (numpy only), :class:`DesignOptions`, :func:`select_cutoff`;
 * analysis: :func:`closed_loop`, :func:`delay_spectrum`,
   :func:`delay_independent_check`, :func:`loop_response`, :func:`loop_shape`;
 * simulation: :func:`simulate`, :func:`simulate_ensemble`, :func:`simulate_sdo`;
@@ -51,13 +52,16 @@ __version__ = "0.1.0"
 
 # name -> module, imported on first attribute access (PEP 562)
 _LAZY = {
-    "design_eid_mrc": "design",
-    "DesignResult": "design",
-    "VerificationReport": "design",
-    "LoopStability": "design",
-    "select_cutoff": "cutoff",
-    "sweep_cutoff": "cutoff",
-    "CutoffSelection": "cutoff",
+    "design_eid_mrc": "design.designer",
+    "DesignOptions": "design.options",
+    "DesignResult": "design.designer",
+    "Certificate": "design.certificate",
+    "verify": "design.verification",
+    "VerificationReport": "design.verification",
+    "LoopStability": "design.verification",
+    "select_cutoff": "design.cutoff",
+    "sweep_cutoff": "design.cutoff",
+    "CutoffSelection": "design.cutoff",
 }
 
 
@@ -75,12 +79,14 @@ def __dir__():
 
 __all__ = [
     "MRC",
+    "Certificate",
     "ClosedLoop",
     "Constant",
     "ConvergenceError",
     "CutoffSelection",
     "CutoffTradeoff",
     "DelaySpectrum",
+    "DesignOptions",
     "DesignParameters",
     "DesignResult",
     "DimensionError",
@@ -126,4 +132,5 @@ __all__ = [
     "simulate_sdo",
     "spectral_abscissa",
     "sweep_cutoff",
+    "verify",
 ]

@@ -141,7 +141,7 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_design(args) -> int:
-    from .design import design_eid_mrc
+    from .design.designer import design_eid_mrc
 
     cfg, _ = _load(args)
     kwargs = dict(cfg.design)

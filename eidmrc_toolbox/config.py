@@ -68,6 +68,7 @@ from typing import Any
 
 import numpy as np
 
+from .design.options import DesignOptions
 from .eid import EIDFilter
 from .errors import InputError
 from .mrc import MRC
@@ -101,30 +102,9 @@ _CHANNEL_KINDS = {
     "constant": (Constant, {"value"}),
     "zero": (None, set()),
 }
-#: Keyword arguments of ``design_eid_mrc`` a [design] table may set (``tracking`` lives in
-#: [scenario]); a test keeps this in step with the designer's signature.
-DESIGN_KEYS = {
-    "sigma",
-    "rho",
-    "gamma",
-    "eps",
-    "beta",
-    "formulation",
-    "structure",
-    "objective",
-    "gain_bound",
-    "gain_weights",
-    "decay_rate",
-    "margin",
-    "solver",
-    "solver_options",
-    "verify",
-    "raise_on_failure",
-    "accept_inaccurate",
-    "spectrum",
-    "spectrum_max_nodes",
-    "min_gain_rtol",
-}
+#: Options a [design] table may set: the fields of ``DesignOptions`` (``tracking`` lives in
+#: [scenario]). ``design.options`` imports no solver, so this costs no cvxpy import.
+DESIGN_KEYS = set(DesignOptions.field_names()) - {"tracking"}
 
 
 class ConfigError(InputError):

@@ -113,7 +113,7 @@ def _stability(ex, gains: Gains, max_nodes: int) -> dict[str, Any]:
 
 
 def _design(ex, design_kwargs: dict[str, Any]) -> tuple[Gains, dict[str, Any]]:
-    from .design import design_eid_mrc  # the designer pulls in cvxpy: import on use
+    from .design.designer import design_eid_mrc  # the designer pulls in cvxpy: import on use
 
     kwargs = {**ex.paper_parameters.as_kwargs(), **design_kwargs}
     res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, tracking=ex.tracking, **kwargs)

@@ -32,10 +32,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from eidmrc_toolbox import closed_loop
-from eidmrc_toolbox.cutoff import select_cutoff, sweep_cutoff
-from eidmrc_toolbox.design import design_eid_mrc
+from eidmrc_toolbox.design.cutoff import select_cutoff, sweep_cutoff
+from eidmrc_toolbox.design.designer import design_eid_mrc
+from eidmrc_toolbox.design.mean_square import mean_square_lmi
 from eidmrc_toolbox.examples import f18
-from eidmrc_toolbox.lmi import mean_square_lmi
 from eidmrc_toolbox.spectrum import delay_independent_check
 
 QUICK = os.environ.get("EIDMRC_QUICK") == "1"

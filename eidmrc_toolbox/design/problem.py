@@ -134,246 +134,35 @@ rebuilt closed loop can tell whether the gains work.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import cvxpy as cp
 import numpy as np
-import scipy.sparse as sp
 
-from .closed_loop import ClosedLoop
-from .eid import EIDFilter
-from .errors import InputError
-from .gains import Gains
-from .mrc import MRC
-from .plant import StochasticPlant
-from .scenario import check_loop_dimensions, tracking_matrix
+from ..eid import EIDFilter
+from ..errors import InfeasibleDesignError, InputError
+from ..gains import Gains
+from ..mrc import MRC
+from ..plant import StochasticPlant
+from ..scenario import check_loop_dimensions, tracking_matrix
+from .affine import Affine, Space, bmat, scalar_eye, sym_blocks, symmetrize
+from .certificate import Certificate, complete_y_tilde, completion_delta
+from .options import FORMULATIONS, STRUCTURES, DesignOptions
 
 __all__ = [
-    "FORMULATIONS",
-    "STRUCTURES",
+    "ACCEPTED_STATUSES",
     "DesignLMI",
-    "complete_certificate",
-    "lmi_matrix",
-    "mean_square_lmi",
-    "mean_square_matrix",
-    "reduced_indices",
+    "GainSearch",
+    "SolveOutcome",
+    "build_problem",
+    "check_solver",
+    "infeasibility_hint",
+    "minimise_gain_scale",
+    "raise_unless_accepted",
+    "sdp_solvers",
+    "solve",
 ]
-
-FORMULATIONS = ("exact", "paper")
-STRUCTURES = ("svd", "relaxed")
-
-
-# ---------------------------------------------------------------------------
-# A small algebra of matrices affine in one decision vector x, stored as
-# vec(M) = F x + c (column-major vec, F sparse). Block LMIs assembled this way
-# reach cvxpy as one sparse product per constraint, which compiles in a few
-# milliseconds instead of the ~100 ms of a tree of bmat/matmul atoms.
-
-
-class _Aff:
-    """``M(x)`` with ``vec(M) = F @ x + c``; ``F`` dense (small problems) or sparse CSR."""
-
-    __array_ufunc__ = None  # make ``ndarray @ _Aff`` call _Aff.__rmatmul__
-
-    def __init__(self, F, c: np.ndarray, shape: tuple[int, int]):
-        self.F, self.c, self.shape = F, c, shape
-
-    @property
-    def nv(self) -> int:
-        return self.F.shape[1]
-
-    @property
-    def dense(self) -> bool:
-        return isinstance(self.F, np.ndarray)
-
-    @staticmethod
-    def const(M, nv: int, dense: bool) -> _Aff:
-        M = np.atleast_2d(np.asarray(M, dtype=float))
-        return _Aff(_zeros(M.size, nv, dense), M.reshape(-1, order="F"), M.shape)
-
-    def _lift(self, other) -> _Aff:
-        if isinstance(other, _Aff):
-            if other.shape != self.shape:
-                raise ValueError(f"shapes {self.shape} and {other.shape} differ")
-            return other
-        M = np.broadcast_to(np.asarray(other, dtype=float), self.shape)
-        return _Aff.const(M, self.nv, self.dense)
-
-    def __add__(self, other) -> _Aff:
-        other = self._lift(other)
-        return _Aff(self.F + other.F, self.c + other.c, self.shape)
-
-    __radd__ = __add__
-
-    def __neg__(self) -> _Aff:
-        return _Aff(-self.F, -self.c, self.shape)
-
-    def __sub__(self, other) -> _Aff:
-        return self + (-self._lift(other))
-
-    def __rsub__(self, other) -> _Aff:
-        return self._lift(other) - self
-
-    def __mul__(self, a: float) -> _Aff:
-        return _Aff(self.F * float(a), self.c * float(a), self.shape)
-
-    __rmul__ = __mul__
-
-    def __rmatmul__(self, L) -> _Aff:  # L @ self: vec(L M) = (I kron L) vec(M)
-        L = np.atleast_2d(np.asarray(L, dtype=float))
-        r, c = self.shape
-        shape = (L.shape[0], c)
-        const = (L @ self.c.reshape(self.shape, order="F")).reshape(-1, order="F")
-        if self.dense:
-            F3 = np.tensordot(L, self.F.reshape((r, c, -1), order="F"), axes=(1, 0))
-            return _Aff(F3.reshape((shape[0] * c, -1), order="F"), const, shape)
-        K = sp.kron(sp.eye_array(c), sp.csr_array(L), format="csr")
-        return _Aff(K @ self.F, const, shape)
-
-    def __matmul__(self, R) -> _Aff:  # self @ R: vec(M R) = (R' kron I) vec(M)
-        R = np.atleast_2d(np.asarray(R, dtype=float))
-        r, c = self.shape
-        shape = (r, R.shape[1])
-        const = (self.c.reshape(self.shape, order="F") @ R).reshape(-1, order="F")
-        if self.dense:
-            F3 = np.tensordot(self.F.reshape((r, c, -1), order="F"), R, axes=(1, 0))
-            return _Aff(F3.transpose(0, 2, 1).reshape((r * shape[1], -1), order="F"), const, shape)
-        K = sp.kron(sp.csr_array(R.T), sp.eye_array(r), format="csr")
-        return _Aff(K @ self.F, const, shape)
-
-    @property
-    def T(self) -> _Aff:
-        r, c = self.shape
-        perm = _transpose_perm(r, c)
-        return _Aff(self.F[perm], self.c[perm], (c, r))
-
-    def value(self, x: np.ndarray) -> np.ndarray:
-        return (self.F @ x + self.c).reshape(self.shape, order="F")
-
-    def expression(self, x: cp.Expression) -> cp.Expression:
-        F = sp.csr_array(self.F) if self.dense else self.F
-        return cp.reshape(F @ x + self.c, self.shape, order="F")
-
-
-def _zeros(rows: int, nv: int, dense: bool):
-    return np.zeros((rows, nv)) if dense else sp.csr_array((rows, nv))
-
-
-def _transpose_perm(r: int, c: int) -> np.ndarray:
-    """``vec(M')[i] = vec(M)[perm[i]]`` for an r x c matrix M."""
-    return np.arange(r * c).reshape((r, c), order="F").reshape(-1, order="C")
-
-
-def _bmat(
-    blocks: Sequence[Sequence], rows: Sequence[int], cols: Sequence[int], nv: int, dense: bool
-) -> _Aff:
-    """Block matrix from ``_Aff`` / ndarray / ``None`` (zero) blocks of the given sizes."""
-    R, C = sum(rows), sum(cols)
-    r_off, c_off = np.cumsum([0, *rows]), np.cumsum([0, *cols])
-    const = np.zeros(R * C)
-    F = np.zeros((R * C, nv)) if dense else None
-    Fr, Fc, Fv = [], [], []
-    for bi, line in enumerate(blocks):
-        for bj, blk in enumerate(line):
-            if blk is None:
-                continue
-            blk = blk if isinstance(blk, _Aff) else _Aff.const(blk, nv, dense)
-            br, bc = rows[bi], cols[bj]
-            if blk.shape != (br, bc):
-                raise ValueError(f"block ({bi}, {bj}) has shape {blk.shape}, expected {(br, bc)}")
-            t = np.arange(br * bc)
-            where = (r_off[bi] + t % br) + (c_off[bj] + t // br) * R
-            const[where] += blk.c
-            if dense:
-                F[where] += blk.F
-            else:
-                coo = blk.F.tocoo()
-                Fr.append(where[coo.row])
-                Fc.append(coo.col)
-                Fv.append(coo.data)
-    if not dense:
-        F = (
-            sp.csr_array(
-                (np.concatenate(Fv), (np.concatenate(Fr), np.concatenate(Fc))), shape=(R * C, nv)
-            )
-            if Fr
-            else sp.csr_array((R * C, nv))
-        )
-    return _Aff(F, const, (R, C))
-
-
-def _symmetric(M: _Aff) -> _Aff:
-    """``(M + M') / 2``, bitwise symmetric (so the solver sees an exactly symmetric LMI)."""
-    perm = _transpose_perm(*M.shape)
-    F = 0.5 * (M.F + M.F[perm])
-    if not M.dense:
-        F.eliminate_zeros()
-    return _Aff(F, 0.5 * (M.c + M.c[perm]), M.shape)
-
-
-def _sym_blocks(upper: dict, sizes: Sequence[int], nv: int, dense: bool) -> _Aff:
-    """Symmetric block matrix from its diagonal and upper blocks ``{(i, j): block}``."""
-    k = len(sizes)
-    grid = [[None] * k for _ in range(k)]
-    for (i, j), blk in upper.items():
-        blk = blk if isinstance(blk, _Aff) else _Aff.const(blk, nv, dense)
-        grid[i][j] = blk
-        if i != j:
-            grid[j][i] = blk.T
-    return _symmetric(_bmat(grid, sizes, sizes, nv, dense))
-
-
-class _Space:
-    """Named matrix variables packed into one vector (symmetric ones by their lower triangle)."""
-
-    def __init__(self):
-        self.size = 0
-        self.dense = True
-        self.layout: dict[str, tuple[str, tuple[int, int], int]] = {}
-
-    def _add(self, name: str, kind: str, shape: tuple[int, int], length: int) -> None:
-        self.layout[name] = (kind, shape, self.size)
-        self.size += length
-
-    def symmetric(self, name: str, n: int) -> str:
-        self._add(name, "sym", (n, n), n * (n + 1) // 2)
-        return name
-
-    def full(self, name: str, r: int, c: int) -> str:
-        self._add(name, "full", (r, c), r * c)
-        return name
-
-    def aff(self, name: str) -> _Aff:
-        """The variable as an affine matrix in the (final) vector of ``self.size`` entries."""
-        kind, (r, c), off = self.layout[name]
-        rows = np.arange(r * c)
-        cols = off + (rows if kind == "full" else _tril_index(r).reshape(-1, order="F"))
-        if self.dense:
-            F = np.zeros((r * c, self.size))
-            F[rows, cols] = 1.0
-        else:
-            F = sp.csr_array((np.ones(rows.size), (rows, cols)), shape=(r * c, self.size))
-        return _Aff(F, np.zeros(r * c), (r, c))
-
-    def value(self, name: str, x: np.ndarray) -> np.ndarray:
-        kind, (r, c), off = self.layout[name]
-        if kind == "full":
-            return x[off : off + r * c].reshape((r, c), order="F").copy()
-        return x[off + _tril_index(r)]
-
-
-def _tril_index(n: int) -> np.ndarray:
-    """``idx[i, j]``: position of entry (max, min) of a symmetric matrix in its packed
-    column-major lower triangle."""
-    pos = np.zeros((n, n), dtype=int)
-    k = 0
-    for j in range(n):
-        for i in range(j, n):
-            pos[i, j] = pos[j, i] = k
-            k += 1
-    return pos
-
 
 # ---------------------------------------------------------------------------
 # Problem data
@@ -473,7 +262,7 @@ class _Vars:
     """
 
     def __init__(self, d: _Data, formulation: str, structure: str, bounds: bool):
-        s = _Space()
+        s = Space()
         n, q = d.n, d.q
         for name, dim in (("S1", n), ("S3", d.ne), ("S4", d.k), ("Y4", d.k)):
             s.symmetric(name, dim)
@@ -500,13 +289,13 @@ class _Vars:
         self.space, self.structure, self.d, self.dense = s, structure, d, s.dense
         self.m = {key: s.aff(key) for key in s.layout}
         if structure == "svd":
-            blocks = [[self.m["S21"]]]
+            blocks: list[list[Affine | None]] = [[self.m["S21"]]]
             if n > q:
                 blocks = [[self.m["S21"], None], [None, self.m["S22"]]]
             sizes = [q] + ([n - q] if n > q else [])
-            self.m["S2"] = d.V @ _bmat(blocks, sizes, sizes, s.size, s.dense) @ d.V.T
+            self.m["S2"] = d.V @ bmat(blocks, sizes, sizes, s.size, s.dense) @ d.V.T
 
-    def __getitem__(self, key: str) -> _Aff:
+    def __getitem__(self, key: str) -> Affine:
         return self.m[key]
 
     def R2_value(self, x: np.ndarray) -> np.ndarray:
@@ -548,7 +337,7 @@ class _Vars:
         return names + [k for k in self.space.layout if k[0] in "GZ"]
 
 
-def _mhat(d: _Data, v: _Vars, wm: np.ndarray) -> _Aff:
+def _mhat(d: _Data, v: _Vars, wm: np.ndarray) -> Affine:
     """``Mhat = Ahat X~`` linearised (module docstring), for a drift cutoff matrix ``wm``.
 
     In the scaled blocks (``sigma X1 -> S1``, ``sigma W1 -> V1``, ...) the
@@ -570,29 +359,29 @@ def _mhat(d: _Data, v: _Vars, wm: np.ndarray) -> _Aff:
         ],
     ]
     sizes = [d.n, d.n, d.ne, d.k]
-    return _bmat(blocks, sizes, sizes, v.space.size, v.dense)
+    return bmat(blocks, sizes, sizes, v.space.size, v.dense)
 
 
-def _xtilde(d: _Data, v: _Vars) -> _Aff:
+def _xtilde(d: _Data, v: _Vars) -> Affine:
     sizes = [d.n, d.n, d.ne, d.k]
     diag = [v["S1"], v["S2"], v["S3"], v["S4"]]
     grid = [[diag[i] if i == j else None for j in range(4)] for i in range(4)]
-    return _bmat(grid, sizes, sizes, v.space.size, v.dense)
+    return bmat(grid, sizes, sizes, v.space.size, v.dense)
 
 
 def _main_lmi(
     d: _Data, v: _Vars, formulation: str, wm: np.ndarray, wm_delay: np.ndarray, alpha: float
-) -> tuple[_Aff, _Aff]:
+) -> tuple[Affine, Affine]:
     """The reduced main LMI (module docstring) and its leading block ``Ahat X~ + X~ Ahat'``."""
     nv, N, k = v.space.size, d.N, d.k
     M = _mhat(d, v, wm)
-    lyap = _symmetric(M + M.T + (2.0 * alpha) * _xtilde(d, v))
+    lyap = symmetrize(M + M.T + (2.0 * alpha) * _xtilde(d, v))
     E = np.zeros((N, k))
     E[N - k :] = np.eye(k)
     sizes = [N, k]
     upper = {(0, 0): lyap, (0, 1): E @ (wm_delay @ v["Y4"]), (1, 1): -v["Y4"]}
     if d.r:
-        R = _bmat(
+        R = bmat(
             [[v["S1"] @ d.Fr], [v["S2"] @ d.Fr], [None], [None]],
             [d.n, d.n, d.ne, k],
             [d.r],
@@ -607,25 +396,15 @@ def _main_lmi(
         upper[(0, i)] = E @ v["S4"]
         upper[(i, i)] = -v["Y4"]
         sizes.append(k)
-    return _sym_blocks(upper, sizes, nv, v.dense), lyap
+    return sym_blocks(upper, sizes, nv, v.dense), lyap
 
 
-def _noise_side(d: _Data, v: _Vars) -> _Aff:
+def _noise_side(d: _Data, v: _Vars) -> Affine:
     """``[[Pi, J G4], [G4 J', G4]] >= 0``: exactly ``G4 <= (J' Pi^{-1} J)^{-1}``."""
     J1, J2 = d.Fl, -d.T @ d.Fl
     G4 = v["G4"]
     upper = {(0, 0): v["S2"], (1, 1): v["S4"], (2, 2): G4, (0, 2): J1 @ G4, (1, 2): J2 @ G4}
-    return _sym_blocks(upper, [d.n, d.k, d.r], v.space.size, v.dense)
-
-
-def _scalar_eye(t: _Aff, size: int) -> _Aff:
-    """``t I_size`` for a 1 x 1 affine ``t``."""
-    e = np.eye(size).reshape(-1, order="F")
-    if t.dense:
-        F = np.outer(e, t.F[0])
-    else:
-        F = sp.csr_array(sp.csr_array(e.reshape(-1, 1)) @ t.F)
-    return _Aff(F, e * t.c[0], (size, size))
+    return sym_blocks(upper, [d.n, d.k, d.r], v.space.size, v.dense)
 
 
 # ---------------------------------------------------------------------------
@@ -700,7 +479,10 @@ class DesignLMI:
         # main LMI, affine in (s, s e^{alpha P}, alpha): assembled at the corners
         zero = np.zeros_like(d.wm)
         base, lyap0 = _main_lmi(d, v, formulation, zero, zero, 0.0)
-        self._lyap_parts = [lyap0]
+        parts: list[tuple[Any, Affine]]
+        self.wm_scale: cp.Parameter | None
+        self.delay_gain: cp.Parameter | None
+        self.decay: cp.Parameter | None
         if parametric:
             self.wm_scale = cp.Parameter(nonneg=True, value=1.0, name="wm_scale")
             self.delay_gain = cp.Parameter(nonneg=True, value=1.0, name="delay_gain")
@@ -715,7 +497,7 @@ class DesignLMI:
                 (self.delay_gain, delay - base),
                 (self.decay, decay - base),
             ]
-            self._lyap_parts = [
+            self._lyap_parts: list[tuple[Any, Affine]] = [
                 (None, lyap0),
                 (self.wm_scale, lyap_w - lyap0),
                 (self.decay, lyap_a - lyap0),
@@ -748,7 +530,7 @@ class DesignLMI:
         if structure == "relaxed":
             # (16) in the unscaled X~2 = S2 / rho, X2 = R2 / rho
             mis = (1.0 / d.rho) * (d.C @ v["S2"] - v["R2"] @ d.C)
-            relax = _sym_blocks(
+            relax = sym_blocks(
                 {(0, 0): -beta * np.eye(d.q), (0, 1): mis, (1, 1): -np.eye(d.n)},
                 [d.q, d.n],
                 nv,
@@ -783,19 +565,21 @@ class DesignLMI:
         else:
             X2_low = 0.5 * (v["R2"] + v["R2"].T)
             W2_eff, c_eff = v["V2"], c[2]
-        out = []
+        out: list[list[tuple[int | None, Affine]]] = []
         lows = [(xt_blocks[0], c[0]), (xt_blocks[3], c[1]), (X2_low, c[2])]
         for Xb, ci in lows:
-            out.append([(None, Xb - _scalar_eye(ci, Xb.shape[0]))])
+            out.append([(None, Xb - scalar_eye(ci, Xb.shape[0]))])
         norms = [(v["V1"], c[0]), (v["V3"], c[1]), (W2_eff, c_eff)]
         for i, (Wb, ci) in enumerate(norms):
             r, cc = Wb.shape
-            off = _sym_blocks({(0, 1): Wb.T}, [cc, r], Wb.nv, v.dense)
-            out.append([(None, off), (i, _scalar_eye(ci, r + cc))])
+            off = sym_blocks({(0, 1): Wb.T}, [cc, r], Wb.nv, v.dense)
+            out.append([(None, off), (i, scalar_eye(ci, r + cc))])
         return out
 
     # -- parameters --------------------------------------------------------
     def _set(self, wm_scale: float, decay_rate: float) -> None:
+        assert self.wm_scale is not None and self.delay_gain is not None
+        assert self.decay is not None
         self.wm_scale.value = float(wm_scale)
         self.delay_gain.value = float(wm_scale) * float(np.exp(decay_rate * self.data.P))
         self.decay.value = float(decay_rate)
@@ -818,7 +602,7 @@ class DesignLMI:
     @property
     def wm(self) -> np.ndarray:
         """The cutoff matrix the problem currently encodes."""
-        scale = 1.0 if self.wm_scale is None else float(self.wm_scale.value)
+        scale = 1.0 if self.wm_scale is None else float(np.asarray(self.wm_scale.value))
         return scale * self.data.wm
 
     @property
@@ -881,6 +665,33 @@ class DesignLMI:
         """The cvxpy expression of ``Ahat X~ + X~ Ahat'`` (plus ``2 alpha X~``)."""
         return _combine(self._lyap_parts, self.x)
 
+    def certificate(self) -> Certificate:
+        """The solution as a plain :class:`~eidmrc_toolbox.design.certificate.Certificate`.
+
+        ``Y~`` is completed with the fixed ``delta = margin / 2``
+        (:func:`~eidmrc_toolbox.design.certificate.completion_delta`), whatever
+        happens to the certificate afterwards.
+
+        Returns
+        -------
+        Certificate
+        """
+        blocks = {n: self.value(n) for n in self.variable_names()}
+        Xt = self.x_tilde()
+        Yt = complete_y_tilde(
+            Xt, blocks["Y4"], completion_delta(self.margin), formulation=self.formulation
+        )
+        return Certificate(
+            X_tilde=Xt,
+            Y_tilde=Yt,
+            formulation=self.formulation,
+            margin=self.margin,
+            decay_rate=self.decay_rate,
+            blocks=blocks,
+            solver_lyapunov=self.lyapunov_block(),
+            output_matrix=self.data.C.copy(),
+        )
+
     def main_lmi_value(self) -> np.ndarray:
         """Solver-side value of the reduced main LMI (should be ``<= -margin I``)."""
         return _evaluate(self._numeric_main, self._x_value())
@@ -889,21 +700,23 @@ class DesignLMI:
 def _block_diagonal(
     blocks: list, x: cp.Variable, cap: cp.Parameter | None, dense: bool
 ) -> cp.Expression:
-    """``blockdiag`` of blocks given as parts ``[(None | cap index, _Aff), ...]``."""
+    """``blockdiag`` of blocks given as parts ``[(None | cap index, Affine), ...]``."""
     sizes = [parts[0][1].shape[0] for parts in blocks]
     keys = sorted(
         {key for parts in blocks for key, _ in parts}, key=lambda k: -1 if k is None else k
     )
     nv = blocks[0][0][1].nv
-    expr = None
+    expr: Any = None
     for key in keys:
-        grid = [[None] * len(blocks) for _ in blocks]
+        grid: list[list[Affine | None]] = [[None] * len(blocks) for _ in blocks]
         for i, parts in enumerate(blocks):
             for k, aff in parts:
                 if k == key:
                     grid[i][i] = aff
-        term = _bmat(grid, sizes, sizes, nv, dense).expression(x)
-        term = term if key is None else cap[key] * term
+        term = bmat(grid, sizes, sizes, nv, dense).expression(x)
+        if key is not None:
+            assert cap is not None
+            term = cap[key] * term
         expr = term if expr is None else expr + term
     return expr
 
@@ -917,8 +730,8 @@ def _caps(caps) -> np.ndarray:
     return out
 
 
-def _combine(parts, x) -> cp.Expression:
-    expr = None
+def _combine(parts: list[tuple[Any, Affine]], x: cp.Variable) -> cp.Expression:
+    expr: Any = None
     for param, aff in parts:
         term = aff.expression(x)
         term = term if param is None else param * term
@@ -926,250 +739,332 @@ def _combine(parts, x) -> cp.Expression:
     return expr
 
 
-def _evaluate(parts, x) -> np.ndarray:
-    out = None
+def _evaluate(parts: list[tuple[Any, Affine]], x: np.ndarray) -> np.ndarray:
+    out: Any = None
     for param, aff in parts:
-        val = aff.value(x) * (1.0 if param is None else float(param.value))
+        val = aff.value(x) * (1.0 if param is None else float(np.asarray(param.value)))
         out = val if out is None else out + val
     return out
 
 
 # ---------------------------------------------------------------------------
-# numpy side: the LMIs from a closed loop (for verification, solver-free)
+# solving
+
+#: cvxpy statuses that hand a solution on to verification (``optimal_inaccurate`` only
+#: with ``accept_inaccurate``).
+ACCEPTED_STATUSES = ("optimal",)
 
 
-def lmi_matrix(
-    cl: ClosedLoop,
-    X_tilde: np.ndarray,
-    Y_tilde: np.ndarray,
-    *,
-    formulation: str = "exact",
-    decay_rate: float = 0.0,
-) -> np.ndarray:
-    """The full LMI (E) (``exact``, 4N square) or the paper's (17) (``paper``, 3N) in numpy.
-
-    Built from the closed-loop matrices alone, so it checks gains and a
-    certificate independently of how they were obtained.
-
-    Parameters
-    ----------
-    cl : ClosedLoop
-    X_tilde, Y_tilde : ndarray (N, N)
-        ``Pb^{-1}`` and ``Qb^{-1}``.
-    formulation : {"exact", "paper"}
-    decay_rate : float
-        Uses ``Ahat + alpha I`` and ``e^{alpha P} Bhat``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from eidmrc_toolbox import closed_loop
-    >>> from eidmrc_toolbox.examples import f18
-    >>> ex = f18()
-    >>> cl = closed_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains)
-    >>> lmi_matrix(cl, np.eye(8), np.eye(8)).shape
-    (32, 32)
-    """
-    if formulation not in FORMULATIONS:
-        raise InputError(
-            f"formulation must be one of {FORMULATIONS}; got {formulation!r}",
-            argument="formulation",
-        )
-    A = cl.A + decay_rate * np.eye(cl.order)
-    Bd = np.exp(decay_rate * cl.delay) * cl.Ad
-    X, Y, Z = X_tilde, Y_tilde, np.zeros_like(cl.A)
-    rows = [[A @ X + X @ A.T, Bd @ Y, X @ cl.As.T], [None, -Y, Z], [None, None, -X]]
-    if formulation == "exact":
-        rows = [[*r, c] for r, c in zip(rows, [X, Z, Z], strict=True)]
-        rows.append([None, None, None, -Y])
-    size = len(rows)
-    for i in range(size):
-        for j in range(i):
-            rows[i][j] = rows[j][i].T
-    M = np.block(rows)
-    return 0.5 * (M + M.T)
-
-
-def reduced_indices(cl: ClosedLoop, formulation: str = "exact") -> np.ndarray:
-    """Rows of :func:`lmi_matrix` that the lossless reductions keep (module docstring).
-
-    All of ``psi``; the delayed ``xm``; the noise rows of ``xd`` and ``xm``;
-    (exact) the Q row of ``xm``. The other rows are decoupled or, for the Q
-    rows of ``xo, xd, xe``, handled by :func:`complete_certificate`.
-
-    Parameters
-    ----------
-    cl : ClosedLoop
-        The closed loop; its ``partition`` locates ``xd`` and ``xm``.
-    formulation : {"exact", "paper"}
-        ``"exact"`` also keeps the Q row of ``xm`` (4N-row LMI); any other
-        value is treated as the paper's 3N-row LMI.
+def sdp_solvers() -> list[str]:
+    """Installed cvxpy solvers that accept semidefinite constraints.
 
     Returns
     -------
-    numpy.ndarray
-        Integer row (and column) indices into :func:`lmi_matrix`, in order.
+    list of str
     """
-    N, part = cl.order, cl.partition
-    xm = np.arange(part["xm"].start, part["xm"].stop)
-    xd = np.arange(part["xd"].start, part["xd"].stop)
-    keep = [np.arange(N), N + xm, 2 * N + xd, 2 * N + xm]
-    if formulation == "exact":
-        keep.append(3 * N + xm)
-    return np.concatenate(keep)
+    from cvxpy.reductions.solvers.defines import SOLVER_MAP_CONIC
+
+    out = []
+    for name in cp.installed_solvers():
+        cls = SOLVER_MAP_CONIC.get(name)
+        if cls is not None and any(
+            c.__name__ in ("PSD", "SvecPSD") for c in cls.SUPPORTED_CONSTRAINTS
+        ):
+            out.append(name)
+    return out
 
 
-def decoupled_residual(cl: ClosedLoop, formulation: str = "exact") -> float:
-    """Largest coupling between dropped rows of the delayed and noise blocks and the rest.
+def check_solver(options: DesignOptions) -> None:
+    """Refuse a solver that is not installed or cannot solve SDPs.
 
-    Zero by the structure of ``Bhat`` and ``AShat``; a positive value means the
-    reduction does not apply to this closed loop.
+    Parameters
+    ----------
+    options : DesignOptions
+        Its ``solver`` is checked.
+
+    Raises
+    ------
+    InputError
+        ``argument="solver"``.
     """
-    part = cl.partition
-    not_xm = np.r_[0 : part["xm"].start]
-    not_noise = np.r_[
-        np.arange(part["xo"].start, part["xo"].stop), np.arange(part["xe"].start, part["xe"].stop)
-    ]
-    return float(
-        max(
-            np.abs(cl.Ad[:, not_xm]).max(initial=0.0),
-            np.abs(cl.Ad[not_xm, :]).max(initial=0.0),
-            np.abs(cl.As[not_noise, :]).max(initial=0.0),
+    solvers = sdp_solvers()
+    if options.solver not in solvers:
+        raise InputError(
+            f"solver must be an installed SDP solver, one of {solvers}; got {options.solver!r}",
+            argument="solver",
         )
+
+
+def build_problem(
+    plant: StochasticPlant,
+    mrc: MRC,
+    eid: EIDFilter,
+    options: DesignOptions,
+    *,
+    parametric: bool = False,
+) -> DesignLMI:
+    """The :class:`DesignLMI` for ``options`` (not solved).
+
+    Parameters
+    ----------
+    plant : StochasticPlant
+        The plant to design for.
+    mrc : MRC
+        The modified repetitive controller.
+    eid : EIDFilter
+        The EID filter.
+    options : DesignOptions
+        With ``objective="min_gain"`` and no ``gain_bound`` the gain cap is
+        built at 1 (the bisection moves it).
+    parametric : bool
+        Make the cutoff scale and ``decay_rate`` cvxpy Parameters so that the
+        compiled problem can be re-solved for several cutoffs.
+
+    Returns
+    -------
+    DesignLMI
+    """
+    bounded = options.objective == "min_gain" or options.gain_bound is not None
+    return DesignLMI(
+        plant,
+        mrc,
+        eid,
+        tracking=options.tracking,
+        sigma=options.sigma,
+        rho=options.rho,
+        gamma=options.gamma,
+        eps=options.eps,
+        beta=options.beta,
+        formulation=options.formulation,
+        structure=str(options.structure),
+        gain_bound=options.gain_bound or (1.0 if bounded else None),
+        margin=options.margin,
+        decay_rate=options.decay_rate,
+        parametric=parametric,
     )
 
 
-def complete_certificate(
-    cl: ClosedLoop, X_tilde: np.ndarray, Y4: np.ndarray, delta: float
-) -> np.ndarray:
-    """``Y~ = diag(Y1, Y2, Y3, Y4)`` with ``Yi = (2 / delta) X~i^2`` (reduction 2).
-
-    If the reduced LMI is ``<= -delta I``, (E) holds with this ``Y~`` (its extra
-    term ``diag(X~i Yi^{-1} X~i)`` is ``(delta / 2) I``).
+@dataclass(frozen=True)
+class SolveOutcome:
+    """One solve of a :class:`DesignLMI`.
 
     Parameters
     ----------
-    cl : ClosedLoop
-        The closed loop; its ``partition`` locates ``xm``.
-    X_tilde : numpy.ndarray
-        ``X~`` (N, N) of the certificate.
-    Y4 : numpy.ndarray
-        The ``xm`` block of ``Y~`` (k, k), as found by the solver.
-    delta : float
-        Positive margin of the reduced LMI (``<= -delta I``).
-
-    Returns
-    -------
-    numpy.ndarray
-        The symmetric (N, N) ``Y~``: ``(2 / delta) X~o^2`` on the leading
-        ``xo, xd, xe`` block (``X~o`` the leading block of ``X~``), ``Y4`` on
-        the ``xm`` block, zero elsewhere.
+    status : str
+        cvxpy status, or ``"solver_error"``.
+    accepted : bool
+        Whether the solution goes on to verification: ``status`` is in
+        :data:`ACCEPTED_STATUSES`, or ``optimal_inaccurate`` with
+        ``accept_inaccurate``.
+    solve_time : float or None
+        Solver-reported time (s).
+    num_iters : int or None
+        Solver-reported iterations.
     """
-    Y = np.zeros_like(X_tilde)
-    xm = cl.partition["xm"]
-    Xo = X_tilde[: xm.start, : xm.start]
-    Y[: xm.start, : xm.start] = (2.0 / delta) * (Xo @ Xo)
-    Y[xm, xm] = Y4
-    return 0.5 * (Y + Y.T)
+
+    status: str
+    accepted: bool
+    solve_time: float | None = None
+    num_iters: int | None = None
 
 
-# ---------------------------------------------------------------------------
-# analysis: a mean-square certificate for fixed gains
-
-
-def _ms_blocks(cl: ClosedLoop, decay_rate: float):
-    N = cl.order
-    xm = cl.partition["xm"]
-    k = xm.stop - xm.start
-    E = np.zeros((N, k))
-    E[xm] = np.eye(k)
-    A = cl.A + decay_rate * np.eye(N)
-    Bd = (np.exp(decay_rate * cl.delay) * cl.Ad)[:, xm]
-    return A, Bd, E
-
-
-def mean_square_matrix(
-    cl: ClosedLoop, Pb: np.ndarray, Qm: np.ndarray, *, decay_rate: float = 0.0
-) -> np.ndarray:
-    """``[[Pb A + A' Pb + E Qm E' + AS' Pb AS, Pb Bd], [*, -Qm]]`` in numpy (see below).
-
-    The matrix of :func:`mean_square_lmi` at given values, for checking a
-    certificate without a solver.
+def solve(lmi: DesignLMI, options: DesignOptions) -> SolveOutcome:
+    """Solve once with ``options.solver`` and ``options.solver_options``.
 
     Parameters
     ----------
-    cl : ClosedLoop
-        The closed loop: ``A = Ahat``, ``AS = AShat`` and
-        ``Bd = Bhat[:, xm]`` (``E`` selects the ``xm`` states).
-    Pb : numpy.ndarray
-        Full symmetric (N, N) Lyapunov matrix.
-    Qm : numpy.ndarray
-        Symmetric (k, k) ``xm`` part of ``Qb``.
-    decay_rate : float
-        ``alpha >= 0``: uses ``Ahat + alpha I`` and ``e^{alpha P} Bhat``.
+    lmi : DesignLMI
+        The problem (its parameters already set).
+    options : DesignOptions
+        Solver, solver options and ``accept_inaccurate``.
 
     Returns
     -------
-    numpy.ndarray
-        The symmetric (N + k, N + k) matrix; the certificate holds when it is
-        negative definite.
+    SolveOutcome
+        Solver failures are the status ``"solver_error"``.
+
+    Raises
+    ------
+    InputError
+        The solver refuses ``solver_options`` (a ``TypeError``, ``ValueError``
+        or ``OverflowError`` while there are solver options).
     """
-    A, Bd, E = _ms_blocks(cl, decay_rate)
-    top = Pb @ A + A.T @ Pb + E @ Qm @ E.T + cl.As.T @ Pb @ cl.As
-    off = Pb @ Bd
-    M = np.block([[top, off], [off.T, -Qm]])
-    return 0.5 * (M + M.T)
+    try:
+        status = lmi.solve(options.solver, **(options.solver_options or {}))
+    except cp.error.SolverError:
+        status = "solver_error"
+    except (TypeError, ValueError, OverflowError) as exc:
+        if not options.solver_options:
+            raise
+        raise InputError(
+            f"solver_options {options.solver_options} rejected by {options.solver}: {exc}",
+            argument="solver_options",
+        ) from exc
+    stats = lmi.problem.solver_stats if status != "solver_error" else None
+    accepted = status in ACCEPTED_STATUSES or (
+        status == "optimal_inaccurate" and options.accept_inaccurate
+    )
+    return SolveOutcome(
+        status=status,
+        accepted=bool(accepted),
+        solve_time=None if stats is None else stats.solve_time,
+        num_iters=None if stats is None else stats.num_iters,
+    )
 
 
-def mean_square_lmi(
-    cl: ClosedLoop, *, margin: float = 1e-6, decay_rate: float = 0.0
-) -> tuple[cp.Problem, cp.Variable, cp.Variable]:
-    """A certificate of (19) with *full* ``Pb`` and ``Qb`` for fixed gains (analysis).
-
-    ``[[Pb A + A' Pb + E Qm E' + AS' Pb AS, Pb E wm], [*, -Qm]] <= -margin I``
-    and ``Pb >= I``, linear in ``(Pb, Qm)`` because the gains are fixed; only the
-    ``xm`` part ``Qm`` of ``Qb`` matters (reduction 1 of the module notes, with
-    ``Qm`` the Schur complement of a full ``Qb``). Feasible iff the functional
-    (19) with some full ``Pb``, ``Qb`` proves mean-square stability.
+def infeasibility_hint(options: DesignOptions) -> str:
+    """What to change when the LMIs are infeasible.
 
     Parameters
     ----------
-    cl : ClosedLoop
-        The closed loop with fixed gains.
-    margin : float
-        The strict LMI is imposed as ``<= -margin I`` (units of ``Pb >= I``).
-    decay_rate : float
-        ``alpha >= 0``: uses ``Ahat + alpha I`` and ``e^{alpha P} Bhat``, so a
-        solution also proves ``E|psi|^2`` decays like ``e^{-2 alpha t}``.
+    options : DesignOptions
+        The options of the failed design.
 
     Returns
     -------
-    problem : cvxpy.Problem
-        A feasibility problem (objective zero), not yet solved.
-    Pb : cvxpy.Variable
-        Symmetric (N, N) variable.
-    Qm : cvxpy.Variable
-        Symmetric (k, k) variable.
-
-    Examples
-    --------
-    The paper's printed gains:
-
-    >>> from eidmrc_toolbox import closed_loop
-    >>> from eidmrc_toolbox.examples import f18
-    >>> ex = f18()
-    >>> prob, Pb, Qm = mean_square_lmi(closed_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains))
-    >>> prob.solve(solver="CLARABEL") is not None
-    True
-    >>> prob.status
-    'optimal'
+    str
     """
-    A, Bd, E = _ms_blocks(cl, decay_rate)
-    N, k = E.shape
-    P = cp.Variable((N, N), symmetric=True, name="Pb")
-    Q = cp.Variable((k, k), symmetric=True, name="Qm")
-    top = P @ A + A.T @ P + E @ Q @ E.T + cl.As.T @ P @ cl.As
-    off = P @ Bd
-    M = cp.bmat([[top, off], [off.T, -Q]])
-    cons = [-0.5 * (M + M.T) - margin * np.eye(N + k) >> 0, P - np.eye(N) >> 0]
-    return cp.Problem(cp.Minimize(0), cons), P, Q
+    tips = ["lower the MRC cutoff (mrc.with_cutoff_scale(s) with s < 1, or select_cutoff)"]
+    if options.decay_rate > 0:
+        tips.insert(0, f"lower decay_rate (now {options.decay_rate:g})")
+    if options.gain_bound is not None:
+        tips.insert(0, f"raise gain_bound (now {options.gain_bound})")
+    if options.structure == "relaxed":
+        tips.append("use structure='svd' (exact C X~2 = X2 C) or a larger beta")
+    if options.formulation == "paper":
+        tips.append("try formulation='exact'")
+    return "; ".join(tips)
+
+
+def raise_unless_accepted(outcome: SolveOutcome, options: DesignOptions, where: str = "") -> None:
+    """Raise :class:`InfeasibleDesignError` for a solve that must not give gains.
+
+    Parameters
+    ----------
+    outcome : SolveOutcome
+        The solve.
+    options : DesignOptions
+        For the hint.
+    where : str
+        Appended to the message (e.g. ``" at the smallest gain bound found"``).
+
+    Raises
+    ------
+    InfeasibleDesignError
+        Unless ``outcome.accepted``; its ``status`` is the solver's.
+    """
+    status = outcome.status
+    if outcome.accepted:
+        return
+    if status.startswith("infeasible"):
+        msg = f"the design LMIs are infeasible ({status}){where}."
+        hint = infeasibility_hint(options)
+    elif status.startswith("unbounded"):
+        msg = f"the solver reports the design problem unbounded ({status}){where}."
+        hint = "this should not happen for these LMIs: try another solver or check the data"
+    elif status == "optimal_inaccurate":
+        msg = f"the solver returned an inaccurate solution{where}."
+        hint = (
+            "tighten or change solver_options, try another solver, or pass "
+            "accept_inaccurate=True to let verification decide"
+        )
+    else:
+        msg = f"the solver failed ({status}){where}."
+        hint = "try another solver (sdp_solvers()) or a larger margin; " + infeasibility_hint(
+            options
+        )
+    raise InfeasibleDesignError(msg, status=status, hint=hint)
+
+
+@dataclass(frozen=True)
+class GainSearch:
+    """Result of :func:`minimise_gain_scale`.
+
+    Parameters
+    ----------
+    scale : float
+        The smallest ``kappa`` found (caps ``kappa * gain_weights``).
+    solves : int
+        Solver calls made.
+    outcome : SolveOutcome
+        The final solve at ``scale`` (the problem holds its solution).
+    """
+
+    scale: float
+    solves: int
+    outcome: SolveOutcome
+
+
+def minimise_gain_scale(lmi: DesignLMI, options: DesignOptions) -> GainSearch:
+    """Smallest ``kappa`` (within ``min_gain_rtol``) with caps ``kappa * w`` feasible.
+
+    Feasibility is monotone in ``kappa``; a decade search brackets it, then a
+    bisection in ``log kappa`` narrows the bracket. The problem is compiled once
+    (the caps are a cvxpy Parameter).
+
+    Parameters
+    ----------
+    lmi : DesignLMI
+        Built with gain bounds.
+    options : DesignOptions
+        ``gain_weights``, ``gain_bound`` (start), ``min_gain_rtol``, solver.
+
+    Returns
+    -------
+    GainSearch
+
+    Raises
+    ------
+    InfeasibleDesignError
+        No cap up to 1e14 times the start is feasible, or the final solve fails.
+    """
+    w = np.asarray(options.gain_weights)
+    hi = 1.0 if options.gain_bound is None else float(np.max(np.asarray(options.gain_bound) / w))
+    solves = 0
+    lo: float | None = None
+    best: float | None = None
+
+    def feasible(kappa: float) -> bool:
+        nonlocal solves
+        lmi.set_gain_cap(kappa * w)
+        solves += 1
+        return solve(lmi, options).status in ACCEPTED_STATUSES
+
+    # bracket
+    if feasible(hi):
+        best = hi
+        for _ in range(12):
+            trial = best / 10.0
+            if not feasible(trial):
+                lo = trial
+                break
+            best = trial
+        else:
+            lo = best / 10.0
+    else:
+        lo = hi
+        for _ in range(14):
+            trial = lo * 10.0
+            if feasible(trial):
+                best = trial
+                break
+            lo = trial
+        if best is None:
+            raise InfeasibleDesignError(
+                f"no gains with ||Ko||, ||Km||, ||L|| below {lo:.3g} * gain_weights satisfy "
+                "the LMIs.",
+                status="infeasible",
+                hint=infeasibility_hint(options),
+            )
+    assert lo is not None
+    while best / lo > 1.0 + options.min_gain_rtol:
+        mid = float(np.sqrt(lo * best))
+        if feasible(mid):
+            best = mid
+        else:
+            lo = mid
+    lmi.set_gain_cap(best * w)
+    outcome = solve(lmi, options)
+    solves += 1
+    raise_unless_accepted(outcome, options, " at the smallest gain bound found")
+    return GainSearch(scale=best, solves=solves, outcome=outcome)

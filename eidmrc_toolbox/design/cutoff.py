@@ -16,26 +16,19 @@ useful questions are "the largest cutoff with gains below ``gain_bound``" and
 
 from __future__ import annotations
 
+import numbers
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from ._validation import as_positive_scalar
-from .closed_loop import closed_loop
-from .design import (
-    DesignResult,
-    _real_numbers,
-    _solve,
-    build_design_lmi,
-    design_options,
-    finish_design,
-)
-from .eid import EIDFilter
-from .errors import InfeasibleDesignError, InputError, VerificationError
-from .lmi import DesignLMI, lmi_matrix, reduced_indices
-from .mrc import MRC
-from .plant import StochasticPlant
+from ..eid import EIDFilter
+from ..errors import InfeasibleDesignError, InputError, VerificationError
+from ..mrc import MRC
+from ..plant import StochasticPlant
+from .designer import Designer, DesignResult
+from .options import DesignOptions, relative_tolerance
 
 __all__ = ["CutoffPoint", "CutoffSelection", "CutoffSweep", "select_cutoff", "sweep_cutoff"]
 
@@ -118,68 +111,85 @@ class CutoffSweep:
         return np.array([p.wall_time for p in self.points])
 
 
-def _evaluate(lmi: DesignLMI, plant, mrc, eid, opts, scale: float) -> CutoffPoint:
+def _evaluate(designer: Designer, scale: float) -> CutoffPoint:
     t0 = time.perf_counter()
-    lmi.set_parameters(wm_scale=scale)
-    status = _solve(lmi, opts)
-    stats = lmi.problem.solver_stats
-    solve_time = None if stats is None else stats.solve_time
+    outcome = designer.solve(cutoff_scale=scale)
     feasible, norms = False, None
-    if status == "optimal":
-        gains = lmi.gains()
-        cl = closed_loop(plant, mrc.with_cutoff_scale(scale), eid, gains, tracking=opts["tracking"])
-        Y = np.eye(cl.order)
-        xm = cl.partition["xm"]
-        Y[xm, xm] = lmi.value("Y4")
-        M = lmi_matrix(cl, lmi.x_tilde(), Y, formulation=lmi.formulation, decay_rate=lmi.decay_rate)
-        idx = reduced_indices(cl, lmi.formulation)
-        feasible = bool(np.linalg.eigvalsh(M[np.ix_(idx, idx)])[-1] <= -0.5 * lmi.margin)
+    if outcome.accepted:
+        feasible, gains = designer.screen()
         norms = tuple(float(np.linalg.norm(K, 2)) for K in (gains.Ko, gains.Km, gains.L))
     return CutoffPoint(
         scale=float(scale),
         feasible=feasible,
-        status=status,
-        solve_time=solve_time,
+        status=outcome.status,
+        solve_time=outcome.solve_time,
         wall_time=time.perf_counter() - t0,
         gain_norms=norms,
     )
 
 
-def _scales(scales) -> np.ndarray:
+def _scales(scales: Any) -> np.ndarray:
     """Finite real numbers as a flat float array (strings and bools are refused)."""
-    arr = _real_numbers(scales)
-    if arr is None or arr.ndim > 1 or not np.all(np.isfinite(arr)):
-        raise InputError(f"scales must be finite real numbers; got {scales!r}", argument="scales")
+    bad = InputError(f"scales must be finite real numbers; got {scales!r}", argument="scales")
+    if isinstance(scales, (str, bytes)):
+        raise bad
+    try:
+        obj = np.asarray(scales, dtype=object)
+    except (TypeError, ValueError):
+        raise bad from None
+    if not all(
+        isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) for v in obj.flat
+    ):
+        raise bad
+    arr = obj.astype(float)
+    if arr.ndim > 1 or not np.all(np.isfinite(arr)):
+        raise bad
     return arr.reshape(-1)
 
 
-def _prepare(plant, mrc, eid, design_kw) -> tuple[dict, DesignLMI]:
-    opts = design_options(plant, mrc, eid, **design_kw)
-    if opts["objective"] != "feasibility":
+def _prepare(
+    plant: StochasticPlant,
+    mrc: MRC,
+    eid: EIDFilter,
+    options: DesignOptions | None,
+    design_kw: dict[str, Any],
+) -> Designer:
+    opts = (
+        DesignOptions.from_mapping(design_kw) if options is None else options.replace(**design_kw)
+    )
+    if opts.objective != "feasibility":
         raise InputError(
             "the cutoff search solves feasibility problems; pass objective='feasibility' "
             "(and a gain_bound or decay_rate to make the cutoff matter)",
             argument="objective",
         )
-    return opts, build_design_lmi(plant, mrc, eid, opts, parametric=True)
+    return Designer(plant, mrc, eid, opts, parametric=True)
 
 
 def sweep_cutoff(
     plant: StochasticPlant,
     mrc: MRC,
     eid: EIDFilter,
-    scales,
-    **design_kw,
+    scales: Any,
+    options: DesignOptions | None = None,
+    **design_kw: Any,
 ) -> CutoffSweep:
     """Feasibility of the design LMIs on a grid of cutoff scales (one compiled problem).
 
     Parameters
     ----------
-    plant, mrc, eid : specifications
+    plant : StochasticPlant
+        The plant.
+    mrc : MRC
+        Gives the shape of ``wm``; its cutoff is scaled.
+    eid : EIDFilter
+        The EID filter.
     scales : array_like of float
         Positive scales ``s`` (``wm -> s wm``).
+    options : DesignOptions, optional
+        Design options (``objective="feasibility"``); ``design_kw`` override them.
     **design_kw
-        Options of :func:`~eidmrc_toolbox.design.design_eid_mrc` (feasibility only).
+        Fields of :class:`~eidmrc_toolbox.design.options.DesignOptions`.
 
     Returns
     -------
@@ -197,8 +207,8 @@ def sweep_cutoff(
     grid = _scales(scales)
     if grid.size == 0 or np.any(grid <= 0):
         raise InputError(f"scales must be positive and finite; got {scales!r}", argument="scales")
-    opts, lmi = _prepare(plant, mrc, eid, design_kw)
-    return CutoffSweep(points=tuple(_evaluate(lmi, plant, mrc, eid, opts, s) for s in grid))
+    designer = _prepare(plant, mrc, eid, options, design_kw)
+    return CutoffSweep(points=tuple(_evaluate(designer, s) for s in grid))
 
 
 def select_cutoff(
@@ -208,7 +218,8 @@ def select_cutoff(
     *,
     scales: tuple[float, float] = (0.01, 1.0),
     tol: float = 0.02,
-    **design_kw,
+    options: DesignOptions | None = None,
+    **design_kw: Any,
 ) -> CutoffSelection:
     """Largest cutoff scale in ``scales`` at which the design is feasible and verified.
 
@@ -216,20 +227,27 @@ def select_cutoff(
     assuming feasibility is monotone in ``s`` (true when the cap or decay rate
     binds harder as ``wm`` grows; :attr:`CutoffSelection.history` shows every
     point). The design at the selected scale is then verified in full
-    (:func:`~eidmrc_toolbox.design.verify_design`); if it fails, the next
+    (:func:`~eidmrc_toolbox.design.verification.verify`); if it fails, the next
     feasible scale below it is tried.
 
     Parameters
     ----------
-    plant, mrc, eid : specifications
-        ``mrc`` gives the shape of ``wm``; its cutoff is scaled.
+    plant : StochasticPlant
+        The plant.
+    mrc : MRC
+        Gives the shape of ``wm``; its cutoff is scaled.
+    eid : EIDFilter
+        The EID filter.
     scales : (float, float)
         Search range ``(lo, hi)``, ``0 < lo < hi``.
     tol : float
-        Relative width of the final bracket.
+        Relative width of the final bracket (at least
+        :data:`~eidmrc_toolbox.design.options.RELATIVE_TOLERANCE_FLOOR`).
+    options : DesignOptions, optional
+        Design options (``objective="feasibility"``); ``design_kw`` override them.
     **design_kw
-        Options of :func:`~eidmrc_toolbox.design.design_eid_mrc` (``objective``
-        must be ``"feasibility"``); typically ``gain_bound`` and/or ``decay_rate``.
+        Fields of :class:`~eidmrc_toolbox.design.options.DesignOptions`;
+        typically ``gain_bound`` and/or ``decay_rate``.
 
     Returns
     -------
@@ -256,14 +274,13 @@ def select_cutoff(
             f"scales must be (lo, hi) with 0 < lo < hi; got {scales!r}", argument="scales"
         )
     lo, hi = float(grid[0]), float(grid[1])
-    tol = as_positive_scalar("tol", tol)
+    tol = relative_tolerance("tol", tol)
     t0 = time.perf_counter()
-    opts, lmi = _prepare(plant, mrc, eid, design_kw)
-    t1 = time.perf_counter()
+    designer = _prepare(plant, mrc, eid, options, design_kw)
     history = []
 
     def probe(s: float) -> bool:
-        point = _evaluate(lmi, plant, mrc, eid, opts, s)
+        point = _evaluate(designer, s)
         history.append(point)
         return point.feasible
 
@@ -287,20 +304,24 @@ def select_cutoff(
     candidates = sorted({p.scale for p in history if p.feasible and p.scale <= good}, reverse=True)
     failures = []
     for s in candidates:
-        lmi.set_parameters(wm_scale=s)
-        if _solve(lmi, opts) != "optimal":
-            failures.append(f"s={s:g}: {lmi.problem.status}")
+        outcome = designer.solve(cutoff_scale=s)
+        if not outcome.accepted:
+            failures.append(f"s={s:g}: {outcome.status}")
             continue
-        mrc_s = mrc.with_cutoff_scale(s)
         try:  # timings: build = compile, solve = the whole search
-            design = finish_design(lmi, plant, mrc_s, eid, opts, (t0, t1, time.perf_counter()))
+            design = designer.finish(solve_time=time.perf_counter() - t0 - designer.build_time)
         except VerificationError as exc:
             failures.append(f"s={s:g}: {exc}")
             continue
         if design.status == "failed":
+            assert design.verification is not None
             failures.append(f"s={s:g}: " + "; ".join(design.verification.reasons))
             continue
         return CutoffSelection(
-            scale=s, mrc=mrc_s, design=design, bracket=(s, bad), history=tuple(history)
+            scale=s,
+            mrc=designer.current_mrc,
+            design=design,
+            bracket=(s, bad),
+            history=tuple(history),
         )
     raise VerificationError("no feasible cutoff scale passed verification: " + " | ".join(failures))

@@ -1,0 +1,62 @@
+"""The design layer: gains from the LMIs of Theorem 3.1, and proof that they are right.
+
+One job per module, data flowing one way (options -> problem -> certificate -> verify):
+
+* :mod:`.options`: :class:`DesignOptions`, the one validated list of options;
+* :mod:`.structure`: :func:`check_structure`, problems no gains can solve;
+* :mod:`.affine`: matrices affine in the decision vector, for cvxpy;
+* :mod:`.problem`: the Theorem 3.1 LMIs as a cvxpy problem (derivation there);
+* :mod:`.certificate`: the plain :class:`Certificate`, its completion and JSON;
+* :mod:`.verification`: :func:`verify` in numpy only (no cvxpy), usable on a saved certificate;
+* :mod:`.mean_square`: the mean-square analysis LMI for fixed gains;
+* :mod:`.designer`: :func:`design_eid_mrc`, :class:`Designer`, :class:`DesignResult`;
+* :mod:`.cutoff`: :func:`select_cutoff`, :func:`sweep_cutoff` on the designer's public API.
+
+Names are imported on first use, so ``from eidmrc_toolbox.design import verify``
+does not import cvxpy.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# name -> submodule, imported on first attribute access (PEP 562)
+_LAZY = {
+    "AnalysisCertificate": "certificate",
+    "Certificate": "certificate",
+    "CutoffPoint": "cutoff",
+    "CutoffSelection": "cutoff",
+    "CutoffSweep": "cutoff",
+    "DesignLMI": "problem",
+    "DesignOptions": "options",
+    "DesignResult": "designer",
+    "Designer": "designer",
+    "LoopStability": "verification",
+    "OBJECTIVES": "options",
+    "SolverInfo": "designer",
+    "Timings": "designer",
+    "VerificationReport": "verification",
+    "check_structure": "structure",
+    "design_eid_mrc": "designer",
+    "mean_square_lmi": "mean_square",
+    "sdp_solvers": "problem",
+    "select_cutoff": "cutoff",
+    "sweep_cutoff": "cutoff",
+    "verify": "verification",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        module = importlib.import_module(f".{_LAZY[name]}", __name__)
+        value = getattr(module, name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

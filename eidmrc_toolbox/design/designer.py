@@ -1,0 +1,728 @@
+"""``design_eid_mrc``: gains from the LMIs of Theorem 3.1, verified without the solver.
+
+A call goes down the layers of :mod:`eidmrc_toolbox.design` and never back:
+:class:`~eidmrc_toolbox.design.options.DesignOptions` validates the options,
+:func:`~eidmrc_toolbox.design.structure.check_structure` refuses hopeless
+problems, :mod:`~eidmrc_toolbox.design.problem` builds and solves the LMIs
+(derivation there) and hands back the gains (18) and a plain
+:class:`~eidmrc_toolbox.design.certificate.Certificate`;
+:func:`~eidmrc_toolbox.design.verification.verify` then checks them in numpy on the
+closed loop (14) rebuilt from the gains with
+:func:`~eidmrc_toolbox.closed_loop.closed_loop`, with the delay spectrum. A
+design that fails verification is never returned as a success.
+
+Like the paper, the LMIs take ``Hf = 0`` (the nonlinearity is part of the
+lumped disturbance). When the plant's ``Hf`` is linear, verification also checks
+the loop as simulated, ``closed_loop(..., hf="linear")``, and fails if it is
+unstable; a general ``Hf`` is only noted (:func:`design_eid_mrc`, Notes).
+
+What each formulation guarantees
+--------------------------------
+``exact``
+    The certificate ``(X~, Y~)`` makes the Lyapunov-Krasovskii functional (19)
+    decrease: the loop is mean-square asymptotically stable (and, for its
+    deterministic part, stable for every delay, with ``Re s <= -decay_rate``).
+    Verification recomputes exactly this LMI from the rebuilt loop.
+``paper``
+    Theorem 3.1 as printed (typos fixed). Its LMI lacks ``X~ Qb X~`` and so
+    proves nothing by itself; (15) as printed constrains nothing. The
+    verification therefore also asks an *analysis* LMI (gains fixed, full
+    ``Pb`` and ``Qb``, :func:`~eidmrc_toolbox.design.mean_square.mean_square_lmi`) for a
+    mean-square certificate and requires a stable delay spectrum. With the
+    beta relaxation of (16) the extracted ``L = W2 X2^{-1}`` does not satisfy
+    ``L C X~2 = W2 C`` exactly; the recomputed LMI uses the true loop and shows
+    whether that matters.
+
+The scalars ``sigma``, ``rho``, ``gamma`` only rescale the blocks of ``X~``
+(``X~ = diag(sigma X1, rho X~2, X3, gamma X4)`` with free ``X_i``): they do not
+change which gains are feasible, only where the solver lands (and the size of
+the beta relaxation, which is written in ``X~2 = (rho X~2) / rho``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+import json
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..closed_loop import ClosedLoop, closed_loop
+from ..eid import EIDFilter
+from ..errors import InputError, VerificationError
+from ..gains import Gains
+from ..mrc import MRC
+from ..plant import StochasticPlant
+from .certificate import Certificate
+from .mean_square import mean_square_analysis
+from .options import DesignOptions
+from .problem import (
+    DesignLMI,
+    SolveOutcome,
+    build_problem,
+    check_solver,
+    minimise_gain_scale,
+    raise_unless_accepted,
+    solve,
+)
+from .structure import check_structure
+from .verification import LoopStability, VerificationReport, reduced_lmi_max_eig, verify
+
+__all__ = [
+    "OBJECTIVES",
+    "DesignResult",
+    "Designer",
+    "SolverInfo",
+    "Timings",
+    "design_eid_mrc",
+]
+
+from .options import OBJECTIVES
+
+RESULT_FORMAT = "eidmrc-design/1"
+
+
+@dataclass(frozen=True)
+class SolverInfo:
+    """What the solver reported.
+
+    Attributes
+    ----------
+    solver : str
+    status : str
+        cvxpy status of the returned solve (``"optimal"``).
+    solve_time : float
+        Solver-reported time of the returned solve (s), ``problem.solver_stats.solve_time``.
+    num_iters : int or None
+    lmi_dimension : int
+        Size of the (reduced) main LMI.
+    num_variables : int
+        Scalar decision variables.
+    num_solves : int
+        Solves performed (more than one for ``objective="min_gain"``).
+    gain_scale : float or None
+        ``min_gain``: the factor ``kappa`` of the caps ``kappa * gain_weights``
+        at the returned design.
+    """
+
+    solver: str
+    status: str
+    solve_time: float | None
+    num_iters: int | None
+    lmi_dimension: int
+    num_variables: int
+    num_solves: int = 1
+    gain_scale: float | None = None
+
+
+@dataclass(frozen=True)
+class Timings:
+    """Wall-clock seconds of the three stages."""
+
+    build: float
+    solve: float
+    verify: float
+
+    @property
+    def total(self) -> float:
+        """Sum of the three stages (s)."""
+        return self.build + self.solve + self.verify
+
+
+@dataclass(frozen=True, eq=False)
+class DesignResult:
+    """A design: gains, certificate, solver statistics, timings and verification.
+
+    Attributes
+    ----------
+    gains : Gains
+    closed_loop : ClosedLoop
+        Rebuilt from ``gains``.
+    certificate : Certificate
+    verification : VerificationReport or None
+        ``None`` when ``verify=False``.
+    solver : SolverInfo
+    timings : Timings
+    status : {"verified", "unverified", "failed"}
+        ``"failed"`` only with ``raise_on_failure=False``.
+    options : DesignOptions
+        The design options used.
+    """
+
+    gains: Gains
+    closed_loop: ClosedLoop
+    certificate: Certificate
+    verification: VerificationReport | None
+    solver: SolverInfo
+    timings: Timings
+    status: str
+    options: DesignOptions
+
+    @property
+    def Ko(self) -> np.ndarray:
+        """The observer-state feedback gain."""
+        return self.gains.Ko
+
+    @property
+    def Km(self) -> np.ndarray:
+        """The MRC gain."""
+        return self.gains.Km
+
+    @property
+    def L(self) -> np.ndarray:
+        """The observer gain."""
+        return self.gains.L
+
+    @property
+    def success(self) -> bool:
+        """``True`` only for a verified design."""
+        return self.status == "verified"
+
+    def gain_norms(self) -> dict[str, float]:
+        """Spectral norms of ``Ko``, ``Km``, ``L``.
+
+        Returns
+        -------
+        dict of str -> float
+        """
+        return {k: float(np.linalg.norm(getattr(self, k), 2)) for k in ("Ko", "Km", "L")}
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready digest: status, gains, gain norms, options, solver, timings, verification.
+
+        Strict JSON (``json.dumps(..., allow_nan=False)`` works): non-finite
+        numbers, e.g. the delay-independent peak of a loop whose ``A`` is not
+        Hurwitz, become the strings ``"inf"``, ``"-inf"``, ``"nan"``. The
+        verification's ``spectral_abscissa`` is ``None`` unless the spectrum
+        converged; ``spectral_abscissa_estimate`` holds the computed value.
+
+        Returns
+        -------
+        dict
+        """
+        out: dict[str, Any] = {
+            "status": self.status,
+            "gains": self.gains.as_dict(),
+            "gain_norms": self.gain_norms(),
+            "options": self.options.to_dict(),
+            "solver": dataclasses.asdict(self.solver),
+            "timings": {**dataclasses.asdict(self.timings), "total": self.timings.total},
+        }
+        if self.verification is not None:
+            out["verification"] = dataclasses.asdict(self.verification)
+        return _json_ready(out)
+
+    def __repr__(self) -> str:
+        norms = ", ".join(f"||{k}||={v:.4g}" for k, v in self.gain_norms().items())
+        ver = self.verification
+        checks = (
+            "not run"
+            if ver is None
+            else f"lmi_max_eig={ver.lmi_max_eig:.3g}, reasons={len(ver.reasons)}"
+        )
+        return (
+            f"DesignResult(status={self.status!r}, {norms}, formulation="
+            f"{self.options.formulation!r}, objective={self.options.objective!r}, "
+            f"solver={self.solver.solver!r} ({self.solver.status}), verification: {checks})"
+        )
+
+    def _repr_html_(self) -> str:
+        rows = [("status", self.status)]
+        rows += [(f"||{k}||<sub>2</sub>", f"{v:.6g}") for k, v in self.gain_norms().items()]
+        rows += [
+            ("formulation / structure", f"{self.options.formulation} / {self.options.structure}"),
+            ("objective", self.options.objective),
+            (
+                "solver",
+                f"{self.solver.solver} ({self.solver.status}, {self.solver.num_solves} solve(s))",
+            ),
+            ("time (s)", f"{self.timings.total:.3g}"),
+        ]
+        ver = self.verification
+        if ver is None:
+            rows.append(("verification", "not run"))
+        else:
+            rows += [
+                ("verification", "passed" if ver.passed else "FAILED"),
+                (
+                    "LMI max eigenvalue",
+                    f"{ver.lmi_max_eig:.4g} (need &le; {-0.5 * ver.margin:.3g})",
+                ),
+                ("full LMI (scaled)", f"{ver.full_lmi_max_eig:.4g} (need &lt; 0)"),
+                ("certificate min eigenvalue", f"{ver.certificate_min_eig:.4g}"),
+                ("spectral abscissa", str(ver.spectral_abscissa)),
+                ("delay independent", str(ver.delay_independent)),
+                ("mean-square", f"{ver.mean_square_certified} ({ver.mean_square_source})"),
+            ]
+            rows += [("reason", html.escape(r)) for r in ver.reasons]
+        body = "".join(
+            f"<tr><th style='text-align:left'>{k}</th><td style='text-align:left'>{v}</td></tr>"
+            for k, v in rows
+        )
+        return f"<table><caption>DesignResult</caption>{body}</table>"
+
+    def to_json(self) -> str:
+        """The design as JSON: gains, options, certificate, verification, solver, timings.
+
+        Returns
+        -------
+        str
+            Strict JSON; :meth:`from_json` reads it back.
+        """
+        data = self.summary()
+        data["format"] = RESULT_FORMAT
+        data["certificate"] = self.certificate.to_dict()
+        data["tracking"] = self.closed_loop.tracking
+        return json.dumps(data, allow_nan=False)
+
+    @classmethod
+    def from_json(cls, text: str, plant: StochasticPlant, mrc: MRC, eid: EIDFilter) -> DesignResult:
+        """Read :meth:`to_json`'s output; the closed loop is rebuilt from the specifications.
+
+        Parameters
+        ----------
+        text : str
+            The JSON text.
+        plant : StochasticPlant
+            The plant the design was made for.
+        mrc : MRC
+            The MRC (with the cutoff designed for).
+        eid : EIDFilter
+            The EID filter.
+
+        Returns
+        -------
+        DesignResult
+
+        Raises
+        ------
+        InputError
+            Not a design written by :meth:`to_json`.
+        """
+        try:
+            data = json.loads(text)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"not JSON: {exc}", argument="text") from None
+        if not isinstance(data, Mapping) or data.get("format") != RESULT_FORMAT:
+            raise InputError(
+                f"not a design result (expected 'format': {RESULT_FORMAT!r})", argument="text"
+            )
+        gains = Gains(**{k: np.asarray(v, dtype=float) for k, v in data["gains"].items()})
+        options = DesignOptions.from_mapping(
+            {k: tuple(v) if isinstance(v, list) else v for k, v in data["options"].items()}
+        )
+        cl = closed_loop(plant, mrc, eid, gains, tracking=options.tracking)
+        ver = data.get("verification")
+        report = None
+        if ver is not None:
+            ver = _from_json_ready(ver)
+            hf = ver.pop("hf_loop", None)
+            for key in ("reasons", "notes"):
+                ver[key] = tuple(ver[key])
+            report = VerificationReport(**ver, hf_loop=None if hf is None else LoopStability(**hf))
+        timings = dict(data["timings"])
+        timings.pop("total", None)
+        return cls(
+            gains=gains,
+            closed_loop=cl,
+            certificate=Certificate.from_dict(data["certificate"]),
+            verification=report,
+            solver=SolverInfo(**data["solver"]),
+            timings=Timings(**timings),
+            status=str(data["status"]),
+            options=options,
+        )
+
+
+def _json_ready(value: Any) -> Any:
+    """Tuples to lists, non-finite floats to strings, recursively."""
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return str(value)
+    return value
+
+
+def _from_json_ready(value: Any) -> Any:
+    """Undo :func:`_json_ready` for the non-finite floats."""
+    if isinstance(value, dict):
+        return {k: _from_json_ready(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_from_json_ready(v) for v in value]
+    if value in ("inf", "-inf", "nan"):
+        return float(value)
+    return value
+
+
+# ---------------------------------------------------------------------------
+# the designer
+
+
+def _options(options: DesignOptions | None, kwargs: Mapping[str, Any]) -> DesignOptions:
+    if options is None:
+        return DesignOptions.from_mapping(kwargs)
+    if not isinstance(options, DesignOptions):
+        raise InputError(
+            f"options must be a DesignOptions; got {type(options).__name__}", argument="options"
+        )
+    return options.replace(**kwargs) if kwargs else options
+
+
+class Designer:
+    """One design problem, compiled once: solve (for several cutoffs), screen, finish.
+
+    :func:`design_eid_mrc` is ``Designer(...).design()``; the cutoff search
+    (:mod:`eidmrc_toolbox.design.cutoff`) uses the same public steps.
+
+    Parameters
+    ----------
+    plant : StochasticPlant
+        The plant.
+    mrc : MRC
+        The MRC (its cutoff is the scale-1 cutoff of a parametric problem).
+    eid : EIDFilter
+        The EID filter.
+    options : DesignOptions
+        Validated options.
+    parametric : bool
+        Compile the cutoff scale as a cvxpy Parameter (:meth:`solve` with
+        ``cutoff_scale``).
+
+    Raises
+    ------
+    InputError
+        Wrong specification types or an unusable solver.
+    InfeasibleDesignError
+        :func:`~eidmrc_toolbox.design.structure.check_structure` refuses the problem.
+    """
+
+    def __init__(
+        self,
+        plant: StochasticPlant,
+        mrc: MRC,
+        eid: EIDFilter,
+        options: DesignOptions,
+        *,
+        parametric: bool = False,
+    ) -> None:
+        for key, obj, kind in (
+            ("plant", plant, StochasticPlant),
+            ("mrc", mrc, MRC),
+            ("eid", eid, EIDFilter),
+            ("options", options, DesignOptions),
+        ):
+            if not isinstance(obj, kind):
+                raise InputError(
+                    f"{key} must be a {kind.__name__}; got {type(obj).__name__}", argument=key
+                )
+        check_solver(options)
+        check_structure(
+            plant,
+            mrc,
+            eid,
+            tracking=options.tracking,
+            formulation=options.formulation,
+            decay_rate=options.decay_rate,
+        )
+        self.plant, self.mrc, self.eid, self.options = plant, mrc, eid, options
+        t0 = time.perf_counter()
+        self.problem: DesignLMI = build_problem(plant, mrc, eid, options, parametric=parametric)
+        self.build_time = time.perf_counter() - t0
+        self.cutoff_scale = 1.0
+        self._outcome: SolveOutcome | None = None
+
+    def solve(self, *, cutoff_scale: float | None = None) -> SolveOutcome:
+        """Solve the problem (at ``wm -> cutoff_scale wm`` for a parametric one).
+
+        Parameters
+        ----------
+        cutoff_scale : float, optional
+            Only for ``parametric=True``.
+
+        Returns
+        -------
+        SolveOutcome
+        """
+        if cutoff_scale is not None:
+            self.problem.set_parameters(wm_scale=cutoff_scale)
+            self.cutoff_scale = float(cutoff_scale)
+        self._outcome = solve(self.problem, self.options)
+        return self._outcome
+
+    @property
+    def current_mrc(self) -> MRC:
+        """The MRC at the current cutoff scale."""
+        if self.cutoff_scale == 1.0:
+            return self.mrc
+        return self.mrc.with_cutoff_scale(self.cutoff_scale)
+
+    def screen(self) -> tuple[bool, Gains]:
+        """Quick check of the current solution: the reduced LMI rebuilt from the loop.
+
+        The first check of :func:`~eidmrc_toolbox.design.verification.verify`
+        (``<= -margin / 2``), without the spectrum.
+
+        Returns
+        -------
+        passed : bool
+        gains : Gains
+        """
+        gains = self.problem.gains()
+        cl = closed_loop(
+            self.plant, self.current_mrc, self.eid, gains, tracking=self.options.tracking
+        )
+        lam = reduced_lmi_max_eig(cl, self.problem.certificate())
+        return bool(lam <= -0.5 * self.options.margin), gains
+
+    def finish(
+        self,
+        *,
+        solve_time: float = 0.0,
+        gain_scale: float | None = None,
+        solves: int = 1,
+    ) -> DesignResult:
+        """Gains, certificate, verification and result of the current solution.
+
+        Parameters
+        ----------
+        solve_time : float
+            Wall-clock seconds of the solve(s), for ``Timings``.
+        gain_scale : float, optional
+            The ``kappa`` found by ``objective="min_gain"``.
+        solves : int
+            Solver calls that led to this result.
+
+        Returns
+        -------
+        DesignResult
+
+        Raises
+        ------
+        VerificationError
+            Verification failed and ``raise_on_failure`` is true.
+        """
+        opts, plant, mrc = self.options, self.plant, self.current_mrc
+        t2 = time.perf_counter()
+        gains = self.problem.gains()
+        cert = self.problem.certificate()
+        cl = closed_loop(plant, mrc, self.eid, gains, tracking=opts.tracking)
+        report = None
+        if opts.verify:
+            hf_loop = None
+            if plant.linear_nonlinearity is not None:
+                hf_loop = closed_loop(
+                    plant, mrc, self.eid, gains, tracking=opts.tracking, hf="linear"
+                )
+            general = plant.nonlinearity is not None and hf_loop is None
+            analysis = mean_square_analysis(cl, opts) if opts.formulation == "paper" else None
+            report = verify(cl, cert, opts, hf_loop=hf_loop, general_hf=general, analysis=analysis)
+        t3 = time.perf_counter()
+        outcome = self._outcome
+        info = SolverInfo(
+            solver=opts.solver,
+            status=self.problem.problem.status if outcome is None else outcome.status,
+            solve_time=None if outcome is None else outcome.solve_time,
+            num_iters=None if outcome is None else outcome.num_iters,
+            lmi_dimension=self.problem.main_lmi_dim,
+            num_variables=self.problem.num_variables,
+            num_solves=solves,
+            gain_scale=gain_scale,
+        )
+        status = "unverified" if report is None else ("verified" if report.passed else "failed")
+        result = DesignResult(
+            gains=gains,
+            closed_loop=cl,
+            certificate=cert,
+            verification=report,
+            solver=info,
+            timings=Timings(build=self.build_time, solve=solve_time, verify=t3 - t2),
+            status=status,
+            options=opts,
+        )
+        if status == "failed" and opts.raise_on_failure:
+            assert report is not None
+            raise VerificationError(
+                "the designed gains failed verification: "
+                + "; ".join(report.reasons)
+                + ". (raise_on_failure=False returns the failed result for inspection.)"
+            )
+        return result
+
+    def design(self) -> DesignResult:
+        """Solve for the options' objective, then finish (verify).
+
+        Returns
+        -------
+        DesignResult
+
+        Raises
+        ------
+        InfeasibleDesignError
+            The solve did not give a usable solution.
+        VerificationError
+            Verification failed and ``raise_on_failure`` is true.
+        """
+        t1 = time.perf_counter()
+        if self.options.objective == "min_gain":
+            search = minimise_gain_scale(self.problem, self.options)
+            self._outcome = search.outcome
+            kappa, solves = search.scale, search.solves
+        else:
+            raise_unless_accepted(self.solve(), self.options)
+            kappa, solves = None, 1
+        return self.finish(solve_time=time.perf_counter() - t1, gain_scale=kappa, solves=solves)
+
+
+def design_eid_mrc(
+    plant: StochasticPlant,
+    mrc: MRC,
+    eid: EIDFilter,
+    options: DesignOptions | None = None,
+    **kwargs: Any,
+) -> DesignResult:
+    """Design ``Ko``, ``Km``, ``L`` from the LMIs of Theorem 3.1 and verify them.
+
+    Parameters
+    ----------
+    plant : StochasticPlant
+        The plant.
+    mrc : MRC
+        The MRC, with ``n`` channels (state tracking) or ``q`` (output tracking).
+    eid : EIDFilter
+        The EID filter.
+    options : DesignOptions, optional
+        All options at once (the same object the TOML ``[design]`` table and
+        the JSON results use); keyword arguments override its fields.
+    **kwargs
+        Any field of :class:`~eidmrc_toolbox.design.options.DesignOptions`,
+        listed under Other Parameters.
+
+    Other Parameters
+    ----------------
+    sigma, rho, gamma : float
+        Block weights of ``X~ = diag(sigma X1, rho X~2, X3, gamma X4)`` (paper:
+        1, 1, 1e-6). They do not change the feasible gains (module notes).
+    eps, beta : float
+        (15) ``Z~ <= eps X~`` and the relaxation ``||C X~2 - X2 C||^2 < beta`` of
+        (16); used by ``formulation="paper"`` / ``structure="relaxed"``.
+    tracking : {"state", "output"}
+    formulation : {"exact", "paper"}
+        ``exact``: (E) of :mod:`eidmrc_toolbox.design.problem`, which certifies
+        mean-square stability. ``paper``: Theorem 3.1 as printed.
+    structure : {"svd", "relaxed"}, optional
+        How ``C X~2 = X2 C`` is imposed: exactly by the SVD parametrisation or by
+        the paper's beta LMI. Default ``svd`` for ``exact``, ``relaxed`` for
+        ``paper``.
+    objective : {"feasibility", "min_gain"}
+        ``feasibility``: any solution (gains wherever the solver lands, often
+        1e4-1e6). ``min_gain``: the smallest ``kappa`` (to ``min_gain_rtol``,
+        by bisection on a compiled problem) such that a certificate exists
+        with ``||Ko||_2 <= kappa w0``, ``||Km||_2 <= kappa w1``,
+        ``||L||_2 <= kappa w2`` (``w = gain_weights``). The bounds are
+        sufficient conditions (``||K|| <= ||W~|| / lambda_min(X~_block)``);
+        with ``decay_rate = 0`` the smallest gains leave the ``xm`` roots near
+        ``s = 0``, so combine ``min_gain`` with a ``decay_rate``.
+    gain_bound : float or (float, float, float), optional
+        Caps on ``(||Ko||_2, ||Km||_2, ||L||_2)`` (feasibility); for ``min_gain``
+        the start of the search.
+    gain_weights : (float, float, float)
+    decay_rate : float
+        ``alpha >= 0``: certify ``Re s <= -alpha`` (and ``E|psi|^2`` decaying
+        like ``e^{-2 alpha t}``). The ``xm`` chain near the imaginary axis and
+        the fixed EID modes (``Ae + Be Ce``) limit it.
+    margin : float
+        Strict LMIs are imposed as ``<= -margin I`` in the units of the
+        normalisation ``X~ >= I``; the default 1e-6 is 100 times Clarabel's
+        feasibility tolerance.
+    solver : str
+        Any installed SDP solver (:func:`sdp_solvers`), default ``"CLARABEL"``
+        (interior point: accurate, the choice for F-18-sized problems, whose
+        certificates span many decades). For ``n >= ~12`` states use
+        ``"SCS"``: Clarabel's time and memory grow steeply with the LMI size
+        (``benchmarks/bench_design.py``: n = 16 about 9 s; n = 24 over 2 min
+        and 2.8 GB, where SCS takes about 12 s). SCS is a first-order method
+        and less accurate, but that does not weaken the result: the
+        verification recomputes the LMI from the closed loop of the returned
+        gains without the solver, so a too-loose solution fails verification
+        instead of being returned.
+    solver_options : dict, optional
+        Passed to ``cvxpy.Problem.solve`` (e.g. ``{"max_iters": 20000}`` for
+        SCS). Options the solver rejects raise :class:`InputError`.
+    verify : bool
+        Run :func:`~eidmrc_toolbox.design.verification.verify` (default). With
+        ``False`` the result has ``status="unverified"``. This and the other
+        flags must be real bools.
+    raise_on_failure : bool
+        Raise :class:`VerificationError` when verification fails (default); with
+        ``False`` return ``status="failed"``.
+    accept_inaccurate : bool
+        Treat ``optimal_inaccurate`` as a candidate for verification instead of
+        raising.
+    spectrum : bool or "auto"
+        Compute the rightmost roots at the actual period during verification.
+        ``"auto"`` (default) does so while the discretised generator stays
+        small (``N + k spectrum_max_nodes <= 400``: F-18-sized loops); for larger
+        loops the spectrum costs seconds to minutes and the delay-independent
+        check, implied by the exact certificate, decides alone.
+    spectrum_max_nodes : int
+        Node budget of the spectrum (loops with very large gains need more;
+        when it does not converge the delay-independent check decides).
+    min_gain_rtol : float
+        Relative width of the final ``kappa`` bracket of ``min_gain``.
+
+    Returns
+    -------
+    DesignResult
+
+    Raises
+    ------
+    InputError
+        Bad parameters (non-positive scalars, unknown names, unknown solver,
+        non-bool flags, solver options the solver rejects).
+    InfeasibleDesignError
+        Structural impossibility (``status="structural"``), or an infeasible,
+        unbounded, inaccurate or failed solve; the error's ``hint`` says what to change.
+    VerificationError
+        The extracted gains fail the independent verification.
+
+    Notes
+    -----
+    **The nonlinearity Hf.** Like Theorem 3.1, the design certifies the loop
+    (14) with ``Hf = 0``: the paper treats ``Hf`` as part of the lumped
+    disturbance the EID estimates. Nothing in the certificate bounds its
+    effect, so verification adds what it can:
+
+    * a linear ``Hf = H x`` (``plant.nonlinearity`` a
+      :class:`~eidmrc_toolbox.plant.LinearStateCoupling`): the loop that is
+      actually simulated, ``closed_loop(..., hf="linear")`` (plant drift
+      ``A + H``, observer model ``A``), must be stable too, by the same
+      spectrum rule (``spectrum``) and delay-independent check; otherwise
+      verification fails with a reason that says so. The result is in
+      ``verification.hf_loop``. ``decay_rate`` is certified for ``Hf = 0``
+      only; a slower loop with ``Hf`` is noted, not failed.
+    * a general callable ``Hf``: not checked; ``verification.notes`` says that
+      the certificate assumes ``Hf = 0`` (simulate to see the effect).
+
+    Examples
+    --------
+    >>> from eidmrc_toolbox.examples import f18
+    >>> ex = f18()
+    >>> res = design_eid_mrc(ex.plant, ex.mrc, ex.eid)
+    >>> res.success, res.verification.mean_square_certified
+    (True, True)
+    >>> bool(res.verification.lmi_max_eig < 0)
+    True
+
+    The F-18 plant's ``Hf = 0.1 x1`` is linear, so the loop with it was checked:
+
+    >>> res.verification.hf_model, res.verification.hf_loop.delay_independent
+    ('linear', True)
+    """
+    opts = _options(options, kwargs)
+    return Designer(plant, mrc, eid, opts).design()

@@ -1,0 +1,140 @@
+"""Structural checks: a design problem that no gains can solve is refused before solving."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..eid import EIDFilter
+from ..errors import InfeasibleDesignError
+from ..mrc import MRC
+from ..plant import StochasticPlant
+from ..scenario import tracking_matrix
+
+__all__ = ["check_structure"]
+
+
+def _uncontrollable_modes(A: np.ndarray, B: np.ndarray, threshold: float) -> np.ndarray:
+    """Eigenvalues with ``Re >= threshold`` that fail the PBH rank test for ``(A, B)``."""
+    n = A.shape[0]
+    bad = []
+    for lam in np.linalg.eigvals(A):
+        if lam.real < threshold:
+            continue
+        M = np.hstack([lam * np.eye(n) - A, B])
+        s = np.linalg.svd(M, compute_uv=False)
+        if s[-1] <= 1e-9 * max(1.0, s[0]):
+            bad.append(lam)
+    return np.array(bad)
+
+
+def check_structure(
+    plant: StochasticPlant,
+    mrc: MRC,
+    eid: EIDFilter,
+    *,
+    tracking: str = "state",
+    formulation: str = "exact",
+    decay_rate: float = 0.0,
+) -> None:
+    """Raise :class:`InfeasibleDesignError` (``status="structural"``) for a hopeless problem.
+
+    Parameters
+    ----------
+    plant : StochasticPlant
+        The plant ``(A, B1, C, ...)``.
+    mrc : MRC
+        The modified repetitive controller. Not inspected by these checks: the
+        ``k`` of the rank check is the row count of the tracking matrix
+        (``mrc.channels`` in a loop whose dimensions fit).
+    eid : EIDFilter
+        The EID filter; ``Ae + Be Ce`` must be Hurwitz.
+    tracking : {"state", "output"}
+        Tracking mode, which selects ``T`` (identity or ``C``).
+    formulation : {"exact", "paper"}
+        The rank condition on ``T B1`` is checked for ``"exact"`` only.
+    decay_rate : float
+        ``alpha >= 0``: modes with ``Re >= -alpha`` must be stabilisable,
+        detectable, and the EID loop must decay faster than ``e^{-alpha t}``.
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    InfeasibleDesignError
+        With ``status="structural"`` and a ``hint``, when one of the checks
+        below fails.
+    InputError
+        ``tracking`` is not ``"state"`` or ``"output"``.
+
+    Notes
+    -----
+    Checks, each necessary for the LMIs to be feasible:
+
+    * ``Ae + Be Ce`` is Hurwitz with all real parts below ``-decay_rate``: its
+      block of ``Ahat X~ + X~ Ahat'`` involves no gain.
+    * ``(A, B1)`` stabilisable and ``(C, A)`` detectable (modes with
+      ``Re >= -decay_rate``): ``A + B1 Ko`` and ``A - L C`` are diagonal blocks.
+    * exact formulation: ``rank(T B1) = k`` (``rank(B1) = n`` for state
+      tracking, ``rank(C B1) = q`` for output tracking); see the proof in
+      :mod:`eidmrc_toolbox.design.problem`.
+
+    Examples
+    --------
+    A single input cannot serve two MRC channels in state tracking:
+
+    >>> from eidmrc_toolbox import MRC, EIDFilter, StochasticPlant
+    >>> plant = StochasticPlant(A=[[0.0, 1.0], [-1.0, -1.0]], B1=[[0.0], [1.0]],
+    ...                         C=[[1.0, 0.0]])
+    >>> eid = EIDFilter.first_order(20.0)
+    >>> try:
+    ...     check_structure(plant, MRC(1.0, 5.0, channels=2), eid)
+    ... except InfeasibleDesignError as err:
+    ...     print(err.status)
+    structural
+    """
+    T = tracking_matrix(plant, tracking)
+    Aeff = eid.Ae + eid.Be @ eid.Ce
+    worst = float(np.linalg.eigvals(Aeff).real.max())
+    if worst >= -decay_rate:
+        raise InfeasibleDesignError(
+            f"the EID loop matrix Ae + Be Ce has an eigenvalue with real part {worst:.4g}; "
+            f"the LMI needs all below -decay_rate = {-decay_rate:.4g} (that block has no gain).",
+            status="structural",
+            hint="use a filter that decays inside the EID loop (e.g. "
+            "EIDFilter.first_order(cutoff, leak=1.0): Ae + Be Ce = -leak I, so leak must "
+            "exceed decay_rate) or lower decay_rate",
+        )
+    bad = _uncontrollable_modes(plant.A, plant.B1, -decay_rate)
+    if bad.size:
+        raise InfeasibleDesignError(
+            f"(A, B1) has uncontrollable modes {np.round(bad, 6).tolist()} with real part "
+            f">= {-decay_rate:.4g}; no Ko can move them.",
+            status="structural",
+            hint="the plant must be stabilisable (lower decay_rate)",
+        )
+    bad = _uncontrollable_modes(plant.A.T, plant.C.T, -decay_rate)
+    if bad.size:
+        raise InfeasibleDesignError(
+            f"(C, A) has unobservable modes {np.round(bad, 6).tolist()} with real part "
+            f">= {-decay_rate:.4g}; no observer gain L can move them.",
+            status="structural",
+            hint="the plant must be detectable (lower decay_rate)",
+        )
+    if formulation == "exact":
+        TB = T @ plant.B1
+        rank = int(np.linalg.matrix_rank(TB))
+        if rank < T.shape[0]:
+            what = "B1" if tracking == "state" else "C B1"
+            raise InfeasibleDesignError(
+                f"{what} has rank {rank} < {T.shape[0]} (the number of MRC channels): some "
+                f"v != 0 has v' {what} = 0, and then the block of the exact LMI on xm, its "
+                "delayed copy and its Q row cannot be negative definite (proof in "
+                "eidmrc_toolbox.design.problem): the delay-independent functional (19) "
+                "cannot certify this loop.",
+                status="structural",
+                hint="state tracking needs rank(B1) = n and output tracking rank(C B1) = q "
+                "(relative degree one); track fewer channels (tracking='output' with a "
+                "suitable C) or add inputs",
+            )

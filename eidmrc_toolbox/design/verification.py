@@ -1,0 +1,704 @@
+"""Verification of a design in numpy: no solver, no cvxpy, usable on a saved certificate.
+
+:func:`verify` takes the closed loop (14) rebuilt from the gains
+(:func:`~eidmrc_toolbox.closed_loop.closed_loop`) and a plain
+:class:`~eidmrc_toolbox.design.certificate.Certificate`, rebuilds the LMIs from
+the closed-loop matrices alone and checks them, then checks deterministic
+stability with the delay spectrum and the delay-independent test. It never
+imports cvxpy: a certificate loaded from a JSON file can be checked on a
+machine without a solver.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..closed_loop import ClosedLoop
+from ..errors import ConvergenceError, InputError
+from ..spectrum import delay_independent_check_matrices, delay_spectrum
+from .certificate import AnalysisCertificate, Certificate
+from .options import FORMULATIONS, DesignOptions
+
+__all__ = [
+    "LoopStability",
+    "VerificationReport",
+    "decoupled_residual",
+    "full_lmi_max_eig",
+    "lmi_matrix",
+    "mean_square_blocks",
+    "mean_square_matrix",
+    "reduced_indices",
+    "reduced_lmi_max_eig",
+    "verify",
+]
+
+_AUTO_SPECTRUM = 400  # largest generator size N + k M that spectrum="auto" computes
+
+
+# ---------------------------------------------------------------------------
+# the LMIs from a closed loop
+
+
+def lmi_matrix(
+    cl: ClosedLoop,
+    X_tilde: np.ndarray,
+    Y_tilde: np.ndarray,
+    *,
+    formulation: str = "exact",
+    decay_rate: float = 0.0,
+) -> np.ndarray:
+    """The full LMI (E) (``exact``, 4N square) or the paper's (17) (``paper``, 3N) in numpy.
+
+    Built from the closed-loop matrices alone, so it checks gains and a
+    certificate independently of how they were obtained.
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+    X_tilde, Y_tilde : ndarray (N, N)
+        ``Pb^{-1}`` and ``Qb^{-1}``.
+    formulation : {"exact", "paper"}
+    decay_rate : float
+        Uses ``Ahat + alpha I`` and ``e^{alpha P} Bhat``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from eidmrc_toolbox import closed_loop
+    >>> from eidmrc_toolbox.examples import f18
+    >>> ex = f18()
+    >>> cl = closed_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains)
+    >>> lmi_matrix(cl, np.eye(8), np.eye(8)).shape
+    (32, 32)
+    """
+    if formulation not in FORMULATIONS:
+        raise InputError(
+            f"formulation must be one of {FORMULATIONS}; got {formulation!r}",
+            argument="formulation",
+        )
+    A = cl.A + decay_rate * np.eye(cl.order)
+    Bd = np.exp(decay_rate * cl.delay) * cl.Ad
+    X, Y, Z = X_tilde, Y_tilde, np.zeros_like(cl.A)
+    rows = [[A @ X + X @ A.T, Bd @ Y, X @ cl.As.T], [None, -Y, Z], [None, None, -X]]
+    if formulation == "exact":
+        rows = [[*r, c] for r, c in zip(rows, [X, Z, Z], strict=True)]
+        rows.append([None, None, None, -Y])
+    size = len(rows)
+    for i in range(size):
+        for j in range(i):
+            rows[i][j] = rows[j][i].T
+    M = np.block(rows)
+    return 0.5 * (M + M.T)
+
+
+def reduced_indices(cl: ClosedLoop, formulation: str = "exact") -> np.ndarray:
+    """Rows of :func:`lmi_matrix` that the lossless reductions keep (module docstring).
+
+    All of ``psi``; the delayed ``xm``; the noise rows of ``xd`` and ``xm``;
+    (exact) the Q row of ``xm``. The other rows are decoupled or, for the Q
+    rows of ``xo, xd, xe``, handled by :func:`~eidmrc_toolbox.design.certificate.complete_y_tilde`.
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+        The closed loop; its ``partition`` locates ``xd`` and ``xm``.
+    formulation : {"exact", "paper"}
+        ``"exact"`` also keeps the Q row of ``xm`` (4N-row LMI); any other
+        value is treated as the paper's 3N-row LMI.
+
+    Returns
+    -------
+    numpy.ndarray
+        Integer row (and column) indices into :func:`lmi_matrix`, in order.
+    """
+    N, part = cl.order, cl.partition
+    xm = np.arange(part["xm"].start, part["xm"].stop)
+    xd = np.arange(part["xd"].start, part["xd"].stop)
+    keep = [np.arange(N), N + xm, 2 * N + xd, 2 * N + xm]
+    if formulation == "exact":
+        keep.append(3 * N + xm)
+    return np.concatenate(keep)
+
+
+def decoupled_residual(cl: ClosedLoop, formulation: str = "exact") -> float:
+    """Largest coupling between dropped rows of the delayed and noise blocks and the rest.
+
+    Zero by the structure of ``Bhat`` and ``AShat``; a positive value means the
+    reduction does not apply to this closed loop.
+    """
+    part = cl.partition
+    not_xm = np.r_[0 : part["xm"].start]
+    not_noise = np.r_[
+        np.arange(part["xo"].start, part["xo"].stop), np.arange(part["xe"].start, part["xe"].stop)
+    ]
+    return float(
+        max(
+            np.abs(cl.Ad[:, not_xm]).max(initial=0.0),
+            np.abs(cl.Ad[not_xm, :]).max(initial=0.0),
+            np.abs(cl.As[not_noise, :]).max(initial=0.0),
+        )
+    )
+
+
+def mean_square_blocks(
+    cl: ClosedLoop, decay_rate: float = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(Ahat + alpha I, e^{alpha P} Bhat[:, xm], E)`` of the mean-square LMI.
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+        The closed loop.
+    decay_rate : float
+        ``alpha >= 0``.
+
+    Returns
+    -------
+    A, Bd, E : numpy.ndarray
+        ``E`` (N, k) selects the ``xm`` states.
+    """
+    N = cl.order
+    xm = cl.partition["xm"]
+    k = xm.stop - xm.start
+    E = np.zeros((N, k))
+    E[xm] = np.eye(k)
+    A = cl.A + decay_rate * np.eye(N)
+    Bd = (np.exp(decay_rate * cl.delay) * cl.Ad)[:, xm]
+    return A, Bd, E
+
+
+def mean_square_matrix(
+    cl: ClosedLoop, Pb: np.ndarray, Qm: np.ndarray, *, decay_rate: float = 0.0
+) -> np.ndarray:
+    """``[[Pb A + A' Pb + E Qm E' + AS' Pb AS, Pb Bd], [*, -Qm]]`` in numpy (see below).
+
+    The matrix of :func:`mean_square_lmi` at given values, for checking a
+    certificate without a solver.
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+        The closed loop: ``A = Ahat``, ``AS = AShat`` and
+        ``Bd = Bhat[:, xm]`` (``E`` selects the ``xm`` states).
+    Pb : numpy.ndarray
+        Full symmetric (N, N) Lyapunov matrix.
+    Qm : numpy.ndarray
+        Symmetric (k, k) ``xm`` part of ``Qb``.
+    decay_rate : float
+        ``alpha >= 0``: uses ``Ahat + alpha I`` and ``e^{alpha P} Bhat``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The symmetric (N + k, N + k) matrix; the certificate holds when it is
+        negative definite.
+    """
+    A, Bd, E = mean_square_blocks(cl, decay_rate)
+    top = Pb @ A + A.T @ Pb + E @ Qm @ E.T + cl.As.T @ Pb @ cl.As
+    off = Pb @ Bd
+    M = np.block([[top, off], [off.T, -Qm]])
+    return 0.5 * (M + M.T)
+
+
+# ---------------------------------------------------------------------------
+# reports
+
+
+@dataclass(frozen=True)
+class LoopStability:
+    """Deterministic stability evidence for one delay loop (see :func:`verify`).
+
+    Attributes
+    ----------
+    spectral_abscissa : float or None
+        Rightmost root at the actual period when the spectrum converged, else ``None``.
+    spectral_abscissa_estimate : float or None
+        Rightmost root of the computed discretisation, converged or not
+        (``None`` when the spectrum was skipped).
+    spectrum_converged : bool
+    delay_independent : bool
+        Stable for every delay (:func:`~eidmrc_toolbox.spectrum.delay_independent_check`
+        on the loop shifted by ``shift``).
+    delay_independent_peak : float
+    shift : float
+        The decay rate the delay-independent check was shifted by.
+    """
+
+    spectral_abscissa: float | None
+    spectral_abscissa_estimate: float | None
+    spectrum_converged: bool
+    delay_independent: bool
+    delay_independent_peak: float
+    shift: float = 0.0
+
+
+@dataclass(frozen=True)
+class VerificationReport:
+    """Solver-independent checks of a design (see :func:`verify`).
+
+    Attributes
+    ----------
+    passed : bool
+    reasons : tuple of str
+        Why it failed (empty when it passed).
+    notes : tuple of str
+        Informative remarks.
+    formulation : str
+    lmi_max_eig : float
+        Largest eigenvalue of the formulation's LMI, rebuilt in numpy from the
+        closed loop of the extracted gains (the rows the lossless reductions
+        keep; must be ``<= -margin / 2``).
+    exact_lmi_max_eig : float
+        The same for the exact LMI (E) with this certificate (for ``paper`` a
+        measure of what its certificate misses).
+    full_lmi_max_eig : float
+        Largest eigenvalue of the full LMI with every completed ``Y~`` block,
+        diagonally scaled (:func:`full_lmi_max_eig`; must be negative).
+    margin : float
+    certificate_min_eig : float
+        Smallest eigenvalue of ``X~``, ``Y~`` and ``Y4`` (must be positive).
+    derivation_residual : float
+        ``||(Ahat X~ + X~ Ahat')_numpy - (solver block)|| / ||.||``: zero up to
+        rounding when ``L C X~2 = W2 C`` holds (SVD structure); NaN when the
+        certificate does not carry the solver's block.
+    structure_residual : float
+        ``||C X~2 - X2 C|| / ||C X~2||`` (NaN without ``C`` or the blocks).
+    decoupled_residual : float
+        Coupling of the rows the reductions drop (zero by structure).
+    spectral_abscissa : float or None
+        Rightmost root of the delay loop at the actual period, only when the
+        spectrum converged (``None`` when it was not computed or did not
+        converge within ``spectrum_max_nodes``).
+    spectral_abscissa_estimate : float or None
+        The rightmost root of the discretisation that was computed, converged
+        or not (``None`` when the spectrum was skipped). Unconverged, it can
+        miss roots at high frequency and is *not* an upper bound.
+    spectrum_converged : bool
+    delay_independent : bool
+        :func:`~eidmrc_toolbox.spectrum.delay_independent_check` on the loop
+        shifted by ``decay_rate`` (stable for every delay, ``Re s < -decay_rate``).
+    delay_independent_peak : float
+    mean_square_certified : bool
+    mean_square_source : str
+        ``"design certificate"``, ``"analysis LMI"`` or ``"none"``.
+    decay_rate : float
+    hf_model : {"none", "linear", "general"}
+        The plant's nonlinearity: none, a linear ``Hf = H x``
+        (:class:`~eidmrc_toolbox.plant.LinearStateCoupling`, checked in
+        ``hf_loop``), or a general callable (not checked: the certificate
+        assumes ``Hf = 0``, noted in ``notes``).
+    hf_loop : LoopStability or None
+        Stability of the loop as simulated with the linear ``Hf``
+        (``closed_loop(..., hf="linear")``); ``None`` unless ``hf_model="linear"``.
+    """
+
+    passed: bool
+    reasons: tuple[str, ...]
+    notes: tuple[str, ...]
+    formulation: str
+    lmi_max_eig: float
+    exact_lmi_max_eig: float
+    full_lmi_max_eig: float
+    margin: float
+    certificate_min_eig: float
+    derivation_residual: float
+    structure_residual: float
+    decoupled_residual: float
+    spectral_abscissa: float | None
+    spectral_abscissa_estimate: float | None
+    spectrum_converged: bool
+    delay_independent: bool
+    delay_independent_peak: float
+    mean_square_certified: bool
+    mean_square_source: str
+    decay_rate: float
+    hf_model: str = "none"
+    hf_loop: LoopStability | None = None
+
+
+# ---------------------------------------------------------------------------
+# checks
+
+
+def _loop_stability(
+    cl: ClosedLoop, shift: float, opts: DesignOptions, *, spectrum_unless_certified: bool = False
+) -> tuple[LoopStability, str]:
+    """Delay-independent check of ``cl`` shifted by ``shift`` and (by ``opts``) its spectrum.
+
+    With ``spectrum_unless_certified`` the spectrum is only computed (under
+    ``spectrum="auto"``) when the delay-independent check does not already
+    prove stability. Returns the evidence and a note on the spectrum ("" when
+    it converged).
+    """
+    di = delay_independent_check_matrices(
+        cl.A + shift * np.eye(cl.order), np.exp(shift * cl.delay) * cl.Ad
+    )
+    estimate, converged, note = None, False, ""
+    nodes = opts.spectrum_max_nodes
+    size = cl.order + (cl.order - cl.partition["xm"].start) * nodes
+    certified = spectrum_unless_certified and bool(di.stable_for_all_delays)
+    if opts.spectrum == "auto" and certified:
+        note = "delay spectrum not needed: the delay-independent check proves stability"
+    elif opts.spectrum is True or (opts.spectrum == "auto" and size <= _AUTO_SPECTRUM):
+        try:
+            sp = delay_spectrum(cl, count=2, strict=False, max_nodes=nodes)
+            estimate, converged = float(sp.abscissa), bool(sp.converged)
+        except ConvergenceError as exc:  # pragma: no cover - strict=False does not raise
+            note = f"delay spectrum failed: {exc}"
+        if estimate is not None and not converged:
+            note = (
+                f"delay spectrum not converged within spectrum_max_nodes={nodes} "
+                f"(estimate {estimate:.4g}, not a bound)"
+            )
+    elif opts.spectrum is False:
+        note = "delay spectrum skipped (spectrum=False)"
+    else:
+        note = f"delay spectrum skipped (spectrum='auto' and a loop of generator size {size})"
+    evidence = LoopStability(
+        spectral_abscissa=estimate if converged else None,
+        spectral_abscissa_estimate=estimate,
+        spectrum_converged=converged,
+        delay_independent=bool(di.stable_for_all_delays),
+        delay_independent_peak=float(di.peak),
+        shift=float(shift),
+    )
+    return evidence, note
+
+
+def _hf_checks(
+    hf_loop: ClosedLoop, alpha: float, opts: DesignOptions
+) -> tuple[LoopStability, list[str], list[str]]:
+    """Stability of the loop with the linear ``Hf`` (not covered by the certificate)."""
+    # Only stability is asked of this loop, so a delay-independent proof is enough (and
+    # saves a second spectrum); with a decay rate the spectrum is still wanted for the note.
+    ev, note = _loop_stability(hf_loop, 0.0, opts, spectrum_unless_certified=alpha == 0)
+    reasons: list[str] = []
+    notes: list[str] = []
+    what = (
+        "the loop as simulated, with the plant's linear Hf = H x "
+        "(closed_loop(..., hf='linear'); the certificate assumes Hf = 0)"
+    )
+    if ev.spectrum_converged:
+        assert ev.spectral_abscissa is not None
+        if not ev.spectral_abscissa < 0:
+            reasons.append(f"{what} is unstable: spectral abscissa {ev.spectral_abscissa:.4g}")
+        elif not ev.spectral_abscissa < -alpha:
+            notes.append(
+                f"decay_rate {alpha:g} is certified for Hf = 0 only; with the linear "
+                f"Hf the spectral abscissa is {ev.spectral_abscissa:.4g}"
+            )
+    else:
+        decides = (
+            ""
+            if note.startswith("delay spectrum not needed")
+            else ("; the delay-independent check decides")
+        )
+        notes.append(f"with the linear Hf: {note}{decides}")
+        if not ev.delay_independent:
+            reasons.append(
+                f"no stability evidence for {what}: the delay spectrum did not "
+                f"converge and the delay-independent check fails (peak "
+                f"{ev.delay_independent_peak:.4g})"
+            )
+    return ev, reasons, notes
+
+
+def reduced_lmi_max_eig(cl: ClosedLoop, certificate: Certificate) -> float:
+    """Largest eigenvalue of the certificate's LMI on the rows the reductions keep.
+
+    The formulation's LMI (:func:`lmi_matrix`) rebuilt from the closed loop,
+    restricted to :func:`reduced_indices`; ``Y1..Y3`` do not enter these rows.
+    The solver imposed ``<= -margin I`` there.
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+        The closed loop of the gains.
+    certificate : Certificate
+        Its ``X_tilde``, ``Y_tilde``, ``formulation`` and ``decay_rate`` are used.
+
+    Returns
+    -------
+    float
+    """
+    M = lmi_matrix(
+        cl,
+        certificate.X_tilde,
+        certificate.Y_tilde,
+        formulation=certificate.formulation,
+        decay_rate=certificate.decay_rate,
+    )
+    idx = reduced_indices(cl, certificate.formulation)
+    return float(np.linalg.eigvalsh(M[np.ix_(idx, idx)])[-1])
+
+
+def full_lmi_max_eig(cl: ClosedLoop, certificate: Certificate) -> float:
+    """Largest eigenvalue of the *full* LMI with every ``Y~`` block, diagonally scaled.
+
+    The completed ``Y~`` blocks are ``(2 / delta) X~i^2``, many decades larger
+    than the rest, so the LMI is first scaled by the congruence ``D M D`` with
+    ``D = diag(|M_ii|^{-1/2})``; by Sylvester's law of inertia the scaled
+    matrix is negative definite exactly when the LMI is, and its eigenvalues
+    are of order one, so rounding cannot flip the sign of a clear result.
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+        The closed loop of the gains.
+    certificate : Certificate
+        The certificate with its completed ``Y_tilde``.
+
+    Returns
+    -------
+    float
+        Negative iff the full LMI holds (strictly).
+    """
+    M = lmi_matrix(
+        cl,
+        certificate.X_tilde,
+        certificate.Y_tilde,
+        formulation=certificate.formulation,
+        decay_rate=certificate.decay_rate,
+    )
+    d = np.abs(np.diag(M))
+    scale = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
+    return float(np.linalg.eigvalsh(scale[:, None] * M * scale[None, :])[-1])
+
+
+def _certificate_shape(cl: ClosedLoop, certificate: Certificate) -> None:
+    N = cl.order
+    k = cl.partition["xm"].stop - cl.partition["xm"].start
+    for name in ("X_tilde", "Y_tilde"):
+        if getattr(certificate, name).shape != (N, N):
+            raise InputError(
+                f"certificate {name} must be ({N}, {N}) for this closed loop; "
+                f"got {getattr(certificate, name).shape}",
+                argument="certificate",
+            )
+    if "Y4" not in certificate.blocks or certificate.blocks["Y4"].shape != (k, k):
+        raise InputError(
+            f"certificate blocks must hold Y4 of shape ({k}, {k})", argument="certificate"
+        )
+    if certificate.formulation not in FORMULATIONS:
+        raise InputError(
+            f"certificate formulation must be one of {FORMULATIONS}; "
+            f"got {certificate.formulation!r}",
+            argument="certificate",
+        )
+
+
+def _relative(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.linalg.norm(a - b) / max(float(np.linalg.norm(a)), 1e-300))
+
+
+def verify(
+    closed_loop: ClosedLoop,
+    certificate: Certificate,
+    options: DesignOptions | None = None,
+    *,
+    hf_loop: ClosedLoop | None = None,
+    general_hf: bool = False,
+    analysis: AnalysisCertificate | None = None,
+) -> VerificationReport:
+    """Check gains (through their closed loop) and a certificate without any solver.
+
+    1. Rebuild the formulation's LMI in numpy from ``closed_loop`` and the
+       certificate; its largest eigenvalue on the rows kept by the lossless
+       reductions must be ``<= -margin / 2`` (half the margin may be lost to
+       solver tolerance), the dropped rows must be decoupled, and the *full*
+       LMI with every completed ``Y~`` block must be negative definite.
+    2. ``X~`` and ``Y~`` positive definite.
+    3. Delay-independent check of the loop shifted by ``decay_rate`` and the
+       rightmost roots at the actual period: the abscissa must be below
+       ``-decay_rate`` (if the spectrum does not converge within
+       ``spectrum_max_nodes`` the delay-independent check decides). For the
+       exact formulation a failing delay-independent check next to a passing
+       LMI is a numerically marginal design and fails.
+    4. Mean-square stability: the design certificate itself (``exact``) or,
+       for ``paper``, the ``analysis`` certificate checked in numpy
+       (:func:`mean_square_matrix`).
+    5. With ``hf_loop`` (the loop with a linear ``Hf``, which the certificate
+       does not cover): the same deterministic checks, requiring stability.
+
+    Parameters
+    ----------
+    closed_loop : ClosedLoop
+        The loop (14) (``Hf = 0``) of the gains to check.
+    certificate : Certificate
+        From the solver or :meth:`Certificate.load`; its formulation, margin
+        and decay rate say what it claims.
+    options : DesignOptions, optional
+        ``spectrum`` and ``spectrum_max_nodes`` (defaults otherwise).
+    hf_loop : ClosedLoop, optional
+        ``closed_loop(..., hf="linear")`` of the same gains, when the plant's
+        ``Hf`` is linear.
+    general_hf : bool
+        The plant has a general (non-linear) ``Hf``: only noted.
+    analysis : AnalysisCertificate, optional
+        A mean-square certificate for the fixed gains (needed by ``paper``).
+
+    Returns
+    -------
+    VerificationReport
+
+    Raises
+    ------
+    InputError
+        The certificate does not fit the closed loop.
+
+    Examples
+    --------
+    >>> from eidmrc_toolbox import closed_loop
+    >>> from eidmrc_toolbox.design import design_eid_mrc
+    >>> from eidmrc_toolbox.examples import f18
+    >>> ex = f18()
+    >>> res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, verify=False)
+    >>> verify(res.closed_loop, res.certificate).passed
+    True
+    """
+    opts = DesignOptions() if options is None else options
+    if not isinstance(opts, DesignOptions):
+        raise InputError(
+            f"options must be a DesignOptions; got {type(opts).__name__}", argument="options"
+        )
+    cl, cert = closed_loop, certificate
+    _certificate_shape(cl, cert)
+    formulation, alpha, margin = cert.formulation, cert.decay_rate, cert.margin
+    reasons: list[str] = []
+    notes: list[str] = []
+    lam = reduced_lmi_max_eig(cl, cert)
+    if formulation == "exact":
+        lam_exact = lam
+    else:
+        lam_exact = reduced_lmi_max_eig(
+            cl, Certificate(cert.X_tilde, cert.Y_tilde, "exact", margin, alpha, cert.blocks)
+        )
+    if lam > -0.5 * margin:
+        reasons.append(
+            f"the {formulation} LMI rebuilt from the closed loop has max eigenvalue "
+            f"{lam:.3g} > -margin/2 = {-0.5 * margin:.3g}"
+        )
+    full = full_lmi_max_eig(cl, cert)
+    if not full < 0:
+        reasons.append(
+            f"the full {formulation} LMI with the completed Y~ is not negative definite "
+            f"(scaled max eigenvalue {full:.3g})"
+        )
+    dec = decoupled_residual(cl)
+    if dec > 0:
+        reasons.append(f"rows dropped by the reductions are coupled ({dec:.3g})")
+    cmin = float(
+        min(
+            np.linalg.eigvalsh(0.5 * (B + B.T))[0]
+            for B in (cert.X_tilde, cert.Y_tilde, cert.blocks["Y4"])
+        )
+    )
+    if not cmin > 0:
+        reasons.append(f"certificate not positive definite (min eigenvalue {cmin:.3g})")
+    Xt = cert.X_tilde
+    lyap_np = cl.A @ Xt + Xt @ cl.A.T + 2.0 * alpha * Xt
+    deriv = float("nan")
+    if cert.solver_lyapunov is not None:
+        deriv = _relative(lyap_np, cert.solver_lyapunov)
+    struct = float("nan")
+    if cert.output_matrix is not None and {"Xt2", "X2"} <= set(cert.blocks):
+        C = cert.output_matrix
+        struct = _relative(C @ cert.blocks["Xt2"], cert.blocks["X2"] @ C)
+        if struct > 1e-8:
+            notes.append(
+                f"C X~2 = X2 C holds only to {struct:.2g} (relative): L C X~2 != W2 C, "
+                f"the solver's Lyapunov block differs from the true one by {deriv:.2g}"
+            )
+    # deterministic stability of the certified loop (14)
+    ev, note = _loop_stability(cl, alpha, opts)
+    if ev.spectrum_converged:
+        assert ev.spectral_abscissa is not None
+        if not ev.spectral_abscissa < -alpha:
+            reasons.append(
+                f"spectral abscissa {ev.spectral_abscissa:.4g} is not below "
+                f"-decay_rate = {-alpha:.4g}"
+            )
+    else:
+        notes.append(f"{note}; the delay-independent check decides")
+        if not ev.delay_independent:
+            reasons.append(
+                "no stability evidence: the delay spectrum did not converge and the "
+                "delay-independent check fails"
+            )
+    if formulation == "exact" and not ev.delay_independent and lam <= -0.5 * margin:
+        reasons.append(
+            f"the LK certificate implies stability for every delay, but the "
+            f"delay-independent check fails (peak {ev.delay_independent_peak:.6g}): "
+            "numerically marginal design"
+        )
+    # mean-square stability
+    if formulation == "exact":
+        ms_ok, ms_src = bool(lam <= -0.5 * margin and cmin > 0 and full < 0), "design certificate"
+    else:
+        notes.append(
+            f"the paper's LMI lacks X~ Qb X~; with its certificate the exact LMI has "
+            f"max eigenvalue {lam_exact:.3g}"
+        )
+        ms_ok, msg = _check_analysis(cl, analysis, alpha)
+        ms_src = "analysis LMI" if ms_ok else "none"
+        notes.append(msg)
+        if not ms_ok:
+            reasons.append(
+                "mean-square stability not certified: the paper's LMI does not imply "
+                "it and the analysis LMI for the fixed gains found no certificate"
+            )
+    # the plant's nonlinearity, which (14) and the certificate take as Hf = 0
+    hf_model, hf_ev = "none", None
+    if hf_loop is not None:
+        hf_model = "linear"
+        hf_ev, hf_reasons, hf_notes = _hf_checks(hf_loop, alpha, opts)
+        reasons += hf_reasons
+        notes += hf_notes
+    elif general_hf:
+        hf_model = "general"
+        notes.append(
+            "the plant's Hf is a general callable: the certificate (and every check "
+            "here) assumes Hf = 0, the paper's lumped-disturbance assumption; "
+            "simulate to see its effect"
+        )
+    return VerificationReport(
+        passed=not reasons,
+        reasons=tuple(reasons),
+        notes=tuple(notes),
+        formulation=formulation,
+        lmi_max_eig=lam,
+        exact_lmi_max_eig=lam_exact,
+        full_lmi_max_eig=full,
+        margin=margin,
+        certificate_min_eig=cmin,
+        derivation_residual=deriv,
+        structure_residual=struct,
+        decoupled_residual=dec,
+        spectral_abscissa=ev.spectral_abscissa,
+        spectral_abscissa_estimate=ev.spectral_abscissa_estimate,
+        spectrum_converged=ev.spectrum_converged,
+        delay_independent=ev.delay_independent,
+        delay_independent_peak=ev.delay_independent_peak,
+        mean_square_certified=bool(ms_ok),
+        mean_square_source=ms_src,
+        decay_rate=alpha,
+        hf_model=hf_model,
+        hf_loop=hf_ev,
+    )
+
+
+def _check_analysis(
+    cl: ClosedLoop, analysis: AnalysisCertificate | None, alpha: float
+) -> tuple[bool, str]:
+    """The analysis certificate, checked in numpy."""
+    if analysis is None:
+        return False, "analysis LMI: no analysis certificate was given"
+    if analysis.P_bar is None or analysis.Q_m is None:
+        return False, f"analysis LMI for the fixed gains: {analysis.status}"
+    Pv = 0.5 * (analysis.P_bar + analysis.P_bar.T)
+    Qv = 0.5 * (analysis.Q_m + analysis.Q_m.T)
+    lam = np.linalg.eigvalsh(mean_square_matrix(cl, Pv, Qv, decay_rate=alpha))[-1]
+    ok = lam < 0 and np.linalg.eigvalsh(Pv)[0] > 0 and np.linalg.eigvalsh(Qv)[0] > 0
+    return bool(ok), f"analysis LMI (gains fixed, full Pb, Qb): max eigenvalue {lam:.3g}"
