@@ -115,12 +115,15 @@ def test_module_docstring_example_parses():
     np.testing.assert_allclose(cfg.scenario.reference(0.5), [0.5, 0.0], atol=1e-12)
 
 
-def test_design_keys_follow_the_designer_signature():
-    import inspect
-
+def test_design_keys_follow_the_designer_options():
     from eidmrc_toolbox.config import DESIGN_KEYS
-    from eidmrc_toolbox.design import design_eid_mrc
+    from eidmrc_toolbox.design.designer import design_eid_mrc
+    from eidmrc_toolbox.design.options import DesignOptions
 
-    params = inspect.signature(design_eid_mrc).parameters
-    keyword_only = {k for k, p in params.items() if p.kind is p.KEYWORD_ONLY}
-    assert keyword_only - {"tracking"} == DESIGN_KEYS
+    assert DESIGN_KEYS == set(DesignOptions.field_names()) - {"tracking"}
+    # every key a [design] table may set is documented by the designer (numpydoc names lines)
+    names = set()
+    for line in design_eid_mrc.__doc__.splitlines():
+        if line.startswith("    ") and not line.startswith("     ") and " : " in line:
+            names |= {n.strip() for n in line.split(" : ")[0].split(",")}
+    assert names >= DESIGN_KEYS

@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 
 from eidmrc_toolbox import InfeasibleDesignError, InputError
-from eidmrc_toolbox.cutoff import select_cutoff, sweep_cutoff
-from eidmrc_toolbox.design import build_design_lmi, design_eid_mrc, design_options
+from eidmrc_toolbox.design.cutoff import select_cutoff, sweep_cutoff
+from eidmrc_toolbox.design.designer import design_eid_mrc
+from eidmrc_toolbox.design.options import DesignOptions
+from eidmrc_toolbox.design.problem import build_problem
 
 KW = dict(gain_bound=100.0, decay_rate=1e-3)
 
@@ -44,8 +46,8 @@ def test_selection_agrees_with_fresh_designs(selection, f18_example):
 
 def test_problem_is_dpp_and_sweep_reuses_it(f18_example):
     ex = f18_example
-    opts = design_options(ex.plant, ex.mrc, ex.eid, **KW)
-    assert build_design_lmi(ex.plant, ex.mrc, ex.eid, opts, parametric=True).problem.is_dpp()
+    opts = DesignOptions(**KW)
+    assert build_problem(ex.plant, ex.mrc, ex.eid, opts, parametric=True).problem.is_dpp()
     sw = sweep_cutoff(ex.plant, ex.mrc, ex.eid, np.geomspace(0.05, 1.0, 6), **KW)
     assert sw.scales.shape == (6,)
     feasible = sw.feasible
@@ -79,6 +81,7 @@ def test_infeasible_everywhere_raises(f18_example):
         (dict(gain_bound=(1.0, 2.0)), "gain_bound"),
         (dict(verify="no"), "verify"),
         (dict(tol=0.0), "tol"),
+        (dict(tol=1e-17), "tol"),  # 1 + tol rounds to 1: the bisection would never end
         (dict(objective="min_gain"), "objective"),
         (dict(colour="red"), "colour"),
     ],

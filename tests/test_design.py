@@ -16,8 +16,10 @@ from eidmrc_toolbox import (
     VerificationError,
     closed_loop,
 )
-from eidmrc_toolbox.design import check_structure, design_eid_mrc, sdp_solvers
-from eidmrc_toolbox.lmi import lmi_matrix, reduced_indices
+from eidmrc_toolbox.design.designer import design_eid_mrc
+from eidmrc_toolbox.design.problem import sdp_solvers
+from eidmrc_toolbox.design.structure import check_structure
+from eidmrc_toolbox.design.verification import lmi_matrix, reduced_indices
 from eidmrc_toolbox.spectrum import (
     delay_independent_check,
     delay_independent_check_matrices,
@@ -221,7 +223,7 @@ def test_more_states_than_inputs_output_tracking_is_verified():
     assert res.certificate.blocks["X22"].shape == (1, 1)
     assert res.verification.spectral_abscissa < -0.05
     assert res.verification.spectrum_converged
-    assert res.options["tracking"] == "output"
+    assert res.options.tracking == "output"
 
 
 def test_scs_agrees_with_clarabel_on_feasibility():
@@ -352,7 +354,7 @@ def test_uncontrollable_unstable_mode_is_infeasible():
         design_eid_mrc(plant, mrc, eid, tracking="output")
     assert err.value.status == "structural" and "uncontrollable" in str(err.value)
     # the solver reaches the same verdict when the check is bypassed
-    from eidmrc_toolbox.lmi import DesignLMI
+    from eidmrc_toolbox.design.problem import DesignLMI
 
     assert DesignLMI(plant, mrc, eid, tracking="output").solve().startswith("infeasible")
 
@@ -417,7 +419,7 @@ def test_unverified_result_is_labelled(f18_example):
 
 def test_type_error_without_solver_options_is_not_blamed_on_the_user(f18_example, monkeypatch):
     """A TypeError is the user's solver_options only when there are some."""
-    from eidmrc_toolbox.lmi import DesignLMI
+    from eidmrc_toolbox.design.problem import DesignLMI
 
     def broken(self, solver="CLARABEL", **options):
         raise TypeError("internal")
@@ -441,22 +443,45 @@ def test_type_error_without_solver_options_is_not_blamed_on_the_user(f18_example
     ],
 )
 def test_bad_solver_statuses_never_return_gains(f18_example, monkeypatch, status, words):
-    import eidmrc_toolbox.design as design
+    from eidmrc_toolbox.design.problem import DesignLMI
 
-    monkeypatch.setattr(design, "_solve", lambda lmi, opts: status)
+    monkeypatch.setattr(DesignLMI, "solve", lambda self, solver="CLARABEL", **kw: status)
     ex = f18_example
     with pytest.raises(InfeasibleDesignError) as err:
-        design.design_eid_mrc(ex.plant, ex.mrc, ex.eid)
+        design_eid_mrc(ex.plant, ex.mrc, ex.eid)
     assert err.value.status == status and words in err.value.hint
 
 
 def test_accepted_inaccurate_solve_still_goes_through_verification(f18_example, monkeypatch):
-    import eidmrc_toolbox.design as design
+    from eidmrc_toolbox.design.problem import DesignLMI
 
-    real = design._solve
+    real = DesignLMI.solve
     monkeypatch.setattr(
-        design, "_solve", lambda lmi, opts: real(lmi, opts) and "optimal_inaccurate"
+        DesignLMI, "solve", lambda self, *a, **kw: real(self, *a, **kw) and "optimal_inaccurate"
     )
     ex = f18_example
-    res = design.design_eid_mrc(ex.plant, ex.mrc, ex.eid, accept_inaccurate=True)
+    res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, accept_inaccurate=True)
     assert res.success and res.verification.passed
+
+
+def test_result_repr_html_and_json_round_trip(f18_exact, f18_example):
+    from eidmrc_toolbox.design.designer import DesignResult
+
+    res = f18_exact
+    text = repr(res)
+    assert len(text) < 1000 and "verified" in text
+    html = res._repr_html_()
+    assert html.startswith("<table") and "LMI max eigenvalue" in html
+    ex = f18_example
+    back = DesignResult.from_json(res.to_json(), ex.plant, ex.mrc, ex.eid)
+    assert back.status == res.status and back.options == res.options
+    np.testing.assert_array_equal(back.Ko, res.Ko)
+    assert back.verification == res.verification
+    np.testing.assert_array_equal(back.certificate.Y_tilde, res.certificate.Y_tilde)
+
+
+def test_bad_clarabel_option_value_is_an_input_error_not_infeasible(f18_example):
+    ex = f18_example
+    with pytest.raises(InputError) as err:
+        design_eid_mrc(ex.plant, ex.mrc, ex.eid, solver_options={"max_iter": -1})
+    assert err.value.argument == "solver_options"

@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 
 from eidmrc_toolbox import MRC, EIDFilter, InputError, StochasticPlant, closed_loop
-from eidmrc_toolbox import lmi as lmi_mod
-from eidmrc_toolbox.lmi import (
-    DesignLMI,
-    complete_certificate,
+from eidmrc_toolbox.design import affine
+from eidmrc_toolbox.design import problem as lmi_mod
+from eidmrc_toolbox.design.certificate import complete_y_tilde
+from eidmrc_toolbox.design.mean_square import mean_square_lmi
+from eidmrc_toolbox.design.problem import DesignLMI
+from eidmrc_toolbox.design.verification import (
     decoupled_residual,
     lmi_matrix,
-    mean_square_lmi,
     mean_square_matrix,
     reduced_indices,
 )
@@ -34,7 +35,7 @@ def output_plant():
 
 @pytest.mark.parametrize("dense", [True, False])
 def test_affine_algebra_matches_numpy(rng, dense):
-    s = lmi_mod._Space()
+    s = affine.Space()
     s.symmetric("S", 3)
     s.full("W", 2, 3)
     s.dense = dense
@@ -45,10 +46,10 @@ def test_affine_algebra_matches_numpy(rng, dense):
     L, R = rng.normal(size=(4, 2)), rng.normal(size=(3, 5))
     np.testing.assert_allclose((L @ W @ R).value(x), L @ Wv @ R, atol=1e-12)
     np.testing.assert_allclose((2.0 * W - W + 1.0).T.value(x), Wv.T + 1.0, atol=1e-12)
-    M = lmi_mod._sym_blocks({(0, 0): S, (0, 1): W.T, (1, 1): -np.eye(2)}, [3, 2], s.size, dense)
+    M = affine.sym_blocks({(0, 0): S, (0, 1): W.T, (1, 1): -np.eye(2)}, [3, 2], s.size, dense)
     np.testing.assert_allclose(M.value(x), np.block([[Sv, Wv.T], [Wv, -np.eye(2)]]), atol=1e-12)
     F = M.F.toarray() if not dense else M.F
-    perm = lmi_mod._transpose_perm(5, 5)
+    perm = affine._transpose_perm(5, 5)
     np.testing.assert_array_equal(F, F[perm])  # bitwise symmetric by construction
 
 
@@ -160,7 +161,7 @@ def test_completed_certificate_satisfies_the_full_lmi(f18_example):
     lam = np.linalg.eigvalsh(M[np.ix_(idx, idx)])[-1]
     assert lam < -prob.margin
     assert decoupled_residual(cl) == 0.0
-    Yc = complete_certificate(cl, Xt, Y4, -lam)
+    Yc = complete_y_tilde(Xt, Y4, -lam)
     np.testing.assert_array_equal(Yc[6:, 6:], Y4)
     # the dropped Q rows [X~i, -Yi] add X~i Yi^{-1} X~i = (delta / 2) I to the kept block
     added = Xt[:6, :6] @ np.linalg.solve(Yc[:6, :6], Xt[:6, :6])
