@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from ._validation import as_matrix, as_vector, frozen_array
+from ._validation import as_matrix, as_vector, check_hurwitz, frozen_array
 from .errors import DimensionError, InputError
 from .plant import StochasticPlant, signal_names
 
@@ -57,13 +57,7 @@ class EIDFilter:
         ne = Ae.shape[0]
         Be = as_matrix("Be", self.Be, shape=(ne, None))
         Ce = as_matrix("Ce", self.Ce, shape=(Be.shape[1], ne))
-        eig = np.linalg.eigvals(Ae)
-        if np.any(eig.real >= 0):
-            raise InputError(
-                f"Ae must be Hurwitz (all eigenvalues with negative real part) for a "
-                f"stable EID filter; got eigenvalues {eig}",
-                argument="Ae",
-            )
+        check_hurwitz("Ae", Ae, what="Ae must be Hurwitz for a stable EID filter")
         for key, val in (("Ae", Ae), ("Be", Be), ("Ce", Ce)):
             object.__setattr__(self, key, val)
 

@@ -33,9 +33,22 @@ class Gains:
 
     def __post_init__(self):
         Ko = as_matrix("Ko", self.Ko)
+        Km = as_matrix("Km", self.Km)
+        L = as_matrix("L", self.L)
         m, n = Ko.shape
-        Km = as_matrix("Km", self.Km, shape=(m, None))
-        L = as_matrix("L", self.L, shape=(n, None))
+        # Ko fixes m and n, but a mismatch may be Ko's fault: name both shapes.
+        if Km.shape[0] != m:
+            raise DimensionError(
+                f"Ko (m x n) and Km (m x k) must have the same number of rows m; got Ko of "
+                f"shape {Ko.shape} and Km of shape {Km.shape}",
+                argument="Km",
+            )
+        if L.shape[0] != n:
+            raise DimensionError(
+                f"L (n x q) must have as many rows as Ko (m x n) has columns; got Ko of "
+                f"shape {Ko.shape} and L of shape {L.shape}",
+                argument="L",
+            )
         for key, val in (("Ko", Ko), ("Km", Km), ("L", L)):
             object.__setattr__(self, key, val)
 

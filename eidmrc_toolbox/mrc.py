@@ -36,7 +36,14 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import brentq
 
-from ._validation import as_matrix, as_positive_scalar, as_vector, frozen_array
+from ._validation import (
+    as_matrix,
+    as_positive_scalar,
+    as_real_array,
+    as_vector,
+    check_hurwitz,
+    frozen_array,
+)
 from .errors import DimensionError, InputError, PadeRangeWarning
 from .plant import signal_names
 
@@ -98,18 +105,12 @@ class MRC:
 
     def __post_init__(self):
         period = as_positive_scalar("period", self.period)
-        raw = np.asarray(self.cutoff, dtype=float) if _is_numeric(self.cutoff) else None
-        if raw is None:
-            raise InputError(
-                f"cutoff must be a positive number, a vector or a square matrix; "
-                f"got {type(self.cutoff).__name__}",
-                argument="cutoff",
-            )
+        raw = as_real_array("cutoff", self.cutoff)
         if raw.ndim == 0:
             k = 1 if self.channels is None else _positive_int("channels", self.channels)
             wm = np.eye(k) * as_positive_scalar("cutoff", raw)
         elif raw.ndim == 1:
-            if raw.size == 0 or not np.all(np.isfinite(raw)) or np.any(raw <= 0):
+            if raw.size == 0 or np.any(raw <= 0):
                 raise InputError(
                     f"cutoff entries must be positive and finite; got {raw}",
                     argument="cutoff",
@@ -117,13 +118,9 @@ class MRC:
             wm = np.diag(raw)
         else:
             wm = np.array(as_matrix("cutoff", raw, square=True))
-            eig = np.linalg.eigvals(wm)
-            if np.any(eig.real <= 0):
-                raise InputError(
-                    "a cutoff matrix wm must have eigenvalues with positive real parts "
-                    f"(so that Mrc(s) = wm (sI + wm)^-1 is a stable low-pass); got {eig}",
-                    argument="cutoff",
-                )
+            check_hurwitz(
+                "cutoff", wm, sign=+1, what="Mrc(s) = wm (sI + wm)^-1 must be a stable low-pass"
+            )
         if self.channels is not None and _positive_int("channels", self.channels) != wm.shape[0]:
             raise DimensionError(
                 f"channels={self.channels} does not match the cutoff of size {wm.shape[0]}",
@@ -634,14 +631,6 @@ def _choice(name: str, value, options: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in options:
         raise InputError(f"{name} must be one of {options}; got {value!r}", argument=name)
     return value
-
-
-def _is_numeric(value) -> bool:
-    try:
-        np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        return False
-    return True
 
 
 def _positive_int(name: str, value) -> int:

@@ -12,7 +12,15 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
-from ._validation import as_matrix, as_vector, check_callable, frozen_array
+from ._validation import (
+    as_matrix,
+    as_real_scalar,
+    as_vector,
+    check_callable,
+    check_full_rank,
+    frozen_array,
+    left_pseudo_inverse,
+)
 from .errors import InputError
 
 __all__ = ["LinearStateCoupling", "StochasticPlant", "signal_names"]
@@ -76,7 +84,7 @@ class LinearStateCoupling:
                 f"got {source!r}",
                 argument="source",
             )
-        object.__setattr__(self, "gain", _finite_scalar("gain", self.gain))
+        object.__setattr__(self, "gain", as_real_scalar("gain", self.gain))
         object.__setattr__(self, "source", int(self.source))
         object.__setattr__(self, "direction", frozen_array(direction))
 
@@ -151,18 +159,8 @@ class StochasticPlant:
             if self.AS is None
             else as_matrix("AS", self.AS, shape=(n, n))
         )
-        if np.linalg.matrix_rank(B1) < B1.shape[1]:
-            raise InputError(
-                f"B1 must have full column rank {B1.shape[1]} so that its pseudo-inverse "
-                f"B1+ = (B1' B1)^-1 B1' exists; got rank {np.linalg.matrix_rank(B1)}",
-                argument="B1",
-            )
-        if np.linalg.matrix_rank(C) < C.shape[0]:
-            raise InputError(
-                f"C must have full row rank {C.shape[0]} (no redundant outputs); "
-                f"got rank {np.linalg.matrix_rank(C)}",
-                argument="C",
-            )
+        check_full_rank("B1", B1, "column")  # B1+ must exist and be accurate
+        check_full_rank("C", C, "row")  # no redundant outputs
         if self.nonlinearity is not None:
             check_callable("nonlinearity", self.nonlinearity)
         if not isinstance(self.name, str):
@@ -194,8 +192,12 @@ class StochasticPlant:
     # derived matrices -----------------------------------------------------
     @property
     def B1_pinv(self) -> np.ndarray:
-        """``B1+ = (B1' B1)^{-1} B1'``, the left inverse used by the EID estimate (9)."""
-        return frozen_array(np.linalg.solve(self.B1.T @ self.B1, self.B1.T))
+        """``B1+ = (B1' B1)^{-1} B1'``, the left inverse used by the EID estimate (9).
+
+        Computed from the SVD ``B1 = U S V'`` as ``V S^-1 U'``, which never forms
+        ``B1' B1`` (squared condition number, overflow beyond entries of 1e154).
+        """
+        return left_pseudo_inverse("B1", self.B1)
 
     @property
     def is_controllable(self) -> bool:
@@ -239,16 +241,6 @@ class StochasticPlant:
             states=signal_names("x", self.n),
             name=self.name,
         )
-
-
-def _finite_scalar(name: str, value) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be a real number; got {value!r}", argument=name) from exc
-    if not np.isfinite(x):
-        raise InputError(f"{name} must be finite; got {x}", argument=name)
-    return x
 
 
 def _full_rank(M: np.ndarray) -> bool:

@@ -111,7 +111,7 @@ class Scenario:
             raise InputError(f"name must be a str; got {type(self.name).__name__}", argument="name")
         plant = self.plant
         check_loop_dimensions(plant, self.mrc, self.eid, self.tracking)
-        k = self.mrc.channels
+        k = self.mrc.wm.shape[0]
         x0 = np.zeros(plant.n) if self.x0 is None else as_vector("x0", self.x0, size=plant.n)
         xo0 = x0 if self.xo0 is None else as_vector("xo0", self.xo0, size=plant.n)
         object.__setattr__(self, "reference", as_signal("reference", self.reference, k))

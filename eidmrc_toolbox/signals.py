@@ -12,11 +12,12 @@ them with :class:`Stack` for vector signals.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from ._validation import as_real_array, as_real_scalar
 from .errors import DimensionError, InputError
 
 __all__ = [
@@ -47,15 +48,11 @@ class Signal:
 
 def _times(t) -> np.ndarray:
     """``t`` as a float array of finite times, else :class:`InputError` naming ``t``."""
-    try:
-        t_arr = np.asarray(t, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(
-            f"t must be a real time or an array of times; got {type(t).__name__}", argument="t"
-        ) from exc
-    if not np.all(np.isfinite(t_arr)):
-        raise InputError("t must be finite (no NaN or inf)", argument="t")
-    return t_arr
+    if isinstance(t, np.ndarray) and t.dtype == float:  # the simulator's hot path
+        if not np.all(np.isfinite(t)):
+            raise InputError("t must have finite entries (no NaN or inf)", argument="t")
+        return t
+    return as_real_array("t", t)
 
 
 def _scalar_dim(dim) -> int:
@@ -69,15 +66,7 @@ def _scalar_dim(dim) -> int:
 
 
 def _finite(name, value) -> float:
-    if isinstance(value, bool):
-        raise InputError(f"{name} must be a real number; got a bool", argument=name)
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be a real number", argument=name) from exc
-    if not np.isfinite(x):
-        raise InputError(f"{name} must be finite; got {x}", argument=name)
-    return x
+    return as_real_scalar(name, value)
 
 
 @dataclass(frozen=True)
@@ -155,8 +144,9 @@ class Ramp(Signal):
     def __post_init__(self):
         object.__setattr__(self, "slope", _finite("slope", self.slope))
         object.__setattr__(self, "offset", _finite("offset", self.offset))
-        start, stop = float(self.start), float(self.stop)
-        if np.isnan(start) or np.isnan(stop) or not start < stop:
+        start = as_real_scalar("start", self.start, allow_inf=True)
+        stop = as_real_scalar("stop", self.stop, allow_inf=True)
+        if not start < stop:
             raise InputError(f"need start < stop; got start={start}, stop={stop}", argument="stop")
         object.__setattr__(self, "start", start)
         object.__setattr__(self, "stop", stop)
@@ -175,6 +165,14 @@ class Stack(Signal):
     dim: int = 0
 
     def __post_init__(self):
+        if isinstance(self.channels, (str, bytes)) or not isinstance(
+            self.channels, (Sequence, np.ndarray)
+        ):
+            raise InputError(
+                f"channels must be a sequence of Signals, e.g. Stack([s1, s2]); "
+                f"got {type(self.channels).__name__}",
+                argument="channels",
+            )
         chans = tuple(self.channels)
         if not chans:
             raise InputError("channels must not be empty", argument="channels")
@@ -199,28 +197,25 @@ class _Callable(Signal):
     errors about its values name it.
     """
 
-    func: object
+    func: Callable[[float], object]
     dim: int
     name: str = "signal"
 
     def _evaluate(self, t):
         out = np.empty((t.size, self.dim))
         for i, ti in enumerate(t):
+            raw = self.func(float(ti))
             try:
-                val = np.asarray(self.func(float(ti)), dtype=float).reshape(-1)
-            except (TypeError, ValueError) as exc:
+                val = as_real_array(self.name, raw).reshape(-1)
+            except InputError as exc:
                 raise InputError(
-                    f"{self.name}(t) must return numbers; at t={ti} it did not ({exc})",
+                    f"{self.name}(t) must return real finite numbers; at t={ti} it returned "
+                    f"{raw!r} ({exc})",
                     argument=self.name,
                 ) from exc
             if val.size != self.dim:
                 raise DimensionError(
                     f"{self.name}(t) returned {val.size} values at t={ti}; expected {self.dim}",
-                    argument=self.name,
-                )
-            if not np.all(np.isfinite(val)):
-                raise InputError(
-                    f"{self.name}(t) returned non-finite values at t={ti}: {val}",
                     argument=self.name,
                 )
             out[i] = val
@@ -262,7 +257,11 @@ def as_signal(name: str, value, dim: int) -> Signal:
         ``value`` is none of the accepted kinds, or a callable returns
         non-finite values.
     """
-    if value is None or (np.isscalar(value) and not isinstance(value, str) and value == 0):
+    if value is None or (
+        isinstance(value, (int, float, np.integer, np.floating))
+        and not isinstance(value, bool)
+        and value == 0
+    ):
         return Zero(dim)
     if isinstance(value, Signal):
         sig = value
@@ -273,14 +272,13 @@ def as_signal(name: str, value, dim: int) -> Signal:
         sig = Stack(tuple(value))
     else:
         try:
-            vec = np.asarray(value, dtype=float).reshape(-1)
-        except (TypeError, ValueError) as exc:
+            vec = as_real_array(name, value).reshape(-1)
+        except InputError as exc:
             raise InputError(
-                f"{name} must be a Signal, a callable of t, or a constant vector",
+                f"{name} must be a Signal, a callable of t, or a constant vector of real "
+                f"numbers ({exc})",
                 argument=name,
             ) from exc
-        if not np.all(np.isfinite(vec)):
-            raise InputError(f"{name} must be finite", argument=name)
         sig = Stack(tuple(Constant(v) for v in vec))
     if sig.dim != dim:
         raise DimensionError(f"{name} must have dimension {dim}; got {sig.dim}", argument=name)

@@ -240,3 +240,88 @@ def test_scalar_channels_have_dimension_one(make):
     with pytest.raises(dataclasses.FrozenInstanceError):
         sig.dim = 2
     assert Stack((sig, make(1), Zero(3))).dim == 5
+
+
+# --- regression cases of issue 11 (fuzzing the constructors) ----------------------------
+_K = np.array([[1.0, 0.0], [0.0, 1.0]])
+
+
+@pytest.mark.parametrize(
+    "build, argument",
+    [
+        pytest.param(lambda: Gains(Ko=_K + 0.5j, Km=_K, L=_K), "Ko", id="complex-Ko-not-truncated"),
+        pytest.param(lambda: MRC(period="2", cutoff=5.0), "period", id="numeric-string-period"),
+        pytest.param(lambda: MRC(period=2.0, cutoff="5"), "cutoff", id="numeric-string-cutoff"),
+        pytest.param(lambda: MRC(2.0, [True, 1.0]), "cutoff", id="bool-cutoff"),
+        pytest.param(lambda: MRC(2.0, [[0.5, 0.5], [0.5, 0.5]]), "cutoff", id="singular-wm"),
+        pytest.param(
+            lambda: EIDFilter(Ae=[[-1.0, 1.0], [1.0, -1.0 - 1e-12]], Be=_K, Ce=_K),
+            "Ae",
+            id="nearly-singular-Ae",
+        ),
+        pytest.param(
+            lambda: StochasticPlant(A=_K, B1=[[1.0, 1.0], [1.0, 1.0 + 1e-8]], C=_K),
+            "B1",
+            id="B1-condition-4e8",
+        ),
+        pytest.param(
+            lambda: StochasticPlant(A=[[10**400]], B1=[[1.0]], C=[[1.0]]), "A", id="A-10**400"
+        ),
+        pytest.param(
+            lambda: StochasticPlant(A="1.5", B1=[[1.0]], C=[[1.0]]), "A", id="A-string-not-B1"
+        ),
+        pytest.param(
+            lambda: StochasticPlant(A=None, B1=[[1.0]], C=[[1.0]]), "A", id="None-not-NaN"
+        ),
+        pytest.param(
+            lambda: StochasticPlant(A=np.datetime64("2020"), B1=[[1.0]], C=[[1.0]]),
+            "A",
+            id="datetime64",
+        ),
+        pytest.param(
+            lambda: StochasticPlant(A=np.ma.array([[1.0]]), B1=[[1.0]], C=[[1.0]]),
+            "A",
+            id="masked",
+        ),
+        pytest.param(lambda: Ramp(1.0, start=None), "start", id="Ramp-start-None"),
+        pytest.param(lambda: Ramp(1.0, stop="9"), "stop", id="Ramp-stop-string"),
+        pytest.param(lambda: Stack(5), "channels", id="Stack-int"),
+        pytest.param(lambda: Sinusoid(1.0, 1j), "omega", id="complex-omega"),
+        pytest.param(lambda: Constant(True), "value", id="bool-constant"),
+        pytest.param(lambda: Gains(Ko=np.zeros((3, 2)), Km=_K, L=_K), "Km", id="Ko-rows"),
+    ],
+)
+def test_issue_11_constructor_cases(build, argument):
+    with pytest.raises(InputError) as info:
+        build()
+    assert info.value.argument == argument
+    assert argument in str(info.value)
+
+
+def test_wrong_shape_ko_message_names_ko():
+    with pytest.raises(DimensionError, match=r"Ko of shape \(3, 2\)"):
+        Gains(Ko=np.zeros((3, 2)), Km=_K, L=_K)
+
+
+def test_bool_initial_state_is_refused(f18_example):
+    ex = f18_example
+    with pytest.raises(InputError, match="bool") as info:
+        Scenario(plant=ex.plant, mrc=ex.mrc, eid=ex.eid, x0=[True, False])
+    assert info.value.argument == "x0"
+
+
+def test_plant_pseudo_inverse_is_exact_for_huge_and_ill_scaled_B1():
+    plant = StochasticPlant(A=np.eye(2), B1=1e160 * np.eye(2), C=np.eye(2))
+    np.testing.assert_array_equal(plant.B1_pinv, 1e-160 * np.eye(2))
+    B1 = np.array([[1.0, 0.0], [0.0, 1e-6], [1.0, 1.0]])  # cond ~1.7e6: accepted
+    p = StochasticPlant(A=np.eye(3), B1=B1, C=np.eye(3))
+    np.testing.assert_allclose(p.B1_pinv, np.linalg.pinv(B1), rtol=1e-9, atol=1e-12)
+
+
+def test_a_constant_signal_must_be_real():
+    with pytest.raises(InputError, match="complex") as info:
+        as_signal("reference", [1.0, 1j], 2)
+    assert info.value.argument == "reference"
+    with pytest.raises(InputError) as info:
+        as_signal("reference", lambda t: [1.0, 1j * t], 2)
+    assert info.value.argument == "reference"
