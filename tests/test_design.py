@@ -116,7 +116,8 @@ def test_unconverged_spectrum_is_only_an_estimate(f18_exact):
     assert v.spectral_abscissa_estimate == pytest.approx(-1.002, abs=5e-3)
     # a true root to the right of the estimate (independent Newton on the characteristic matrix)
     root = _characteristic_root(res.closed_loop, -0.9 + 474.0j)
-    assert root.real == pytest.approx(-0.8598, abs=1e-3) and root.imag == pytest.approx(
+    # -0.86 to 1e-2: the huge gains (~1e5) move this root by ~4e-3 when B1+ changes by 1e-7
+    assert root.real == pytest.approx(-0.86, abs=1e-2) and root.imag == pytest.approx(
         474.28, abs=0.01
     )
     assert root.real > v.spectral_abscissa_estimate
