@@ -159,6 +159,8 @@ def _cmd_design(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
+    import matplotlib.pyplot as plt
+
     from .plots.time import plot_control, plot_tracking, plot_tracking_error
     from .reproduce import window_summary
     from .simulate import simulate
@@ -197,7 +199,9 @@ def _cmd_simulate(args) -> int:
         ("tracking_error", plot_tracking_error),
         ("control", plot_control),
     ):
-        fn(res).savefig(args.out / f"{name}.png", dpi=110, bbox_inches="tight")
+        fig = fn(res).figure
+        fig.savefig(args.out / f"{name}.png", dpi=110, bbox_inches="tight")
+        plt.close(fig)
     print(f"wrote simulation.npz, summary.json and plots to {args.out}")
     return EXIT_OK
 

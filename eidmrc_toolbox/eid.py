@@ -189,7 +189,9 @@ def eid_estimator(plant: StochasticPlant, eid: EIDFilter, L) -> control.StateSpa
     Returns
     -------
     control.StateSpace
-        Inputs ``u[0..m-1]`` (the plant input actually applied), ``y[0..q-1]``;
+        Inputs ``u[0..m-1]`` (the plant input actually applied), ``y[0..q-1]``
+        (indexed names whatever the plant's signal names, as in the loop
+        builders of :mod:`~eidmrc_toolbox.loop_response`);
         outputs ``xo[0..n-1]``, ``w_hat[0..m-1]``, ``ye[0..m-1]``; states
         ``xo[...]`` then ``xe[...]``.
 

@@ -14,6 +14,7 @@ import warnings
 from pathlib import Path
 
 import control
+import matplotlib.pyplot as plt
 import numpy as np
 
 from .eid import eid_estimator
@@ -113,12 +114,13 @@ def write_frequency_report(
         "mrc_bode": plot_lowpass(mrc, omega, tol=tol).figure,
         "eid_filter_bode": plot_eid_filter(eid, omega).figure,
         "internal_model_bode": plot_internal_model(mrc, im_omega, order=order).figure,
-        "cutoff_tradeoff": plot_cutoff_tradeoff(table),
+        "cutoff_tradeoff": plot_cutoff_tradeoff(table).figure,
     }
     files = {}
     for key, fig in figures.items():
         path = out / FILES[key]
         fig.savefig(path, dpi=110)
+        plt.close(fig)  # the plots are pyplot figures (inline in notebooks)
         files[key] = str(path)
     files["summary"] = str(out / FILES["summary"])
 

@@ -6,8 +6,9 @@ with ``w`` a scalar Wiener process (Itô interpretation).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import control
 import numpy as np
@@ -15,7 +16,7 @@ import numpy as np
 from ._validation import as_matrix, as_vector, check_callable, frozen_array
 from .errors import InputError
 
-__all__ = ["LinearStateCoupling", "StochasticPlant", "signal_names"]
+__all__ = ["LinearStateCoupling", "StochasticPlant", "as_plant", "signal_names"]
 
 
 def signal_names(prefix: str, count: int) -> list[str]:
@@ -118,12 +119,20 @@ class StochasticPlant:
         write it with ``x[..., i]`` indexing. ``None`` means ``Hf = 0``.
     name : str
         System name used for the python-control system.
+    states, inputs, outputs, disturbances : sequence of str, optional
+        Signal names, as python-control's ``states=``, ``inputs=``, ``outputs=``
+        (the control inputs ``u``, measured outputs ``y`` and disturbance inputs
+        ``wd``); default ``x[i]``, ``u[i]``, ``y[i]``, ``wd[i]``.
+    units : mapping of str to str, optional
+        Unit of each named signal (any subset), e.g. ``{"alpha": "deg"}``; used
+        by :meth:`label` for axes, tables and summaries.
 
     Raises
     ------
     InputError, DimensionError
         Non-finite entries, non-conformable shapes, ``B1`` not of full column
-        rank or ``C`` not of full row rank.
+        rank, ``C`` not of full row rank, names of the wrong count or repeated,
+        or units of unknown signals.
 
     Examples
     --------
@@ -139,6 +148,11 @@ class StochasticPlant:
     AS: np.ndarray | None = None
     nonlinearity: Callable | None = field(default=None)
     name: str = "plant"
+    states: Sequence[str] | None = None
+    inputs: Sequence[str] | None = None
+    outputs: Sequence[str] | None = None
+    disturbances: Sequence[str] | None = None
+    units: Mapping[str, str] | None = None
 
     def __post_init__(self):
         A = as_matrix("A", self.A, square=True)
@@ -169,6 +183,21 @@ class StochasticPlant:
             raise InputError("name must be a string", argument="name")
         for key, val in (("A", A), ("B1", B1), ("C", C), ("B2", B2), ("AS", AS)):
             object.__setattr__(self, key, val)
+        counts = {"states": n, "inputs": B1.shape[1], "outputs": C.shape[0]}
+        counts["disturbances"] = B2.shape[1]
+        prefixes = {"states": "x", "inputs": "u", "outputs": "y", "disturbances": "wd"}
+        names: list[str] = []
+        for key, count in counts.items():
+            given = _names(key, getattr(self, key), count, prefixes[key])
+            object.__setattr__(self, key, given)
+            names += given
+        if len(set(names)) != len(names):
+            raise InputError(
+                f"signal names must be unique across states, inputs, outputs and "
+                f"disturbances; got {names}",
+                argument="states",
+            )
+        object.__setattr__(self, "units", _units(self.units, names))
 
     # dimensions -------------------------------------------------------------
     @property
@@ -223,22 +252,179 @@ class StochasticPlant:
             return np.zeros_like(np.asarray(x, dtype=float))
         return np.asarray(self.nonlinearity(t, x), dtype=float)
 
+    def label(self, signal: str) -> str:
+        """Axis or table label of a named signal: ``"alpha [deg]"``, or the bare name.
+
+        Parameters
+        ----------
+        signal : str
+            One of :attr:`states`, :attr:`inputs`, :attr:`outputs`, :attr:`disturbances`.
+
+        Returns
+        -------
+        str
+        """
+        unit = (self.units or {}).get(signal)
+        return f"{signal} [{unit}]" if unit else signal
+
     def to_statespace(self) -> control.StateSpace:
         """The linear part as a ``control.StateSpace``.
 
-        Inputs are ``u[0..m-1]`` then ``wd[0..p-1]``; outputs ``y[0..q-1]``;
-        states ``x[0..n-1]``. The noise and ``Hf`` are not part of it.
+        Inputs are :attr:`inputs` then :attr:`disturbances`; outputs
+        :attr:`outputs`; states :attr:`states`. The noise and ``Hf`` are not part of it.
         """
         return control.ss(
             self.A,
             np.hstack([self.B1, self.B2]),
             self.C,
             np.zeros((self.q, self.m + self.p)),
-            inputs=signal_names("u", self.m) + signal_names("wd", self.p),
-            outputs=signal_names("y", self.q),
-            states=signal_names("x", self.n),
+            inputs=[*self.inputs, *self.disturbances],
+            outputs=list(self.outputs),
+            states=list(self.states),
             name=self.name,
         )
+
+    @classmethod
+    def from_ss(
+        cls,
+        sys: control.StateSpace,
+        *,
+        AS=None,
+        B2=None,
+        nonlinearity: Callable | None = None,
+        units: Mapping[str, str] | None = None,
+        disturbances: Sequence[str] | None = None,
+    ) -> StochasticPlant:
+        """The plant (1) with the linear part of a continuous-time ``control.StateSpace``.
+
+        ``sys`` gives ``A``, ``B1`` (all its inputs are control inputs), ``C`` and
+        the signal names (states, inputs, outputs) and its name. Its ``D`` must be
+        zero: the plant (1) has no feedthrough.
+
+        Parameters
+        ----------
+        sys : control.StateSpace
+            Continuous-time (``sys.dt == 0``) system.
+        AS : array_like, shape (n, n), optional
+            Diffusion matrix; default zeros.
+        B2 : array_like, shape (n, p), optional
+            Disturbance input matrix; default ``B1``.
+        nonlinearity : callable, optional
+            ``Hf(t, x)``.
+        units : mapping of str to str, optional
+            Units of the named signals.
+        disturbances : sequence of str, optional
+            Names of the disturbance inputs; default ``wd[i]``.
+
+        Returns
+        -------
+        StochasticPlant
+
+        Raises
+        ------
+        InputError
+            ``sys`` not a continuous-time ``StateSpace``, or ``D`` not zero.
+
+        Examples
+        --------
+        >>> sys = control.ss([[-1.0]], [[1.0]], [[2.0]], 0, states=["v"], inputs=["F"],
+        ...                  outputs=["speed"], name="cart")
+        >>> plant = StochasticPlant.from_ss(sys, units={"F": "N"})
+        >>> plant.states, plant.inputs, plant.outputs, plant.label("F")
+        (('v',), ('F',), ('speed',), 'F [N]')
+        """
+        if not isinstance(sys, control.StateSpace):
+            raise InputError(
+                f"sys must be a control.StateSpace; got {type(sys).__name__}", argument="sys"
+            )
+        if not control.isctime(sys, strict=True):
+            raise InputError(
+                f"sys must be continuous-time (dt = 0); got dt = {sys.dt}", argument="sys"
+            )
+        if np.any(np.asarray(sys.D) != 0):
+            raise InputError(
+                "sys must have D = 0: the plant (1) has no direct feedthrough from u to y; "
+                f"got D = {np.asarray(sys.D).tolist()}",
+                argument="sys",
+            )
+        return cls(
+            A=sys.A,
+            B1=sys.B,
+            C=sys.C,
+            B2=B2,
+            AS=AS,
+            nonlinearity=nonlinearity,
+            name=sys.name,
+            states=sys.state_labels,
+            inputs=sys.input_labels,
+            outputs=sys.output_labels,
+            disturbances=disturbances,
+            units=units,
+        )
+
+
+def as_plant(plant: Any, argument: str = "plant") -> StochasticPlant:
+    """A :class:`StochasticPlant` as is, or one made from a ``control.StateSpace``.
+
+    The entry-point conversion of functions that take a plant: a python-control
+    system becomes ``StochasticPlant.from_ss(plant)`` (no noise, ``B2 = B1``,
+    ``Hf = 0``).
+
+    Parameters
+    ----------
+    plant : StochasticPlant or control.StateSpace
+    argument : str
+        Name reported in the error.
+
+    Returns
+    -------
+    StochasticPlant
+
+    Raises
+    ------
+    InputError
+        Anything else, or a system that :meth:`StochasticPlant.from_ss` refuses.
+    """
+    if isinstance(plant, StochasticPlant):
+        return plant
+    if isinstance(plant, control.StateSpace):
+        try:
+            return StochasticPlant.from_ss(plant)
+        except InputError as exc:
+            raise InputError(str(exc), argument=argument) from exc
+    raise InputError(
+        f"{argument} must be a StochasticPlant or a control.StateSpace; got {type(plant).__name__}",
+        argument=argument,
+    )
+
+
+def _names(key: str, value, count: int, prefix: str) -> tuple[str, ...]:
+    if value is None:
+        return tuple(signal_names(prefix, count))
+    if isinstance(value, str):
+        value = [value]
+    names = tuple(value) if isinstance(value, Sequence) else None
+    if names is None or len(names) != count or not all(isinstance(v, str) and v for v in names):
+        raise InputError(
+            f"{key} must be a sequence of {count} non-empty strings; got {value!r}", argument=key
+        )
+    return names
+
+
+def _units(value, names: list[str]) -> dict[str, str]:
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise InputError(
+            f"units must be a mapping signal name -> unit; got {value!r}", argument="units"
+        )
+    unknown = [k for k in value if k not in names]
+    if unknown or not all(isinstance(u, str) for u in value.values()):
+        raise InputError(
+            f"units must map signal names among {names} to strings; got {dict(value)!r}",
+            argument="units",
+        )
+    return dict(value)
 
 
 def _finite_scalar(name: str, value) -> float:

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from .closed_loop import closed_loop
@@ -130,9 +131,11 @@ def _jsonable(v) -> bool:
     return True
 
 
-def _save(fig, path: Path, title: str) -> str:
+def _save(cplt, path: Path, title: str) -> str:
+    fig = cplt.figure
     fig.suptitle(title)
     fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)  # the plots are pyplot figures (inline in notebooks)
     return path.name
 
 

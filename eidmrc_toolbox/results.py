@@ -2,14 +2,62 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import ClassVar
+import html
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, ClassVar
 
+import control
 import numpy as np
 
 from .errors import InputError
 
-__all__ = ["RunInfo", "SimulationResult", "TimeSeriesResult"]
+if TYPE_CHECKING:
+    from .plant import StochasticPlant
+
+__all__ = ["RunInfo", "SimulationResult", "TimeSeriesResult", "loop_signal_names"]
+
+
+def loop_signal_names(
+    plant: StochasticPlant, tracking: str
+) -> tuple[dict[str, tuple[str, ...]], dict[str, str]]:
+    """Channel names of the recorded EID-MRC signals, and their units, from the plant's names.
+
+    ``x`` and ``u`` are the plant's states and inputs; ``x_hat`` adds ``_hat``;
+    ``e`` and ``r`` are ``e_`` / ``r_`` plus the tracked signal (a state for
+    ``tracking="state"``, an output otherwise); ``w_hat``, ``ye``, ``d_eq`` are
+    per input channel; ``wd`` the disturbances. Each keeps its signal's unit.
+
+    Parameters
+    ----------
+    plant : StochasticPlant
+    tracking : {"state", "output"}
+
+    Returns
+    -------
+    names : dict of str to tuple of str
+    units : dict of str to str
+        Unit per channel name (channels without a unit are left out).
+    """
+    tracked = plant.states if tracking == "state" else plant.outputs
+    derived = {
+        "x": ("", plant.states, ""),
+        "x_hat": ("", plant.states, "_hat"),
+        "e": ("e_", tracked, ""),
+        "r": ("r_", tracked, ""),
+        "u": ("", plant.inputs, ""),
+        "w_hat": ("w_hat_", plant.inputs, ""),
+        "ye": ("ye_", plant.inputs, ""),
+        "d_eq": ("d_eq_", plant.inputs, ""),
+        "wd": ("", plant.disturbances, ""),
+    }
+    plant_units = plant.units or {}
+    names: dict[str, tuple[str, ...]] = {}
+    units: dict[str, str] = {}
+    for signal, (pre, base, post) in derived.items():
+        names[signal] = tuple(f"{pre}{b}{post}" for b in base)
+        units.update({f"{pre}{b}{post}": plant_units[b] for b in base if b in plant_units})
+    return names, units
 
 
 class TimeSeriesResult:
@@ -25,11 +73,133 @@ class TimeSeriesResult:
 
     fields: ClassVar[tuple[str, ...]] = ()
     t: np.ndarray
+    names: Mapping[str, tuple[str, ...]] | None
+    units: Mapping[str, str] | None
 
     def __post_init__(self):
         # results are immutable like the specifications: freeze the arrays too
         for name in ("t", *self.fields):
             getattr(self, name).setflags(write=False)
+
+    def channel_names(self, name: str) -> list[str]:
+        """Names of the channels of signal ``name`` (``e[0]``, ... when unnamed)."""
+        dim = self.signal(name).shape[2]
+        given = (self.names or {}).get(name)
+        if given is not None and len(given) == dim:
+            return list(given)
+        return [f"{name}[{i}]" for i in range(dim)]
+
+    def channel_label(self, name: str, i: int) -> str:
+        """Axis label of channel ``i`` of signal ``name``, with its unit: ``"alpha [deg]"``."""
+        channel = self.channel_names(name)[i]
+        unit = (self.units or {}).get(channel)
+        return f"{channel} [{unit}]" if unit else channel
+
+    def to_time_response(self, path: int = 0, signals=None) -> control.TimeResponseData:
+        """One path as a ``control.TimeResponseData`` that ``control.time_response_plot`` draws.
+
+        Parameters
+        ----------
+        path : int
+            Which Monte Carlo path.
+        signals : sequence of str, optional
+            Recorded signals to put in the outputs (default: the states ``x``, the
+            error ``e`` and the control ``u`` when recorded). Inputs are the
+            reference ``r`` and the disturbance ``wd`` when recorded.
+
+        Returns
+        -------
+        control.TimeResponseData
+            ``time`` is :attr:`t`; ``outputs`` (rows named by
+            :meth:`channel_names`), ``inputs`` likewise, ``states`` the plant state.
+
+        Raises
+        ------
+        InputError
+            ``path`` is not a path index or ``signals`` names an unrecorded signal.
+        """
+        p = _path_index(path, self.n_paths)
+        chosen = [s for s in ("x", "e", "u") if s in self.fields] if signals is None else signals
+        if isinstance(chosen, str) or not chosen or any(s not in self.fields for s in chosen):
+            raise InputError(
+                f"signals must be a non-empty sequence of {self.fields}; got {signals!r}",
+                argument="signals",
+            )
+        drives = [s for s in ("r", "wd") if s in self.fields]
+
+        def stack(names):
+            return np.vstack([self.signal(s)[:, p, :].T for s in names])
+
+        def labels(names):
+            return [c for s in names for c in self.channel_names(s)]
+
+        return control.TimeResponseData(
+            self.t,
+            stack(chosen),
+            stack(["x"]),
+            stack(drives),
+            output_labels=labels(chosen),
+            state_labels=labels(["x"]),
+            input_labels=labels(drives),
+            title=f"{type(self).__name__}, path {p}",
+            plot_inputs=False,
+        )
+
+    # readable summaries -----------------------------------------------------
+    def _overview(self) -> list[tuple[str, str]]:
+        rows = [
+            ("paths", str(self.n_paths)),
+            ("time", f"{self.t[0]:g} .. {self.t[-1]:g} s, {self.t.size} samples"),
+        ]
+        for key in ("dt", "method", "noise", "eid", "tracking"):
+            if hasattr(self, key):
+                rows.append((key, f"{getattr(self, key)}"))
+        return rows
+
+    def _channel_rows(self) -> list[tuple[str, str, str, str]]:
+        rows = []
+        for name in ("e", "u"):
+            if name not in self.fields:
+                continue
+            rms = self.rms(stop_window(self.t), name).mean(axis=0)
+            peak = self.peak(stop_window(self.t), name).max(axis=0)
+            for i in range(rms.size):
+                rows.append((name, self.channel_label(name, i), f"{rms[i]:.4g}", f"{peak[i]:.4g}"))
+        return rows
+
+    def summary(self) -> str:
+        """A printable table: run metadata, then RMS (mean over paths) and peak of ``e`` and ``u``.
+
+        Returns
+        -------
+        str
+        """
+        head = [f"{type(self).__name__}"] + [f"  {k:<9} {v}" for k, v in self._overview()]
+        rows = self._channel_rows()
+        width = max([len(r[1]) for r in rows] + [7])
+        head.append(f"  {'channel':<{width}}  {'rms':>10}  {'peak':>10}")
+        head += [f"  {c:<{width}}  {r:>10}  {p:>10}" for _, c, r, p in rows]
+        return "\n".join(head)
+
+    def __repr__(self) -> str:
+        shapes = ", ".join(f"{n}{self.signal(n).shape[1:]}" for n in self.fields[:4])
+        meta = ", ".join(f"{k}={v}" for k, v in self._overview())
+        return f"<{type(self).__name__} {meta}; (path, dim): {shapes}, ...>"
+
+    def _repr_html_(self) -> str:
+        meta = "".join(
+            f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>"
+            for k, v in self._overview()
+        )
+        chans = "".join(
+            f"<tr><td>{html.escape(c)}</td><td>{r}</td><td>{p}</td></tr>"
+            for _, c, r, p in self._channel_rows()
+        )
+        return (
+            f"<b>{type(self).__name__}</b><table>{meta}</table>"
+            f"<table><tr><th>channel</th><th>RMS (mean over paths)</th><th>peak</th></tr>"
+            f"{chans}</table>"
+        )
 
     def signal(self, name: str) -> np.ndarray:
         """The recorded array ``name`` (T, paths, dim)."""
@@ -86,6 +256,19 @@ class TimeSeriesResult:
         return np.abs(self.signal(name)[self.window_mask(window)]).max(axis=0)
 
 
+def stop_window(t: np.ndarray) -> tuple[float, float]:
+    """The window ``[t[0], inf)`` holding every recorded sample."""
+    return (float(t[0]), np.inf)
+
+
+def _path_index(path, n_paths: int) -> int:
+    if isinstance(path, bool) or not isinstance(path, (int, np.integer)) or not 0 <= path < n_paths:
+        raise InputError(
+            f"path must be an integer in [0, {n_paths}); got {path!r}", argument="path"
+        )
+    return int(path)
+
+
 @dataclass(frozen=True, eq=False, kw_only=True)
 class RunInfo:
     """How a recorded run was made (shared by the EID-MRC and SDO results).
@@ -96,8 +279,13 @@ class RunInfo:
     seed_entropy, spawn_key : ``SeedSequence(seed_entropy, spawn_key=spawn_key)``
         reproduces the run.
     noise : whether the diffusion ``AS x dw`` was simulated.
+    names, units : channel names per recorded signal, and unit per channel name
+        (from the plant's signal names, :func:`loop_signal_names`); ``None``
+        gives indexed names ``e[0]``, ...
     """
 
+    names: Mapping[str, tuple[str, ...]] | None = field(default=None, repr=False)
+    units: Mapping[str, str] | None = field(default=None, repr=False)
     dt: float
     method: str
     record_every: int
@@ -107,7 +295,7 @@ class RunInfo:
     noise: bool
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class SimulationResult(TimeSeriesResult, RunInfo):
     """Recorded EID-MRC loop; arrays are (time, path, channel).
 

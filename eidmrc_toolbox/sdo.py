@@ -46,7 +46,7 @@ from ._validation import as_matrix, as_positive_scalar
 from .ensemble import DEFAULT_CHUNK_SIZE, concatenate_records, make_job, run_chunks, run_options
 from .errors import DimensionError, InputError
 from .integrators import LinearDelaySDE, discretise, linear_coupling_matrix
-from .results import RunInfo, TimeSeriesResult
+from .results import RunInfo, TimeSeriesResult, loop_signal_names
 from .scenario import Scenario
 from .simulate import deterministic_signals, input_signal
 
@@ -134,7 +134,7 @@ class SDOParameters:
         return self.G + self.L @ plant.B1 @ self.V
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class SDOResult(TimeSeriesResult, RunInfo):
     """Recorded SDO loop; arrays are (time, path, channel).
 
@@ -315,8 +315,11 @@ def simulate_sdo(
     chunks = run_chunks(make_job(system, disc, opts, record=_SDO_FIELDS), opts)
     recorded = concatenate_records(chunks, _SDO_FIELDS)
     recorded.update(deterministic_signals(scenario, opts.recorded_times, opts.n_paths))
+    names, units = loop_signal_names(scenario.plant, scenario.tracking)
     return SDOResult(
         t=opts.recorded_times,
+        names=names,
+        units=units,
         **recorded,
         **opts.run_info(),
     )

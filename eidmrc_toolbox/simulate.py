@@ -39,7 +39,7 @@ from .ensemble import (
 from .errors import InputError
 from .gains import Gains
 from .integrators import LinearDelaySDE, discretise, linear_coupling_matrix
-from .results import SimulationResult
+from .results import SimulationResult, loop_signal_names
 from .scenario import Scenario
 from .signals import Stack, evaluate
 
@@ -261,8 +261,11 @@ def simulate(
     chunks = run_chunks(make_job(system, disc, opts, record=_PATH_FIELDS), opts)
     recorded = concatenate_records(chunks, _PATH_FIELDS)
     recorded.update(deterministic_signals(sc, opts.recorded_times, opts.n_paths))
+    names, units = loop_signal_names(sc.plant, sc.tracking)
     return SimulationResult(
         t=opts.recorded_times,
+        names=names,
+        units=units,
         **recorded,
         **opts.run_info(),
         eid=bool(eid),

@@ -20,3 +20,12 @@ def f18_example():
 def rng():
     """A fixed-seed generator."""
     return np.random.default_rng(20261212)
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    """Plots are pyplot figures (inline in Jupyter): close them after each test."""
+    yield
+    import matplotlib.pyplot as plt
+
+    plt.close("all")

@@ -19,10 +19,16 @@ L3 = control.place(A3.T, C3.T, [-4.0, -5.0, -6.0]).T
 
 def loop(plant, est):
     """Plant and estimator connected through y; external inputs u and wd."""
-    m = plant.m
+    # the estimator's inputs are indexed u[i], y[i]: rename the plant's (alpha, q, ...) to match
+    sys = plant.to_statespace()
+    sys = control.ss(
+        sys,
+        inputs=[f"u[{i}]" for i in range(plant.m)] + [f"wd[{i}]" for i in range(plant.p)],
+        outputs=[f"y[{i}]" for i in range(plant.q)],
+    )
     return control.interconnect(
-        [plant.to_statespace(), est],
-        inputs=[f"u[{i}]" for i in range(m)] + [f"wd[{i}]" for i in range(plant.p)],
+        [sys, est],
+        inputs=sys.input_labels,
         outputs=est.output_labels,
         check_unused=False,
     )

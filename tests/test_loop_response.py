@@ -348,7 +348,7 @@ def small_shape(f18_example):
 def test_sensitivity_plot_draws_the_singular_values(small_shape, tmp_path):
     before = plt.get_fignums()
     cplt = plot_sensitivities(small_shape)
-    assert plt.get_fignums() == before
+    assert len(plt.get_fignums()) == len(before) + 1  # a pyplot figure: inline in Jupyter
     drawn = ((cplt.lines[0], small_shape.sigma_S), (cplt.lines[1], small_shape.sigma_T))
     for lines, sigma in drawn:
         assert len(lines) == 2
@@ -392,8 +392,7 @@ def test_harmonic_plot_bars(f18_example):
         harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, 3, with_eid=flag)
         for flag in (True, False)
     ]
-    fig = plot_harmonic_tracking(*tables)
-    ax_e, ax_d = fig.axes
+    ax_e, ax_d = plot_harmonic_tracking(*tables).axes[0]
     heights = np.array([p.get_height() for p in ax_e.patches]).reshape(2, 2, 3)  # table, ch, h
     np.testing.assert_allclose(heights[1, 0], tables[1].channel_error[:, 0])
     d = np.array([p.get_height() for p in ax_d.patches]).reshape(2, 3)

@@ -4,10 +4,10 @@ import json
 import warnings
 from pathlib import Path
 
+import control
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
-from matplotlib.figure import Figure
 
 from eidmrc_toolbox import (
     MRC,
@@ -44,7 +44,7 @@ def test_lowpass_bode_data_and_band_markers(f18_example):
     mrc = f18_example.mrc
     before = plt.get_fignums()
     cplt = plot_lowpass(mrc, W)
-    assert plt.get_fignums() == before  # not registered with pyplot
+    assert len(plt.get_fignums()) == len(before) + 1  # a pyplot figure: inline in Jupyter
     mag, phase = cplt.lines[0, 0], cplt.lines[1, 0]
     assert len(mag) == 2
     for i, wm in enumerate([250.0, 100.0]):
@@ -97,8 +97,9 @@ def test_internal_model_bode_exact_pade_and_validity_marker(f18_example):
 
 def test_cutoff_tradeoff_plot_data():
     table = cutoff_tradeoff(2.0, [25.0, 100.0, 250.0], harmonics=4)
-    fig = plot_cutoff_tradeoff(table)
-    assert isinstance(fig, Figure) and len(fig.axes) == 2
+    cplt = plot_cutoff_tradeoff(table)
+    assert isinstance(cplt, control.ControlPlot) and cplt.axes.shape == (1, 2)
+    fig = cplt.figure
     att_lines, lag_lines = fig.axes[0].get_lines(), fig.axes[1].get_lines()
     assert len(att_lines) == 3 and fig.axes[0].get_yscale() == "log"
     for row in range(3):

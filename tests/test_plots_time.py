@@ -1,9 +1,10 @@
 """Time-response plots: the plotted data are the simulated data (headless)."""
 
+import control
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from matplotlib.collections import PolyCollection
-from matplotlib.figure import Figure
 
 from eidmrc_toolbox import InputError
 from eidmrc_toolbox.examples import f18
@@ -35,26 +36,33 @@ def lines(ax):
     return {line.get_label(): line for line in ax.get_lines()}
 
 
+STATES = ("alpha", "q")  # the F-18 example's state names, units deg and deg/s
+
+
 def test_tracking_plot_shows_tracked_state_and_reference(runs):
-    fig = plot_tracking({"A": runs["with"], "B": runs["without"]}, path=2)
-    assert isinstance(fig, Figure)
-    axes = np.array(fig.axes).reshape(2, 2)
+    before = len(plt.get_fignums())
+    cplt = plot_tracking({"A": runs["with"], "B": runs["without"]}, path=2)
+    assert isinstance(cplt, control.ControlPlot)
+    assert len(plt.get_fignums()) == before + 1  # a pyplot figure: shown inline by Jupyter
+    axes = cplt.axes
+    assert axes.shape == (2, 2) and cplt.lines.shape == (2, 2)
     assert [ax.get_title() for ax in axes[0]] == ["A", "B"]
     for col, key in enumerate(("with", "without")):
         res = runs[key]
-        for i in range(2):
+        for i, name in enumerate(STATES):
             got = lines(axes[i, col])
-            np.testing.assert_allclose(got[f"x[{i}]"].get_ydata(), res.x[:, 2, i], atol=1e-12)
-            np.testing.assert_array_equal(got[f"r[{i}]"].get_ydata(), res.r[:, 2, i])
-            np.testing.assert_array_equal(got[f"x[{i}]"].get_xdata(), res.t)
+            np.testing.assert_allclose(got[name].get_ydata(), res.x[:, 2, i], atol=1e-12)
+            np.testing.assert_array_equal(got[f"r_{name}"].get_ydata(), res.r[:, 2, i])
+            np.testing.assert_array_equal(got[name].get_xdata(), res.t)
     assert axes[1, 0].get_xlabel() == "Time (s)"
+    assert [axes[i, 0].get_ylabel() for i in range(2)] == ["alpha [deg]", "q [deg/s]"]
+    plt.close(cplt.figure)
 
 
 def test_tracking_plot_selects_channels(runs):
-    fig = plot_tracking({"A": runs["with"], "B": runs["without"]}, channels=[1])
-    axes = np.array(fig.axes).reshape(1, 2)
-    got = lines(axes[0, 1])
-    np.testing.assert_allclose(got["x[1]"].get_ydata(), runs["without"].x[:, 0, 1], atol=1e-12)
+    cplt = plot_tracking({"A": runs["with"], "B": runs["without"]}, channels=[1])
+    got = lines(cplt.axes[0, 1])
+    np.testing.assert_allclose(got["q"].get_ydata(), runs["without"].x[:, 0, 1], atol=1e-12)
     for bad in ([], [2], [0.5], "x"):
         with pytest.raises(InputError, match="channels"):
             plot_tracking(runs["with"], channels=bad)
@@ -62,10 +70,14 @@ def test_tracking_plot_selects_channels(runs):
 
 def test_error_and_control_plots_overlay_the_results(runs):
     pair = [runs["with"], runs["without"]]
+    ylabels = {
+        "e": ["e_alpha [deg]", "e_q [deg/s]"],
+        "u": ["deltaE [deg]", "deltaPTV [deg]"],
+    }
     for plot, name in ((plot_tracking_error, "e"), (plot_control, "u")):
-        fig = plot(pair)
-        assert len(fig.axes) == 2
-        for i, ax in enumerate(fig.axes):
+        cplt = plot(pair)
+        assert cplt.axes.shape == (2, 1)
+        for i, ax in enumerate(cplt.axes[:, 0]):
             got = lines(ax)
             assert set(got) == {"With EID", "Without EID"}
             np.testing.assert_array_equal(
@@ -74,19 +86,39 @@ def test_error_and_control_plots_overlay_the_results(runs):
             np.testing.assert_array_equal(
                 got["Without EID"].get_ydata(), runs["without"].signal(name)[:, 0, i]
             )
-            assert ax.get_ylabel() == f"{name}[{i}]"
+            assert ax.get_ylabel() == ylabels[name][i]
+            assert got["With EID"] in cplt.lines[i, 0]
+
+
+def test_plots_draw_on_given_axes_with_labels_title_and_style(runs):
+    fig, axes = plt.subplots(2, 1)
+    cplt = plot_control(
+        [runs["with"], runs["without"]], ax=axes, label=["mine", "theirs"], title="U", lw=3
+    )
+    assert cplt.figure is fig and cplt.axes[1, 0] is axes[1]
+    assert set(lines(axes[0])) == {"mine", "theirs"}
+    assert all(line.get_linewidth() == 3 for line in axes[0].get_lines())
+    assert fig.get_suptitle() == "U"
+    with pytest.raises(InputError) as err:
+        plot_control(runs["with"], ax=axes[0])  # one axes for two channels
+    assert err.value.argument == "ax"
+    with pytest.raises(InputError) as err:
+        plot_control(runs["with"], label=["a", "b"])  # two labels for one result
+    assert err.value.argument == "label"
+    plt.close(fig)
 
 
 def test_disturbance_and_comparison_plots(runs):
     res, sdo = runs["with"], runs["sdo"]
-    fig = plot_disturbance_estimates(res, path=1)
-    for i, ax in enumerate(fig.axes):
+    cplt = plot_disturbance_estimates(res, path=1)
+    for i, (ax, name) in enumerate(zip(cplt.axes[:, 0], ("deltaE", "deltaPTV"), strict=True)):
         got = lines(ax)
-        np.testing.assert_array_equal(got[f"d_eq[{i}]"].get_ydata(), res.d_eq[:, 1, i])
-        np.testing.assert_array_equal(got[f"w_hat[{i}]"].get_ydata(), res.w_hat[:, 1, i])
-        np.testing.assert_array_equal(got[f"ye[{i}]"].get_ydata(), res.ye[:, 1, i])
-    fig = plot_estimate_comparison(res, sdo, eid_estimate="w_hat")
-    for i, ax in enumerate(fig.axes):
+        np.testing.assert_array_equal(got[f"d_eq_{name}"].get_ydata(), res.d_eq[:, 1, i])
+        np.testing.assert_array_equal(got[f"w_hat_{name}"].get_ydata(), res.w_hat[:, 1, i])
+        np.testing.assert_array_equal(got[f"ye_{name}"].get_ydata(), res.ye[:, 1, i])
+        assert ax.get_ylabel() == f"{name} [deg]"
+    cplt = plot_estimate_comparison(res, sdo, eid_estimate="w_hat")
+    for i, ax in enumerate(cplt.axes[:, 0]):
         got = lines(ax)
         np.testing.assert_array_equal(got["EID"].get_ydata(), res.w_hat[:, 0, i])
         np.testing.assert_array_equal(got["SDO"].get_ydata(), sdo.d_hat[:, 0, i])
@@ -96,9 +128,9 @@ def test_disturbance_and_comparison_plots(runs):
 def test_ensemble_bands(runs, kind):
     st, res = runs["stats"], runs["with"]
     for source in (st, res):
-        fig = plot_ensemble(source, "e", kind=kind, k=2.0)
-        assert fig.axes[0].get_title() == "3 paths"
-        for i, ax in enumerate(fig.axes):
+        cplt = plot_ensemble(source, "e", kind=kind, k=2.0)
+        assert cplt.figure.get_suptitle() == "3 paths"
+        for i, ax in enumerate(cplt.axes[:, 0]):
             centre = ax.get_lines()[0].get_ydata()
             band = next(c for c in ax.collections if isinstance(c, PolyCollection))
             ys = band.get_paths()[0].vertices[:, 1]

@@ -1,31 +1,85 @@
-"""Every tutorial runs end to end in quick mode (short horizons, few paths, coarse grids)."""
+"""Every tutorial runs as a notebook in a Jupyter kernel, in quick mode, and shows its figures.
 
-import runpy
+The percent scripts are converted with jupytext and executed with nbclient, as Jupyter
+runs them (inline matplotlib backend). A code cell that draws must show a figure inline
+(an ``image/png`` output), and no cell may show a figure only as its text repr
+(``<Figure size ...>``). The numerical checks live in each tutorial's own assert cells.
+"""
+
+import re
 from pathlib import Path
 
-import matplotlib.pyplot as plt
 import pytest
 
+nbformat = pytest.importorskip("nbformat")
+jupytext = pytest.importorskip("jupytext")
+nbclient = pytest.importorskip("nbclient")
+
 TUTORIALS = sorted((Path(__file__).parent.parent / "tutorials").glob("[0-9]*.py"))
+# calls that draw: the toolbox's plot_* functions, python-control's *_plot, pyplot figures
+DRAWS = re.compile(r"\bplot_\w+\(|\b\w+_plot\(|\bplt\.(subplots|figure|plot)\(")
 
 
 def test_tutorials_exist():
-    assert [p.stem for p in TUTORIALS] == [
+    stems = [p.stem for p in TUTORIALS]
+    assert stems[:5] == [
         "01_frequency_design",
         "02_lmi_design",
         "03_simulation_monte_carlo",
         "04_reproduce_paper",
+        "05_design_your_plant",
     ]
 
 
+def test_draw_detection_is_not_vacuous():
+    assert DRAWS.search("cplt = plot_lowpass(mrc)")
+    assert DRAWS.search("control.bode_plot(sys)")
+    assert DRAWS.search("fig, ax = plt.subplots(2)")
+    assert not DRAWS.search("from eidmrc_toolbox.plots import (\n    plot_lowpass,\n)")
+
+
+def _draws(source: str) -> bool:
+    # imports and comments name plot functions without calling them
+    code = "\n".join(
+        line
+        for line in source.splitlines()
+        if not line.lstrip().startswith(("#", "from ", "import ")) and "import" not in line
+    )
+    return bool(DRAWS.search(code))
+
+
 @pytest.mark.parametrize("path", TUTORIALS, ids=[p.stem for p in TUTORIALS])
-def test_tutorial_runs_in_quick_mode(path, tmp_path, monkeypatch):
-    monkeypatch.setenv("EIDMRC_QUICK", "1")
-    monkeypatch.setenv("MPLBACKEND", "Agg")
-    monkeypatch.chdir(tmp_path)  # tutorials that write files write them here
+def test_tutorial_executes_as_a_notebook_with_inline_figures(path, tmp_path, monkeypatch):
     text = path.read_text(encoding="utf-8")
     assert "# %%" in text, "tutorials are percent-format scripts"
-    try:
-        runpy.run_path(str(path), run_name="__main__")
-    finally:
-        plt.close("all")
+    monkeypatch.setenv("EIDMRC_QUICK", "1")
+    monkeypatch.setenv("EIDMRC_OUT", str(tmp_path / "out"))  # tutorials write files here
+    monkeypatch.delenv("MPLBACKEND", raising=False)  # the kernel's inline backend
+    nb = jupytext.reads(text, fmt="py:percent")
+    work = tmp_path / "cwd"
+    work.mkdir()
+    client = nbclient.NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(work)}}
+    )
+    client.execute()
+    assert list(work.iterdir()) == [], "tutorials must not write to the working folder"
+    drawing = 0
+    for cell in nb.cells:
+        if cell.cell_type != "code":
+            continue
+        outputs = cell.get("outputs", [])
+        # an inline figure carries image/png beside its text/plain "<Figure size ...>"
+        texts = [
+            o.get("text", "") + str(o.get("data", {}).get("text/plain", ""))
+            for o in outputs
+            if "image/png" not in o.get("data", {})
+        ]
+        assert not any("<Figure size" in t for t in texts), (
+            f"a figure shown as text, not inline, in cell:\n{cell.source[:300]}"
+        )
+        if _draws(cell.source):
+            drawing += 1
+            assert any("image/png" in o.get("data", {}) for o in outputs), (
+                f"no inline figure in a cell that draws:\n{cell.source[:300]}"
+            )
+    assert drawing > 0, "every tutorial draws at least one figure"

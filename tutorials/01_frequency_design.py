@@ -16,11 +16,14 @@
 # * what does the cutoff trade?
 #
 # Set `EIDMRC_QUICK=1` for coarse grids (the test suite does). Figures are saved as
-# `01_*.png` in the working directory and shown inline when run as a notebook.
+# `01_*.png` in the output folder `OUT` (`$EIDMRC_OUT` or a temporary folder) and shown
+# inline when run as a notebook.
 
 # %%
 import os
+import tempfile
 import warnings
+from pathlib import Path
 
 import control
 import numpy as np
@@ -38,6 +41,9 @@ from eidmrc_toolbox.plots.frequency import (
 )
 
 QUICK = os.environ.get("EIDMRC_QUICK") == "1"
+# files go to $EIDMRC_OUT or a fresh temporary folder, never the working folder
+OUT = Path(os.environ.get("EIDMRC_OUT") or tempfile.mkdtemp(prefix="eidmrc_01_"))
+OUT.mkdir(parents=True, exist_ok=True)
 POINTS = 150 if QUICK else 2000  # log-spaced frequencies of the internal-model grid
 
 ex = f18()
@@ -60,13 +66,11 @@ print(Fe.input_labels, "->", Fe.output_labels, "| DC gain", np.round(np.diag(Fe.
 
 # %%
 fig_mrc = plot_lowpass(mrc).figure
-fig_mrc.savefig("01_mrc_bode.png")  # in the working directory
-fig_mrc  # noqa: B018 -- shown when run as a notebook
+fig_mrc.savefig(OUT / "01_mrc_bode.png")
 
 # %%
 fig_fe = plot_eid_filter(eid).figure
-fig_fe.savefig("01_eid_filter_bode.png")  # in the working directory
-fig_fe  # noqa: B018 -- shown when run as a notebook
+fig_fe.savefig(OUT / "01_eid_filter_bode.png")
 
 # %% [markdown]
 # ## 2. Bandwidth: where $|M_{rc}(j\omega)| \ge 1 - \mathrm{tol}$
@@ -136,8 +140,7 @@ print(
 
 # %%
 fig_im = plot_internal_model(mrc, omega, order=MAX_PADE_ORDER).figure
-fig_im.savefig("01_internal_model_bode.png")  # in the working directory
-fig_im  # noqa: B018 -- shown when run as a notebook
+fig_im.savefig(OUT / "01_internal_model_bode.png")
 
 # %% [markdown]
 # ## 5. The cutoff trade-off
@@ -151,9 +154,8 @@ table = cutoff_tradeoff(mrc.period, [25.0, 50.0, 100.0, 250.0, 500.0], harmonics
 print(table)
 
 # %%
-fig_tradeoff = plot_cutoff_tradeoff(table)
-fig_tradeoff.savefig("01_cutoff_tradeoff.png")  # in the working directory
-fig_tradeoff  # noqa: B018 -- shown when run as a notebook
+fig_tradeoff = plot_cutoff_tradeoff(table).figure
+fig_tradeoff.savefig(OUT / "01_cutoff_tradeoff.png")
 
 # %% [markdown]
 # ## 6. The EID estimator

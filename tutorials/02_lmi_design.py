@@ -23,10 +23,12 @@
 #   vacuous (15) and the $\beta$-relaxation of (16).
 #
 # Set `EIDMRC_QUICK=1` for a short run (the test suite does). The figure is saved as
-# `02_cutoff_sweep.png` in the working directory.
+# `02_cutoff_sweep.png` in the output folder `OUT` (`$EIDMRC_OUT` or a temporary folder).
 
 # %%
 import os
+import tempfile
+from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -39,6 +41,9 @@ from eidmrc_toolbox.lmi import mean_square_lmi
 from eidmrc_toolbox.spectrum import delay_independent_check
 
 QUICK = os.environ.get("EIDMRC_QUICK") == "1"
+# files go to $EIDMRC_OUT or a fresh temporary folder, never the working folder
+OUT = Path(os.environ.get("EIDMRC_OUT") or tempfile.mkdtemp(prefix="eidmrc_02_"))
+OUT.mkdir(parents=True, exist_ok=True)
 SWEEP_POINTS = 8 if QUICK else 40
 
 ex = f18()
@@ -213,7 +218,7 @@ ax.set_ylabel("gain norm (feasible points)")
 ax.set_title("F-18: certified gains under cap 100, decay 1e-3")
 ax.legend()
 fig.tight_layout()
-fig.savefig("02_cutoff_sweep.png", dpi=110)
+fig.savefig(OUT / "02_cutoff_sweep.png", dpi=110)
 print(
     f"feasible at {int(sw.feasible.sum())} of {sw.scales.size} scales; "
     f"median re-solve {1e3 * np.median(sw.wall_times):.1f} ms"

@@ -15,10 +15,13 @@
 # * compares the EID estimate with the stochastic-disturbance-observer baseline (Fig. 7).
 #
 # Set `EIDMRC_QUICK=1` for a short horizon, a coarse step and few paths (the test suite
-# does). Figures are saved as `03_*.png` in the working directory.
+# does). Figures are saved as `03_*.png` in the output folder `OUT` (`$EIDMRC_OUT` or a
+# temporary folder).
 
 # %%
 import os
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -36,6 +39,9 @@ from eidmrc_toolbox.sdo import simulate_sdo
 from eidmrc_toolbox.simulate import eid_mrc_system, simulate, simulate_ensemble
 
 QUICK = os.environ.get("EIDMRC_QUICK") == "1"
+# files go to $EIDMRC_OUT or a fresh temporary folder, never the working folder
+OUT = Path(os.environ.get("EIDMRC_OUT") or tempfile.mkdtemp(prefix="eidmrc_03_"))
+OUT.mkdir(parents=True, exist_ok=True)
 T_FINAL = 20.0 if QUICK else 60.0  # the ramps start at 15 s (and stop at 45 s)
 DT = 1e-3 if QUICK else 1e-4
 N_PATHS = 8 if QUICK else 200
@@ -74,16 +80,14 @@ for w in WINDOWS:
     a, b = (runs[k].rms(w)[0] for k in runs)
     print(f"[{w[0]:4.0f}, {w[1]:4.0f}) | {a[0]:.4f} {a[1]:.4f}     | {b[0]:.4f} {b[1]:.4f}")
 
-fig_track = plot_tracking(runs)
-fig_track.savefig("03_tracking.png")
-fig_track  # noqa: B018 -- shown when run as a notebook
+fig_track = plot_tracking(runs).figure
+fig_track.savefig(OUT / "03_tracking.png")
 
 # %%
-fig_err = plot_tracking_error(runs)
-fig_err.savefig("03_tracking_error.png")
-fig_u = plot_control(runs)
-fig_u.savefig("03_control.png")
-fig_err  # noqa: B018 -- shown when run as a notebook
+fig_err = plot_tracking_error(runs).figure
+fig_err.savefig(OUT / "03_tracking_error.png")
+fig_u = plot_control(runs).figure
+fig_u.savefig(OUT / "03_control.png")
 
 # %% [markdown]
 # ## 3. Disturbance estimates (Fig. 4)
@@ -93,9 +97,8 @@ fig_err  # noqa: B018 -- shown when run as a notebook
 # $B_2 = B_1$, so $d_{eq} = w_d$). The estimates also contain $H_f$ and the noise.
 
 # %%
-fig_d = plot_disturbance_estimates(runs["With EID"])
-fig_d.savefig("03_disturbance_estimates.png")
-fig_d  # noqa: B018 -- shown when run as a notebook
+fig_d = plot_disturbance_estimates(runs["With EID"]).figure
+fig_d.savefig(OUT / "03_disturbance_estimates.png")
 
 # %% [markdown]
 # ## 4. The integrator against Euler-Maruyama
@@ -135,9 +138,8 @@ for row in stats.window_table("e"):
         "worst peak:",
         np.round(row["peak_max"], 3),
     )
-fig_band = plot_ensemble(stats, "e", kind="quantile")
-fig_band.savefig("03_ensemble_error_band.png")
-fig_band  # noqa: B018 -- shown when run as a notebook
+fig_band = plot_ensemble(stats, "e", kind="quantile").figure
+fig_band.savefig(OUT / "03_ensemble_error_band.png")
 
 # %% [markdown]
 # ## 6. EID against the SDO baseline (Fig. 7)
@@ -158,6 +160,5 @@ for label, est in (("EID ye", eid_run.ye), ("EID w_hat", eid_run.w_hat), ("SDO d
     print(f"{label:>9}: RMS estimation error on {window} = {np.round(err, 3)}")
 static = ex.sdo.V @ np.linalg.solve(ex.sdo.error_matrix(ex.plant), ex.sdo.L @ ex.plant.B1)
 print("SDO steady-state map d -> d_hat for a constant d:\n", np.round(static, 4))
-fig_cmp = plot_estimate_comparison(eid_run, sdo)
-fig_cmp.savefig("03_eid_vs_sdo.png")
-fig_cmp  # noqa: B018 -- shown when run as a notebook
+fig_cmp = plot_estimate_comparison(eid_run, sdo).figure
+fig_cmp.savefig(OUT / "03_eid_vs_sdo.png")

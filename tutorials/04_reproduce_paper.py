@@ -8,18 +8,21 @@
 # JSON summary (RMS and peak tracking errors per window, estimation errors, stability).
 #
 # Set `EIDMRC_QUICK=1` for a 20 s horizon at `dt = 1e-3` (the test suite does); the full run
-# is 60 s at `dt = 1e-4`. Output goes to `./reproduction` in the working directory.
+# is 60 s at `dt = 1e-4`. Output goes to `$EIDMRC_OUT` or a fresh temporary folder, never
+# the working folder.
 
 # %%
 import os
+import tempfile
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from eidmrc_toolbox.reproduce import reproduce_f18
 
 QUICK = os.environ.get("EIDMRC_QUICK") == "1"
-OUT = Path("reproduction")
+OUT = Path(os.environ.get("EIDMRC_OUT") or tempfile.mkdtemp(prefix="eidmrc_04_"))
 summary = reproduce_f18(OUT, gains="both", quick=QUICK, progress=print)
 
 # %% [markdown]
@@ -65,8 +68,13 @@ for label, gs in summary["gain_sets"].items():
     print(f"{label:>6} EID ye :", np.round(gs["estimation_rms"]["eid_ye"], 3))
 
 # %% [markdown]
-# The figures are in `reproduction/paper/` and `reproduction/design/`:
+# The figures are in `OUT/paper/` and `OUT/design/`; Figs. 2 and 7 of the designed gains:
 
 # %%
 for label, gs in summary["gain_sets"].items():
     print(label, gs["figures"])
+fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+for ax, name in zip(axes, ("fig2_tracking_r1.png", "fig7_eid_vs_sdo.png"), strict=True):
+    ax.imshow(plt.imread(OUT / "design" / name))
+    ax.set_axis_off()
+fig.tight_layout()

@@ -1,7 +1,10 @@
 """The F-18 example of Section IV of the paper (Mach 0.7, 14 000 ft, longitudinal).
 
-States ``x = [alpha, q]`` (angle of attack, pitch rate); inputs
-``u = [deltaE, deltaPTV]`` (elevator, pitch thrust-vectoring nozzle).
+States ``x = [alpha, q]`` (angle of attack [deg], pitch rate [deg/s]); inputs
+``u = [deltaE, deltaPTV]`` (symmetric elevator and pitch thrust-vectoring nozzle
+positions [deg]). The paper's figures label the angle of attack in degrees; the
+model's signals are named and unit-labelled accordingly (:data:`STATES`,
+:data:`INPUTS`, :data:`UNITS`).
 
 Interpretations (the paper's text leaves these open):
 
@@ -27,7 +30,11 @@ from ..scenario import Scenario
 from ..sdo import SDOParameters
 from ..signals import Ramp, Sinusoid, Stack
 
-__all__ = ["AS", "B1", "A", "C", "F18Scenario", "f18"]
+__all__ = ["AS", "B1", "INPUTS", "STATES", "UNITS", "A", "C", "F18Scenario", "f18"]
+
+STATES = ("alpha", "q")
+INPUTS = ("deltaE", "deltaPTV")
+UNITS = {"alpha": "deg", "q": "deg/s", "deltaE": "deg", "deltaPTV": "deg"}
 
 A = np.array([[-1.175, 0.9871], [-8.458, -0.8776]])
 B1 = np.array([[-0.194, -0.0359], [-19.29, -3.803]])
@@ -102,6 +109,9 @@ def f18(*, hf_direction=(1.0, 1.0), hf_gain: float = 0.1, t_final: float = 60.0)
         AS=AS,
         nonlinearity=LinearStateCoupling(hf_gain, 0, hf_direction),
         name="F-18",
+        states=STATES,
+        inputs=INPUTS,
+        units=UNITS,
     )
     reference = Stack((Sinusoid(0.5, np.pi), Sinusoid(2.0, np.pi, phase=np.pi / 2)))
     disturbance = Stack((Ramp(2.9, 15.0, 45.0), Ramp(0.6, 15.0, 45.0)))

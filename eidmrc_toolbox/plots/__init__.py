@@ -1,8 +1,9 @@
 """Plots: frequency responses, loop shaping and time responses.
 
-Frequency and loop-shaping plots return python-control ``ControlPlot`` objects
-(or matplotlib Figures for tables); time plots return matplotlib Figures built
-without pyplot.
+Every plot returns a python-control ``ControlPlot`` (``.figure``, ``.axes``,
+``.lines``) drawn on a new pyplot figure, so Jupyter shows it inline, or on the
+axes passed as ``ax=``; all take ``label=``, ``title=`` and line keywords.
+Scripts that only save files close the figure: ``plt.close(cplt.figure)``.
 """
 
 from .frequency import plot_cutoff_tradeoff, plot_eid_filter, plot_internal_model, plot_lowpass

@@ -1,11 +1,11 @@
 """Frequency-domain plots: Bode of ``Mrc``, ``Fe`` and the internal model; cutoff trade-off.
 
-The Bode plots return python-control ``ControlPlot`` objects (``.figure``,
-``.axes``, ``.lines``); the trade-off plot returns a matplotlib ``Figure``.
-Decoupled blocks (diagonal responses) are drawn as overlaid per-channel curves
-in one magnitude/phase pair; coupled ones as python-control's MIMO grid.
-Every plot draws on a new ``matplotlib.figure.Figure`` that pyplot does not
-track: nothing accumulates in long runs, and ``fig.savefig`` works headless.
+Every plot returns a python-control ``ControlPlot`` (``.figure``, ``.axes``,
+``.lines``), draws on a new pyplot figure (shown inline in Jupyter) or on the
+axes given as ``ax=``, and takes ``label=``, ``title=`` (``False`` for none) and
+matplotlib line keywords. Decoupled blocks (diagonal responses) are drawn as
+overlaid per-channel curves in one magnitude/phase pair; coupled ones as
+python-control's MIMO grid.
 """
 
 from __future__ import annotations
@@ -14,18 +14,19 @@ import warnings
 
 import control
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from ..eid import EIDFilter
-from ..errors import InputError, PadeRangeWarning
+from ..errors import PadeRangeWarning
 from ..frequency import CutoffTradeoff
 from ..mrc import DEFAULT_PADE_ORDER, MRC, PADE_TOL, as_omega, pade_validity
+from ._figure import check_type, finish, labels_for, line_array, new_axes
 
 __all__ = ["plot_cutoff_tradeoff", "plot_eid_filter", "plot_internal_model", "plot_lowpass"]
 
 
-def plot_lowpass(mrc: MRC, omega=None, *, tol: float = 0.05) -> control.ControlPlot:
+def plot_lowpass(
+    mrc: MRC, omega=None, *, tol: float = 0.05, ax=None, label=None, title=None, **kwargs
+) -> control.ControlPlot:
     """Bode plot of ``Mrc(s) = wm (sI + wm)^{-1}`` with each channel's band marked.
 
     Parameters
@@ -36,6 +37,14 @@ def plot_lowpass(mrc: MRC, omega=None, *, tol: float = 0.05) -> control.ControlP
     tol : float
         Tolerance of the band ``|Mrc| >= 1 - tol`` (:meth:`MRC.bandwidth`), drawn
         as dotted vertical lines (diagonal ``wm`` only).
+    ax : array of matplotlib Axes, optional
+        Axes to draw on (2 x 1 for diagonal ``wm``, ``2k x k`` otherwise).
+    label : str or sequence of str, optional
+        Curve labels, one per channel.
+    title : str or False, optional
+        Figure title; default a description of the block.
+    **kwargs
+        Passed to ``control.bode_plot`` (line properties).
 
     Returns
     -------
@@ -43,21 +52,22 @@ def plot_lowpass(mrc: MRC, omega=None, *, tol: float = 0.05) -> control.ControlP
         ``lines[0, 0][i]`` is the magnitude of channel ``i``, ``lines[1, 0][i]`` its
         phase (deg) when ``wm`` is diagonal; a ``2k x k`` grid otherwise.
     """
-    _check_type("mrc", mrc, MRC)
+    check_type("mrc", mrc, MRC)
     w = _default_omega(mrc, omega)
     data = mrc.lowpass_response(w)
     labels = [f"Mrc[{i}], wm = {mrc.wm[i, i]:.4g}" for i in range(mrc.channels)]
-    cplt = _bode(data, w, "Mrc", labels, mrc.lowpass())
+    cplt = _bode(data, w, "Mrc", labels, mrc.lowpass(), ax, label, kwargs)
     if mrc.is_diagonal:
         for line, bw in zip(cplt.lines[0, 0], mrc.bandwidth(tol), strict=True):
-            for ax in cplt.axes[:, 0]:
-                ax.axvline(bw, color=line.get_color(), linestyle=":", linewidth=1)
+            for a in cplt.axes[:, 0]:
+                a.axvline(bw, color=line.get_color(), linestyle=":", linewidth=1)
     band = f" (dotted: |Mrc| >= {1 - tol:g})" if mrc.is_diagonal else ""
-    _set_title(cplt, f"Mrc(s) = wm (sI + wm)^-1{band}")
-    return cplt
+    return finish(cplt.axes, cplt.lines, title, f"Mrc(s) = wm (sI + wm)^-1{band}")
 
 
-def plot_eid_filter(eid: EIDFilter, omega=None) -> control.ControlPlot:
+def plot_eid_filter(
+    eid: EIDFilter, omega=None, *, ax=None, label=None, title=None, **kwargs
+) -> control.ControlPlot:
     """Bode plot of the EID filter ``Fe(s) = Ce (sI - Ae)^{-1} Be``.
 
     Parameters
@@ -65,13 +75,21 @@ def plot_eid_filter(eid: EIDFilter, omega=None) -> control.ControlPlot:
     eid : EIDFilter
     omega : array_like, optional
         Frequencies (rad/s); default 500 points two decades around ``|eig(Ae)|``.
+    ax : array of matplotlib Axes, optional
+        Axes to draw on (2 x 1 for a diagonal ``Fe``, ``2m x m`` otherwise).
+    label : str or sequence of str, optional
+        Curve labels, one per channel.
+    title : str or False, optional
+        Figure title; default "EID filter Fe(s)".
+    **kwargs
+        Passed to ``control.bode_plot`` (line properties).
 
     Returns
     -------
     control.ControlPlot
         Per-channel overlay when ``Fe`` is diagonal, MIMO grid otherwise.
     """
-    _check_type("eid", eid, EIDFilter)
+    check_type("eid", eid, EIDFilter)
     if omega is None:
         poles = np.abs(np.linalg.eigvals(eid.Ae))
         w = np.geomspace(poles.min() / 100.0, poles.max() * 100.0, 500)
@@ -80,9 +98,8 @@ def plot_eid_filter(eid: EIDFilter, omega=None) -> control.ControlPlot:
     sys = eid.system()
     data = control.frequency_response(sys, w).frdata
     labels = [f"Fe[{i}]" for i in range(eid.m)]
-    cplt = _bode(data, w, "Fe", labels, sys)
-    _set_title(cplt, "EID filter Fe(s)")
-    return cplt
+    cplt = _bode(data, w, "Fe", labels, sys, ax, label, kwargs)
+    return finish(cplt.axes, cplt.lines, title, "EID filter Fe(s)")
 
 
 def plot_internal_model(
@@ -91,6 +108,9 @@ def plot_internal_model(
     *,
     order: int | None = DEFAULT_PADE_ORDER,
     tol: float = PADE_TOL,
+    ax=None,
+    title=None,
+    **kwargs,
 ) -> control.ControlPlot:
     """Bode plot of the internal model ``1/(1 - Mrc e^{-sP})``: exact, and Padé overlaid.
 
@@ -110,13 +130,19 @@ def plot_internal_model(
         Padé order; ``None`` draws the exact model only.
     tol : float
         Padé tolerance for the validity marker.
+    ax : array of matplotlib Axes, optional
+        2 x 1 axes (magnitude, phase) to draw on.
+    title : str or False, optional
+        Figure title; default a description of the model.
+    **kwargs
+        Passed to ``control.bode_plot`` (line properties).
 
     Returns
     -------
     control.ControlPlot
         ``lines[0, 0]`` holds, per channel, the exact then (if drawn) the Padé magnitude.
     """
-    _check_type("mrc", mrc, MRC)
+    check_type("mrc", mrc, MRC)
     w = mrc.frequency_grid() if omega is None else as_omega(omega)
     exact = mrc.internal_model("exact", w).frdata
     systems, labels = [], []
@@ -131,12 +157,13 @@ def plot_internal_model(
         if pade is not None:
             systems.append(_siso(pade[i, i], w, f"pade[{i}]"))
             labels.append(f"Padé {order}, channel {i}")
-    cplt = control.bode_plot(systems, label=labels, title=False, ax=_new_axes(2, 1))
+    axes = new_axes(2, 1, ax=ax, figsize=(6.4, 4.8), constrained=False)
+    cplt = control.bode_plot(systems, label=labels, title=False, ax=axes, **kwargs)
     if pade is not None:
         _style_pairs(cplt)
         valid = pade_validity(order, mrc.period, tol)
-        for ax in cplt.axes[:, 0]:
-            ax.axvline(valid, color="k", linestyle="-.", linewidth=1)
+        for a in cplt.axes[:, 0]:
+            a.axvline(valid, color="k", linestyle="-.", linewidth=1)
         cplt.axes[0, 0].annotate(
             f"Padé {order} valid to {valid:.3g} rad/s",
             xy=(valid, 0.95),
@@ -145,39 +172,52 @@ def plot_internal_model(
             va="top",
             fontsize=8,
         )
-    _set_title(cplt, f"Internal model 1/(1 - Mrc(s) e^(-sP)), P = {mrc.period:g} s")
-    return cplt
+    return finish(
+        cplt.axes,
+        cplt.lines,
+        title,
+        f"Internal model 1/(1 - Mrc(s) e^(-sP)), P = {mrc.period:g} s",
+    )
 
 
-def plot_cutoff_tradeoff(table: CutoffTradeoff) -> Figure:
+def plot_cutoff_tradeoff(
+    table: CutoffTradeoff, *, ax=None, label=None, title=None, **kwargs
+) -> control.ControlPlot:
     """Harmonic attenuation and phase lag versus harmonic number, one curve per cutoff.
 
     Parameters
     ----------
     table : CutoffTradeoff
         From :func:`~eidmrc_toolbox.frequency.cutoff_tradeoff`.
+    ax : array of two matplotlib Axes, optional
+        Axes to draw on; default a new figure.
+    label : sequence of str, optional
+        Curve labels, one per cutoff.
+    title : str or False, optional
+        Figure title; default a description of the trade-off.
+    **kwargs
+        Line properties.
 
     Returns
     -------
-    matplotlib.figure.Figure
-        Axes 0: ``|1 - Mrc(j h w0)|`` (log scale); axes 1: phase lag (deg). Legend
-        entries give each cutoff's band ``w_c`` and delay phase ``w_c P``.
+    control.ControlPlot
+        ``axes[0, 0]``: ``|1 - Mrc(j h w0)|`` (log scale); ``axes[0, 1]``: phase
+        lag (deg). Legend entries give each cutoff's band ``w_c`` and delay
+        phase ``w_c P``.
     """
-    _check_type("table", table, CutoffTradeoff)
-    fig = Figure(figsize=(10, 4), layout="constrained")
-    FigureCanvasAgg(fig)
-    ax_att, ax_lag = fig.subplots(1, 2)
-    for c, bw, ph, att, lag in zip(
-        table.cutoffs,
-        table.bandwidth,
-        table.delay_phase_in_band,
-        table.attenuation,
-        table.phase_lag,
-        strict=True,
+    check_type("table", table, CutoffTradeoff)
+    axes = new_axes(1, 2, ax=ax, figsize=(10, 4), sharex=False)
+    ax_att, ax_lag = axes[0]
+    default = [
+        f"wm = {c:.4g} (w_c = {bw:.3g} rad/s, w_c P = {ph:.3g} rad)"
+        for c, bw, ph in zip(table.cutoffs, table.bandwidth, table.delay_phase_in_band, strict=True)
+    ]
+    for curve, att, lag in zip(
+        labels_for(label, default), table.attenuation, table.phase_lag, strict=True
     ):
-        label = f"wm = {c:.4g} (w_c = {bw:.3g} rad/s, w_c P = {ph:.3g} rad)"
-        ax_att.semilogy(table.harmonics, att, "o-", label=label)
-        ax_lag.plot(table.harmonics, np.degrees(lag), "o-", label=label)
+        style = {"marker": "o", **kwargs}
+        ax_att.semilogy(table.harmonics, att, label=curve, **style)
+        ax_lag.plot(table.harmonics, np.degrees(lag), label=curve, **style)
     ax_att.set(
         xlabel="harmonic number h",
         ylabel="|1 - Mrc(j h w0)|",
@@ -188,35 +228,33 @@ def plot_cutoff_tradeoff(table: CutoffTradeoff) -> Figure:
         ax.set_xticks(table.harmonics)
         ax.grid(True, which="both", alpha=0.3)
     ax_att.legend(fontsize=7)
-    fig.suptitle(
+    default_title = (
         f"MRC cutoff trade-off, P = {table.period:g} s: precision vs band |Mrc| >= "
         f"{1 - table.tol:g}"
     )
-    return fig
+    return finish(axes, line_array(axes), title, default_title)
 
 
 # helpers ------------------------------------------------------------------------------
-def _bode(data: np.ndarray, w: np.ndarray, name: str, labels, sys) -> control.ControlPlot:
+def _bode(
+    data: np.ndarray, w: np.ndarray, name: str, labels, sys, ax, label, kwargs
+) -> control.ControlPlot:
     # Diagonal responses: overlay the k SISO channels; coupled: the full MIMO grid.
     k = data.shape[0]
     off = data[~np.eye(k, dtype=bool)]
     if data.shape[0] == data.shape[1] and np.all(off == 0):
         systems = [_siso(data[i, i], w, f"{name}[{i}]") for i in range(k)]
-        return control.bode_plot(systems, label=labels, title=False, ax=_new_axes(2, 1))
+        axes = _bode_axes(2, 1, ax)
+        curves = labels_for(label, labels)
+        return control.bode_plot(systems, label=curves, title=False, ax=axes, **kwargs)
     frd = control.frd(data, w, inputs=sys.input_labels, outputs=sys.output_labels, name=name)
-    return control.bode_plot(frd, label=name, title=False, ax=_new_axes(2 * k, k))
+    (curve,) = labels_for(label, [name])
+    return control.bode_plot(frd, label=curve, title=False, ax=_bode_axes(2 * k, k, ax), **kwargs)
 
 
-def _new_axes(rows: int, cols: int) -> np.ndarray:
-    fig = Figure(figsize=(6.4 + 2.0 * (cols - 1), 4.8 + 1.6 * (rows - 2)))
-    FigureCanvasAgg(fig)  # python-control's layout code asks the canvas for a renderer
-    return fig.subplots(rows, cols, sharex=True, squeeze=False)
-
-
-def _set_title(cplt: control.ControlPlot, title: str) -> None:
-    # Not ControlPlot.set_plot_title: it calls plt.tight_layout() on pyplot's current figure.
-    cplt.figure.suptitle(title)
-    cplt.figure.tight_layout()
+def _bode_axes(rows: int, cols: int, ax) -> np.ndarray:
+    size = (6.4 + 2.0 * (cols - 1), 4.8 + 1.6 * (rows - 2))
+    return new_axes(rows, cols, ax=ax, figsize=size, constrained=False)
 
 
 def _siso(values: np.ndarray, w: np.ndarray, name: str) -> control.FrequencyResponseData:
@@ -238,10 +276,3 @@ def _default_omega(mrc: MRC, omega) -> np.ndarray:
         return as_omega(omega)
     cut = np.abs(np.linalg.eigvals(mrc.wm))
     return np.geomspace(cut.min() / 100.0, cut.max() * 100.0, 500)
-
-
-def _check_type(name: str, value, cls) -> None:
-    if not isinstance(value, cls):
-        raise InputError(
-            f"{name} must be a {cls.__name__}; got {type(value).__name__}", argument=name
-        )

@@ -1,9 +1,8 @@
 """Loop-shaping plots of the exact-delay EID-MRC loop.
 
-``sigma(S)``, ``sigma(T)`` at the plant input and the closed-loop responses
-return python-control ``ControlPlot`` objects; the loop-at-a-time gains a
-``ControlPlot`` from ``control.bode_plot``; the harmonic table a matplotlib
-``Figure``. Every plot draws on a new ``Figure`` that pyplot does not track.
+Every plot returns a python-control ``ControlPlot``, draws on a new pyplot
+figure (shown inline in Jupyter) or on the axes given as ``ax=``, and takes
+``label=``, ``title=`` (``False`` for none) and matplotlib line keywords.
 
 Note: ``control.singular_values_plot`` given an FRD plots ``|frdata|`` as if it
 were already a singular-value response, so the responses are passed through
@@ -14,11 +13,10 @@ from __future__ import annotations
 
 import control
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from ..errors import InputError
 from ..loop_response import HarmonicTracking, LoopResponse, LoopShape
+from ._figure import check_type, finish, labels_for, new_axes
 
 __all__ = [
     "plot_harmonic_tracking",
@@ -28,32 +26,30 @@ __all__ = [
 ]
 
 
-def _axes(rows: int, cols: int = 1, size=(6.4, 4.8)) -> np.ndarray:
-    fig = Figure(figsize=size)
-    FigureCanvasAgg(fig)  # python-control's layout code asks the canvas for a renderer
-    return fig.subplots(rows, cols, sharex=True, squeeze=False)
+def _axes(rows: int, ax) -> np.ndarray:
+    return new_axes(rows, 1, ax=ax, figsize=(6.4, 4.8), constrained=False)
 
 
-def _check(name: str, value, cls) -> None:
-    if not isinstance(value, cls):
-        raise InputError(
-            f"{name} must be a {cls.__name__}; got {type(value).__name__}", argument=name
-        )
+_check = check_type
 
 
-def _title(cplt: control.ControlPlot, text: str) -> None:
-    # Not ControlPlot.set_plot_title: it calls plt.tight_layout() on pyplot's figure.
-    cplt.figure.suptitle(text)
-    cplt.figure.tight_layout()
-
-
-def plot_sensitivities(shape: LoopShape) -> control.ControlPlot:
+def plot_sensitivities(
+    shape: LoopShape, *, ax=None, label=None, title=None, **kwargs
+) -> control.ControlPlot:
     """Singular values of ``S`` and ``T`` at the plant input, peaks marked.
 
     Parameters
     ----------
     shape : LoopShape
         From :func:`~eidmrc_toolbox.loop_response.loop_shape`.
+    ax : matplotlib Axes, optional
+        Axes to draw on; default a new pyplot figure.
+    label : sequence of two str, optional
+        Curve labels; default ``("S", "T")``.
+    title : str or False, optional
+        Figure title; default with the disk margin.
+    **kwargs
+        Passed to ``control.singular_values_plot``.
 
     Returns
     -------
@@ -62,9 +58,9 @@ def plot_sensitivities(shape: LoopShape) -> control.ControlPlot:
         those of ``T``; the peaks are drawn as markers with the disk margin in the title.
     """
     _check("shape", shape, LoopShape)
-    ax = _axes(1)
     resp = control.singular_values_response([shape.S, shape.T])
-    cplt = control.singular_values_plot(resp, ax=ax, label=["S", "T"], title=False)
+    curves = labels_for(label, ["S", "T"])
+    cplt = control.singular_values_plot(resp, ax=_axes(1, ax), label=curves, title=False, **kwargs)
     a = cplt.axes[0, 0]
     a.plot(
         [shape.peak_S_frequency],
@@ -81,15 +77,18 @@ def plot_sensitivities(shape: LoopShape) -> control.ControlPlot:
         label=f"max sigma(T) = {shape.peak_T:.3g}",
     )
     a.legend(loc="best", fontsize="small")
-    _title(
-        cplt,
+    return finish(
+        cplt.axes,
+        cplt.lines,
+        title,
         f"Plant-input sensitivities (disk margin {shape.disk_margin:.3g}, "
         f"{shape.disk_phase_margin:.3g} deg)",
     )
-    return cplt
 
 
-def plot_loop_gains(shape: LoopShape, channels=None) -> control.ControlPlot:
+def plot_loop_gains(
+    shape: LoopShape, channels=None, *, ax=None, label=None, title=None, **kwargs
+) -> control.ControlPlot:
     """Bode plot of the loop-at-a-time gains ``L_i`` (channel ``i`` open, others closed).
 
     Gain and phase crossovers of the reported margins are marked on the magnitude plot.
@@ -99,6 +98,14 @@ def plot_loop_gains(shape: LoopShape, channels=None) -> control.ControlPlot:
     shape : LoopShape
     channels : sequence of int, optional
         Which input channels; default all.
+    ax : array of two matplotlib Axes, optional
+        Magnitude and phase axes; default a new pyplot figure.
+    label : str or sequence of str, optional
+        Curve labels, one per channel; default ``L0``, ``L1``, ...
+    title : str or False, optional
+        Figure title.
+    **kwargs
+        Passed to ``control.bode_plot``.
 
     Returns
     -------
@@ -108,7 +115,8 @@ def plot_loop_gains(shape: LoopShape, channels=None) -> control.ControlPlot:
     _check("shape", shape, LoopShape)
     chans = range(shape.L.ninputs) if channels is None else list(channels)
     loops = [shape.loop_at_a_time(i) for i in chans]
-    cplt = control.bode_plot(loops, label=[f"L{i}" for i in chans], ax=_axes(2), title=False)
+    curves = labels_for(label, [f"L{i}" for i in chans])
+    cplt = control.bode_plot(loops, label=curves, ax=_axes(2, ax), title=False, **kwargs)
     mag = cplt.axes[0, 0]
     for j, i in enumerate(chans):
         ch = shape.channels[i]
@@ -130,11 +138,20 @@ def plot_loop_gains(shape: LoopShape, channels=None) -> control.ControlPlot:
                 label=f"L{i}: GM {ch.gain_margin:.4g}",
             )
     mag.legend(loc="best", fontsize="small")
-    _title(cplt, "Loop gain at the plant input, one channel at a time")
-    return cplt
+    return finish(
+        cplt.axes, cplt.lines, title, "Loop gain at the plant input, one channel at a time"
+    )
 
 
-def plot_loop_response(response: LoopResponse, harmonics: int = 10) -> control.ControlPlot:
+def plot_loop_response(
+    response: LoopResponse,
+    harmonics: int = 10,
+    *,
+    ax=None,
+    label=None,
+    title=None,
+    **kwargs,
+) -> control.ControlPlot:
     """Singular values of ``r -> e`` and ``wd -> e``, the first harmonics marked.
 
     Parameters
@@ -143,6 +160,14 @@ def plot_loop_response(response: LoopResponse, harmonics: int = 10) -> control.C
         From :func:`~eidmrc_toolbox.loop_response.loop_response`.
     harmonics : int
         Number of harmonics ``h 2 pi / P`` drawn as dotted vertical lines.
+    ax : matplotlib Axes, optional
+        Axes to draw on; default a new pyplot figure.
+    label : sequence of two str, optional
+        Curve labels; default ``("r -> e", "wd -> e")``.
+    title : str or False, optional
+        Figure title; default a description of the loop.
+    **kwargs
+        Passed to ``control.singular_values_plot``.
 
     Returns
     -------
@@ -159,17 +184,24 @@ def plot_loop_response(response: LoopResponse, harmonics: int = 10) -> control.C
             f"harmonics must be a non-negative integer; got {harmonics!r}", argument="harmonics"
         )
     resp = control.singular_values_response([response.r_to_e, response.wd_to_e])
-    cplt = control.singular_values_plot(resp, ax=_axes(1), label=["r -> e", "wd -> e"], title=False)
+    curves = labels_for(label, ["r -> e", "wd -> e"])
+    cplt = control.singular_values_plot(resp, ax=_axes(1, ax), label=curves, title=False, **kwargs)
     a = cplt.axes[0, 0]
     w0 = 2 * np.pi / response.period
     for h in range(1, harmonics + 1):
         a.axvline(h * w0, color="0.7", linestyle=":", linewidth=0.8)
     mode = "with EID" if response.with_eid else "without EID"
-    _title(cplt, f"Closed loop, exact delay ({response.tracking} tracking, {mode})")
-    return cplt
+    return finish(
+        cplt.axes,
+        cplt.lines,
+        title,
+        f"Closed loop, exact delay ({response.tracking} tracking, {mode})",
+    )
 
 
-def plot_harmonic_tracking(*tables: HarmonicTracking, labels=None) -> Figure:
+def plot_harmonic_tracking(
+    *tables: HarmonicTracking, labels=None, ax=None, title=None, **kwargs
+) -> control.ControlPlot:
     """Bar chart of ``|S_re,ii|`` per channel and ``||S_wde||`` at each harmonic.
 
     Parameters
@@ -178,12 +210,19 @@ def plot_harmonic_tracking(*tables: HarmonicTracking, labels=None) -> Figure:
         One or more (e.g. with and without EID) on the same harmonics.
     labels : sequence of str, optional
         One per table; default "with EID" / "without EID".
+    ax : array of two matplotlib Axes, optional
+        Axes to draw on; default a new pyplot figure.
+    title : str or False, optional
+        Figure title; default with the fundamental frequency.
+    **kwargs
+        Bar properties (e.g. ``alpha``).
 
     Returns
     -------
-    matplotlib.figure.Figure
-        Left axes: tracking error per channel (log scale); right: disturbance gain.
-        Bars are grouped by harmonic, in the order table, channel.
+    control.ControlPlot
+        ``axes[0, 0]``: tracking error per channel (log scale); ``axes[0, 1]``:
+        disturbance gain. Bars are grouped by harmonic, in the order table,
+        channel; ``lines[0, j]`` holds the bar containers of axes ``j``.
     """
     if not tables:
         raise InputError("give at least one HarmonicTracking", argument="tables")
@@ -197,20 +236,25 @@ def plot_harmonic_tracking(*tables: HarmonicTracking, labels=None) -> Figure:
         raise InputError("labels must have one entry per table", argument="labels")
     h = tables[0].harmonics
     k = tables[0].S_re.shape[1]
-    fig = Figure(figsize=(10, 4), layout="constrained")
-    FigureCanvasAgg(fig)
-    ax_e, ax_d = fig.subplots(1, 2)
+    axes = new_axes(1, 2, ax=ax, figsize=(10, 4), sharex=False)
+    ax_e, ax_d = axes[0]
+    bars: list[list] = [[], []]
     groups = len(tables) * k
     width = 0.8 / groups
     for ti, (t, lab) in enumerate(zip(tables, labels, strict=True)):
         for c in range(k):
             offset = (ti * k + c - (groups - 1) / 2) * width
-            ax_e.bar(h + offset, t.channel_error[:, c], width, label=f"{lab}, e[{c}]")
-        ax_d.bar(
-            h + (ti - (len(tables) - 1) / 2) * 0.8 / len(tables),
-            t.disturbance_norm,
-            0.8 / len(tables),
-            label=lab,
+            bars[0].append(
+                ax_e.bar(h + offset, t.channel_error[:, c], width, label=f"{lab}, e[{c}]", **kwargs)
+            )
+        bars[1].append(
+            ax_d.bar(
+                h + (ti - (len(tables) - 1) / 2) * 0.8 / len(tables),
+                t.disturbance_norm,
+                0.8 / len(tables),
+                label=lab,
+                **kwargs,
+            )
         )
     for ax, name in ((ax_e, "|S_re,ii(j h w0)|"), (ax_d, "||S_wd->e(j h w0)||")):
         ax.set_yscale("log")
@@ -218,8 +262,12 @@ def plot_harmonic_tracking(*tables: HarmonicTracking, labels=None) -> Figure:
         ax.set_xlabel("harmonic h")
         ax.set_ylabel(name)
         ax.legend(fontsize="small")
-    fig.suptitle(
+    lines = np.empty((1, 2), dtype=object)
+    lines[0, 0], lines[0, 1] = bars
+    return finish(
+        axes,
+        lines,
+        title,
         f"Tracking and disturbance rejection at the harmonics of "
-        f"w0 = {tables[0].omega[0] / h[0]:.4g} rad/s"
+        f"w0 = {tables[0].omega[0] / h[0]:.4g} rad/s",
     )
-    return fig

@@ -1,20 +1,24 @@
 """Time-response plots of simulated loops (the paper's Figs. 2-7) and Monte Carlo bands.
 
-Every function returns a :class:`matplotlib.figure.Figure` built without
-pyplot (no global figure state); display it in a notebook or ``savefig`` it.
+Every function draws on a new pyplot figure (shown inline in Jupyter) or on the
+axes given as ``ax=``, takes ``label=`` (legend labels), ``title=`` (``False``
+for none) and matplotlib line keywords, and returns a ``control.ControlPlot``
+(``.figure``, ``.axes``, ``.lines``). Axes are labelled with the signals' names
+and units carried by the results.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+import control
 import numpy as np
-from matplotlib.figure import Figure
 
 from ..ensemble import EnsembleStatistics
 from ..errors import InputError
 from ..results import SimulationResult, TimeSeriesResult
 from ..sdo import SDOResult
+from ._figure import finish, labels_for, line_array, new_axes
 
 __all__ = [
     "plot_control",
@@ -86,15 +90,16 @@ def _check_channels(channels, k: int) -> list[int]:
     return shown
 
 
-def _grid(rows: int, cols: int = 1, *, height: float = 2.2) -> tuple[Figure, np.ndarray]:
-    fig = Figure(figsize=(5.0 * cols, height * rows + 0.6), layout="constrained")
-    axes = fig.subplots(rows, cols, squeeze=False, sharex=True)
-    for ax in axes[-1]:
-        ax.set_xlabel(_TIME)
-    return fig, axes
+def _grid(rows: int, cols: int = 1, *, ax=None, height: float = 2.2) -> np.ndarray:
+    axes = new_axes(rows, cols, ax=ax, figsize=(5.0 * cols, height * rows + 0.6))
+    for a in axes[-1]:
+        a.set_xlabel(_TIME)
+    return axes
 
 
-def plot_tracking(results, *, path: int = 0, channels=None) -> Figure:
+def plot_tracking(
+    results, *, path: int = 0, channels=None, ax=None, label=None, title=None, **kwargs
+) -> control.ControlPlot:
     """Tracked signal ``T x = r - e`` against the reference, per channel (Figs. 2-3).
 
     Parameters
@@ -107,47 +112,74 @@ def plot_tracking(results, *, path: int = 0, channels=None) -> Figure:
     channels : sequence of int, optional
         Reference channels to show (default: all), e.g. ``[0]`` for the
         paper's Fig. 2 and ``[1]`` for Fig. 3.
+    ax : array of matplotlib Axes, optional
+        ``len(channels) x len(results)`` axes to draw on; default a new figure.
+    label : str or sequence of str, optional
+        Column titles, one per result (default the mapping keys or "With EID" /
+        "Without EID").
+    title : str or False, optional
+        Figure title; default none.
+    **kwargs
+        Line properties of the tracked signal (e.g. ``linewidth``).
 
     Returns
     -------
-    matplotlib.figure.Figure
-        Axes ``[row, result]``, one row per shown channel; each holds the lines
-        ``tracked`` and ``reference``.
+    control.ControlPlot
+        ``axes[row, result]``, one row per shown channel; ``lines[row, result]``
+        holds the lines ``tracked`` (the tracked state or output, named as in
+        the plant) and ``reference``.
     """
     items = _as_mapping(results)
     first = next(iter(items.values()))
     k = first.r.shape[2]
     shown = _check_channels(channels, k)
-    sym = "x" if first.tracking == "state" else "y"
-    fig, axes = _grid(len(shown), len(items))
-    for col, (label, res) in enumerate(items.items()):
+    columns = labels_for(label, list(items))
+    axes = _grid(len(shown), len(items), ax=ax)
+    for col, (heading, res) in enumerate(zip(columns, items.values(), strict=True)):
         p = _check_path(res, path)
+        tracked = _tracked_names(res)
         for row, i in enumerate(shown):
-            ax = axes[row, col]
-            ax.plot(res.t, res.r[:, p, i] - res.e[:, p, i], label=f"{sym}[{i}]", gid="tracked")
-            ax.plot(res.t, res.r[:, p, i], "--", label=f"r[{i}]", gid="reference")
-            ax.set_ylabel(f"{sym}[{i}], r[{i}]")
-            ax.legend(loc="upper right", fontsize="small")
-        axes[0, col].set_title(label)
-    return fig
+            a = axes[row, col]
+            a.plot(
+                res.t, res.r[:, p, i] - res.e[:, p, i], label=tracked[i], gid="tracked", **kwargs
+            )
+            a.plot(res.t, res.r[:, p, i], "--", label=res.channel_names("r")[i], gid="reference")
+            unit = (res.units or {}).get(res.channel_names("e")[i])
+            a.set_ylabel(f"{tracked[i]} [{unit}]" if unit else tracked[i])
+            a.legend(loc="upper right", fontsize="small")
+        axes[0, col].set_title(heading)
+    return finish(axes, line_array(axes), title, None)
 
 
-def _overlay(results, name: str, path: int) -> Figure:
+def _tracked_names(res: SimulationResult) -> list[str]:
+    # "e_alpha" -> "alpha"; unnamed results track x[i] or y[i]
+    names = res.channel_names("e")
+    if all(n.startswith("e_") for n in names):
+        return [n.removeprefix("e_") for n in names]
+    sym = "x" if res.tracking == "state" else "y"
+    return [f"{sym}[{i}]" for i in range(len(names))]
+
+
+def _overlay(results, name: str, path: int, ax, label, title, kwargs) -> control.ControlPlot:
     """One axes per channel of signal ``name``, one line per result."""
     items = _as_mapping(results)
-    dim = next(iter(items.values())).signal(name).shape[2]
-    fig, axes = _grid(dim)
-    for label, res in items.items():
+    first = next(iter(items.values()))
+    dim = first.signal(name).shape[2]
+    axes = _grid(dim, ax=ax)
+    curves = labels_for(label, list(items))
+    for curve, res in zip(curves, items.values(), strict=True):
         p = _check_path(res, path)
         for i in range(dim):
-            axes[i, 0].plot(res.t, res.signal(name)[:, p, i], label=label)
+            axes[i, 0].plot(res.t, res.signal(name)[:, p, i], label=curve, **kwargs)
     for i in range(dim):
-        axes[i, 0].set_ylabel(f"{name}[{i}]")
+        axes[i, 0].set_ylabel(first.channel_label(name, i))
         axes[i, 0].legend(loc="upper right", fontsize="small")
-    return fig
+    return finish(axes, line_array(axes), title, None)
 
 
-def plot_tracking_error(results, *, path: int = 0) -> Figure:
+def plot_tracking_error(
+    results, *, path: int = 0, ax=None, label=None, title=None, **kwargs
+) -> control.ControlPlot:
     """Tracking error ``e = r - T x`` per channel, one line per result (Fig. 5).
 
     Parameters
@@ -157,11 +189,20 @@ def plot_tracking_error(results, *, path: int = 0) -> Figure:
         labels; otherwise results are labelled "With EID" / "Without EID".
     path : int
         Which Monte Carlo path to show (the same index in every result).
+    ax : array of matplotlib Axes, optional
+        One axes per channel; default a new figure.
+    label : str or sequence of str, optional
+        Legend label per result (overrides the mapping keys / defaults).
+    title : str or False, optional
+        Figure title; default none.
+    **kwargs
+        Line properties (e.g. ``linewidth``, ``alpha``).
 
     Returns
     -------
-    matplotlib.figure.Figure
-        One axes per tracking channel (``axes[i, 0]`` shows ``e[i]``).
+    control.ControlPlot
+        One axes per tracking channel (``axes[i, 0]`` shows ``e[i]``, labelled
+        with its name and unit).
 
     Raises
     ------
@@ -169,10 +210,12 @@ def plot_tracking_error(results, *, path: int = 0) -> Figure:
         ``results`` is not a result, a sequence or a mapping of results, or
         ``path`` is not a path index of every result.
     """
-    return _overlay(results, "e", path)
+    return _overlay(results, "e", path, ax, label, title, kwargs)
 
 
-def plot_control(results, *, path: int = 0) -> Figure:
+def plot_control(
+    results, *, path: int = 0, ax=None, label=None, title=None, **kwargs
+) -> control.ControlPlot:
     """Control signals ``u`` per input, one line per result (Fig. 6).
 
     Parameters
@@ -182,11 +225,20 @@ def plot_control(results, *, path: int = 0) -> Figure:
         labels; otherwise results are labelled "With EID" / "Without EID".
     path : int
         Which Monte Carlo path to show (the same index in every result).
+    ax : array of matplotlib Axes, optional
+        One axes per channel; default a new figure.
+    label : str or sequence of str, optional
+        Legend label per result (overrides the mapping keys / defaults).
+    title : str or False, optional
+        Figure title; default none.
+    **kwargs
+        Line properties (e.g. ``linewidth``, ``alpha``).
 
     Returns
     -------
-    matplotlib.figure.Figure
-        One axes per plant input (``axes[i, 0]`` shows ``u[i]``).
+    control.ControlPlot
+        One axes per plant input (``axes[i, 0]`` shows ``u[i]``, labelled with
+        the input's name and unit).
 
     Raises
     ------
@@ -194,12 +246,18 @@ def plot_control(results, *, path: int = 0) -> Figure:
         ``results`` is not a result, a sequence or a mapping of results, or
         ``path`` is not a path index of every result.
     """
-    return _overlay(results, "u", path)
+    return _overlay(results, "u", path, ax, label, title, kwargs)
 
 
 def plot_disturbance_estimates(
-    result: SimulationResult, *, path: int = 0, estimates: Sequence[str] = ("w_hat", "ye")
-) -> Figure:
+    result: SimulationResult,
+    *,
+    path: int = 0,
+    estimates: Sequence[str] = ("w_hat", "ye"),
+    ax=None,
+    title=None,
+    **kwargs,
+) -> control.ControlPlot:
     """Equivalent input disturbance ``d_eq = B1+ B2 wd`` and its EID estimates (Fig. 4).
 
     Parameters
@@ -208,6 +266,23 @@ def plot_disturbance_estimates(
     path : int
     estimates : sequence of {"w_hat", "ye"}
         The raw estimate (9) and/or the filtered one fed back (10).
+    ax : array of matplotlib Axes, optional
+        One axes per input channel; default a new figure.
+    title : str or False, optional
+        Figure title; default none.
+    **kwargs
+        Line properties of the estimates.
+
+    Returns
+    -------
+    control.ControlPlot
+        One axes per input channel (ylabel: the input's name and unit) with
+        the lines ``d_eq_<input>`` and one per estimate.
+
+    Raises
+    ------
+    InputError
+        Not a result, unknown estimates or a bad ``path``.
     """
     if not isinstance(result, SimulationResult):
         raise InputError("result must be a SimulationResult", argument="result")
@@ -219,15 +294,20 @@ def plot_disturbance_estimates(
         )
     p = _check_path(result, path)
     m = result.d_eq.shape[2]
-    fig, axes = _grid(m)
+    axes = _grid(m, ax=ax)
     for i in range(m):
-        ax = axes[i, 0]
-        ax.plot(result.t, result.d_eq[:, p, i], "k--", label=f"d_eq[{i}]")
+        a = axes[i, 0]
+        a.plot(result.t, result.d_eq[:, p, i], "k--", label=result.channel_names("d_eq")[i])
         for name in estimates:
-            ax.plot(result.t, result.signal(name)[:, p, i], label=f"{name}[{i}]")
-        ax.set_ylabel(f"input channel {i}")
-        ax.legend(loc="upper right", fontsize="small")
-    return fig
+            a.plot(
+                result.t,
+                result.signal(name)[:, p, i],
+                label=result.channel_names(name)[i],
+                **kwargs,
+            )
+        a.set_ylabel(result.channel_label("u", i))
+        a.legend(loc="upper right", fontsize="small")
+    return finish(axes, line_array(axes), title, None)
 
 
 def plot_estimate_comparison(
@@ -236,7 +316,11 @@ def plot_estimate_comparison(
     *,
     path: int = 0,
     eid_estimate: str = "ye",
-) -> Figure:
+    ax=None,
+    label=None,
+    title=None,
+    **kwargs,
+) -> control.ControlPlot:
     """EID against SDO disturbance estimates, per input channel (Fig. 7).
 
     Each axes holds ``d_eq`` (dashed), the EID estimate (``ye`` or ``w_hat``)
@@ -253,11 +337,19 @@ def plot_estimate_comparison(
         Which Monte Carlo path to show (the same index in both results).
     eid_estimate : {"ye", "w_hat"}
         The filtered estimate fed back (10) or the raw estimate (9).
+    ax : array of matplotlib Axes, optional
+        One axes per input channel; default a new figure.
+    label : sequence of two str, optional
+        Legend labels of the two estimates; default ``("EID", "SDO")``.
+    title : str or False, optional
+        Figure title; default none.
+    **kwargs
+        Line properties of the two estimates.
 
     Returns
     -------
-    matplotlib.figure.Figure
-        One axes per input channel, with the lines ``d_eq[i]``, ``EID`` and
+    control.ControlPlot
+        One axes per input channel, with the lines ``d_eq_<input>``, ``EID`` and
         ``SDO``.
 
     Raises
@@ -280,18 +372,31 @@ def plot_estimate_comparison(
         raise InputError(
             "the two results have different numbers of input channels", argument="sdo_result"
         )
-    fig, axes = _grid(m)
+    eid_label, sdo_label = labels_for(label, ["EID", "SDO"])
+    axes = _grid(m, ax=ax)
     for i in range(m):
-        ax = axes[i, 0]
-        ax.plot(eid_result.t, eid_result.d_eq[:, p, i], "k--", label=f"d_eq[{i}]")
-        ax.plot(eid_result.t, eid_result.signal(eid_estimate)[:, p, i], label="EID")
-        ax.plot(sdo_result.t, sdo_result.d_hat[:, q, i], label="SDO")
-        ax.set_ylabel(f"input channel {i}")
-        ax.legend(loc="upper right", fontsize="small")
-    return fig
+        a = axes[i, 0]
+        a.plot(
+            eid_result.t, eid_result.d_eq[:, p, i], "k--", label=eid_result.channel_names("d_eq")[i]
+        )
+        a.plot(eid_result.t, eid_result.signal(eid_estimate)[:, p, i], label=eid_label, **kwargs)
+        a.plot(sdo_result.t, sdo_result.d_hat[:, q, i], label=sdo_label, **kwargs)
+        a.set_ylabel(eid_result.channel_label("u", i))
+        a.legend(loc="upper right", fontsize="small")
+    return finish(axes, line_array(axes), title, None)
 
 
-def plot_ensemble(source, name: str = "e", *, kind: str = "std", k: float = 1.0) -> Figure:
+def plot_ensemble(
+    source,
+    name: str = "e",
+    *,
+    kind: str = "std",
+    k: float = 1.0,
+    ax=None,
+    label=None,
+    title=None,
+    **kwargs,
+) -> control.ControlPlot:
     """Monte Carlo band per channel: mean ± k std, or outer quantiles around the median.
 
     Parameters
@@ -304,15 +409,29 @@ def plot_ensemble(source, name: str = "e", *, kind: str = "std", k: float = 1.0)
         (5 %, 50 %, 95 % for a recorded result).
     k : float
         Width of the ``"std"`` band in standard deviations.
+    ax : array of matplotlib Axes, optional
+        One axes per channel; default a new figure.
+    label : str, optional
+        Legend label of the centre line; default "mean" or "median".
+    title : str or False, optional
+        Figure title; default the number of paths.
+    **kwargs
+        Line properties of the centre line.
 
     Returns
     -------
-    matplotlib.figure.Figure
+    control.ControlPlot
         Per channel one line (mean or median) and one filled band.
+
+    Raises
+    ------
+    InputError
+        Unknown source, signal or ``kind``.
     """
     if isinstance(source, EnsembleStatistics):
         lower, centre, upper = source.band(name, kind=kind, k=k)
         t, n_paths = source.t, source.n_paths
+        ylabels = [f"{name}[{i}]" for i in range(centre.shape[1])]
     elif isinstance(source, TimeSeriesResult):
         if kind == "std":
             centre, s = source.mean(name), source.std(name)
@@ -322,18 +441,18 @@ def plot_ensemble(source, name: str = "e", *, kind: str = "std", k: float = 1.0)
         else:
             raise InputError(f"kind must be 'std' or 'quantile'; got {kind!r}", argument="kind")
         t, n_paths = source.t, source.n_paths
+        ylabels = [source.channel_label(name, i) for i in range(centre.shape[1])]
     else:
         raise InputError(
             "source must be EnsembleStatistics or a simulation result", argument="source"
         )
-    what = "mean" if kind == "std" else "median"
+    (what,) = labels_for(label, ["mean" if kind == "std" else "median"])
     band = f"± {k:g} std" if kind == "std" else "quantile band"
-    fig, axes = _grid(centre.shape[1])
+    axes = _grid(centre.shape[1], ax=ax)
     for i in range(centre.shape[1]):
-        ax = axes[i, 0]
-        ax.fill_between(t, lower[:, i], upper[:, i], alpha=0.3, label=band)
-        ax.plot(t, centre[:, i], label=what)
-        ax.set_ylabel(f"{name}[{i}]")
-        ax.legend(loc="upper right", fontsize="small")
-    axes[0, 0].set_title(f"{n_paths} paths")
-    return fig
+        a = axes[i, 0]
+        a.fill_between(t, lower[:, i], upper[:, i], alpha=0.3, label=band)
+        a.plot(t, centre[:, i], label=what, **kwargs)
+        a.set_ylabel(ylabels[i])
+        a.legend(loc="upper right", fontsize="small")
+    return finish(axes, line_array(axes), title, f"{n_paths} paths")
