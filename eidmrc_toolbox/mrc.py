@@ -30,9 +30,11 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import cast
 
 import control
 import numpy as np
+import numpy.typing as npt
 import scipy.linalg
 from scipy.optimize import brentq
 
@@ -100,8 +102,9 @@ class MRC:
     """
 
     period: float
-    cutoff: float | np.ndarray
-    channels: int | None = None
+    cutoff: npt.ArrayLike
+    # normalised to the number of channels in __post_init__ (None: from the cutoff)
+    channels: int = None  # type: ignore[assignment]
 
     def __post_init__(self):
         period = as_positive_scalar("period", self.period)
@@ -133,7 +136,7 @@ class MRC:
     @property
     def wm(self) -> np.ndarray:
         """The cutoff matrix ``wm`` (k x k)."""
-        return self.cutoff
+        return cast(np.ndarray, self.cutoff)
 
     @property
     def is_diagonal(self) -> bool:
@@ -208,7 +211,7 @@ class MRC:
         k = self.channels
         if self.is_diagonal:
             d = np.diag(self.wm)
-            out = np.zeros((w.size, k, k), dtype=complex)
+            out = np.zeros((w.size, k, k), dtype=np.complex128)
             out[:, np.arange(k), np.arange(k)] = d / (1j * w[:, None] + d)
             return out
         shifted = 1j * w[:, None, None] * np.eye(k) + self.wm
@@ -415,7 +418,7 @@ class MRC:
             out.append(
                 brentq(lambda w, i=i: singular(w)[i] - level, grid[j - 1], grid[j], xtol=1e-12)
             )
-        return frozen_array(out)
+        return frozen_array(np.array(out))
 
     def _pade_delay(self, order: int) -> control.StateSpace:
         A, B, C, D = _unit_pade_realisation(order)

@@ -152,15 +152,16 @@ class StochasticPlant:
     A: np.ndarray
     B1: np.ndarray
     C: np.ndarray
-    B2: np.ndarray | None = None
-    AS: np.ndarray | None = None
+    # B2, AS and the names are normalised in __post_init__ (None: the documented defaults)
+    B2: np.ndarray = None  # type: ignore[assignment]
+    AS: np.ndarray = None  # type: ignore[assignment]
     nonlinearity: Callable | None = field(default=None)
     name: str = "plant"
-    states: Sequence[str] | None = None
-    inputs: Sequence[str] | None = None
-    outputs: Sequence[str] | None = None
-    disturbances: Sequence[str] | None = None
-    units: Mapping[str, str] | None = None
+    states: Sequence[str] = None  # type: ignore[assignment]
+    inputs: Sequence[str] = None  # type: ignore[assignment]
+    outputs: Sequence[str] = None  # type: ignore[assignment]
+    disturbances: Sequence[str] = None  # type: ignore[assignment]
+    units: Mapping[str, str] = None  # type: ignore[assignment]
 
     def __post_init__(self):
         A = as_matrix("A", self.A, square=True)
@@ -349,6 +350,7 @@ class StochasticPlant:
                 f"got D = {np.asarray(sys.D).tolist()}",
                 argument="sys",
             )
+        optional: dict[str, Any] = {"disturbances": disturbances, "units": units}
         return cls(
             A=sys.A,
             B1=sys.B,
@@ -360,8 +362,7 @@ class StochasticPlant:
             states=sys.state_labels,
             inputs=sys.input_labels,
             outputs=sys.output_labels,
-            disturbances=disturbances,
-            units=units,
+            **optional,
         )
 
 

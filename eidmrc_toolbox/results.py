@@ -157,7 +157,7 @@ class TimeSeriesResult:
         return rows
 
     def _channel_rows(self) -> list[tuple[str, str, str, str]]:
-        rows = []
+        rows: list[tuple[str, str, str, str]] = []
         for name in ("e", "u"):
             if name not in self.fields:
                 continue

@@ -19,6 +19,7 @@ Interpretations (the paper's text leaves these open):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -41,13 +42,13 @@ B1 = np.array([[-0.194, -0.0359], [-19.29, -3.803]])
 AS = np.array([[0.1, 0.2], [0.1, 0.2]])
 C = np.array([[0.14, 0.1], [-1.0, 2.0]])
 
-PAPER_GAINS = dict(
+PAPER_GAINS: dict[str, Any] = dict(
     Ko=[[21750.0, 5830.0], [-110320.0, -29550.0]],
     Km=[[-223200.0, -500.0], [1134100.0, -11900.0]],
     L=[[1.6723, 0.2288], [167.0297, 22.8573]],
 )
 
-PAPER_SDO = dict(
+PAPER_SDO: dict[str, Any] = dict(
     K=[[43240.0, -7360.0], [-230190.0, 69810.0]],
     L=[[1048.5, 342.1], [-10.6, -3.5]],
     G=np.diag([-3.0, -5.0]),

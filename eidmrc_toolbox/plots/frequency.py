@@ -159,7 +159,7 @@ def plot_internal_model(
             labels.append(f"Padé {order}, channel {i}")
     axes = new_axes(2, 1, ax=ax, figsize=(6.4, 4.8), constrained=False)
     cplt = control.bode_plot(systems, label=labels, title=False, ax=axes, **kwargs)
-    if pade is not None:
+    if pade is not None and order is not None:
         _style_pairs(cplt)
         valid = pade_validity(order, mrc.period, tol)
         for a in cplt.axes[:, 0]:
