@@ -73,6 +73,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     ex = sub.add_parser("example-config", help="print a built-in example as a scenario TOML")
     ex.add_argument("example", choices=["f18"])
+
+    from .studies.cli import add_subcommands  # ensemble, study (E12)
+
+    add_subcommands(sub)
     return parser
 
 
@@ -263,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return _COMMANDS[args.command](args)
+        return _COMMANDS.get(args.command, getattr(args, "handler", None))(args)
     except (InfeasibleDesignError, VerificationError) as exc:
         print(f"eidmrc: design failed: {exc}", file=sys.stderr)
         return EXIT_DESIGN

@@ -268,3 +268,47 @@ def test_plot_robustness():
     plt.close(cplt.figure)
     with pytest.raises(InputError, match="results"):
         plot_robustness([res])
+
+
+# --------------------------------------------------------------------- sweeps --
+def _affine(state, x):
+    return state["a"] * x + state["b"]
+
+
+def _make_state(context):
+    return {"a": context, "b": 1}
+
+
+def test_parameter_sweep_setup_once_per_block_and_order():
+    from eidmrc_toolbox.studies import parameter_sweep
+
+    values = list(range(10))
+    with ThreadPoolExecutor(3) as pool:
+        out = parameter_sweep(
+            _affine, values, setup=_make_state, context=3, executor=pool, n_blocks=4
+        )
+    assert out == [3 * v + 1 for v in values]
+    with pytest.raises(InputError, match="values"):
+        parameter_sweep(_affine, [], context=1)
+    with pytest.raises(InputError, match="n_blocks"):
+        parameter_sweep(_affine, [1], context={"a": 1, "b": 0}, n_blocks=0)
+
+
+def test_cutoff_sweep_keeps_gains_and_agrees_with_sweep_cutoff():
+    from eidmrc_toolbox.design import sweep_cutoff
+    from eidmrc_toolbox.studies import cutoff_sweep
+
+    ex = f18()
+    scales = [0.01, 0.05, 0.3, 1.0]
+    kw = dict(gain_bound=100.0, decay_rate=1e-3)
+    ref = sweep_cutoff(ex.plant, ex.mrc, ex.eid, scales, **kw)
+    pts = cutoff_sweep(ex.plant, ex.mrc, ex.eid, scales, n_blocks=2, **kw)
+    assert [p.feasible for p in pts] == ref.feasible.tolist()
+    for p, r in zip(pts, ref.points, strict=True):
+        if r.gain_norms is not None:
+            assert np.allclose(p.gain_norms, r.gain_norms, rtol=1e-6)
+            assert np.linalg.norm(p.gains.Ko, 2) == pytest.approx(p.gain_norms[0])
+    with pytest.raises(InputError, match="objective"):
+        cutoff_sweep(ex.plant, ex.mrc, ex.eid, scales, objective="min_gain")
+    with pytest.raises(InputError, match="scales"):
+        cutoff_sweep(ex.plant, ex.mrc, ex.eid, [0.1, -1.0], **kw)

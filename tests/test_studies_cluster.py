@@ -80,3 +80,24 @@ def test_robustness_study_on_dask_is_bitwise_serial(client, tmp_path):
         ), name
     for k, v in serial.delta.items():
         assert np.array_equal(v, dask.delta[k])
+
+
+def test_cutoff_sweep_on_dask_is_bitwise_serial(client):
+    from eidmrc_toolbox.studies import cutoff_sweep
+
+    ex = f18()
+    scales = np.geomspace(0.01, 1.0, 6)
+    kw = dict(gain_bound=100.0, decay_rate=1e-3, n_blocks=2)
+    serial = cutoff_sweep(ex.plant, ex.mrc, ex.eid, scales, **kw)
+    dask = cutoff_sweep(ex.plant, ex.mrc, ex.eid, scales, executor=client, **kw)
+    for a, b in zip(serial, dask, strict=True):
+        assert (a.scale, a.feasible, a.status, a.gain_norms) == (
+            b.scale,
+            b.feasible,
+            b.status,
+            b.gain_norms,
+        )
+        if a.gains is not None:
+            assert all(
+                np.array_equal(getattr(a.gains, k), getattr(b.gains, k)) for k in ("Ko", "Km", "L")
+            )

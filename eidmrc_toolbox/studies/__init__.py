@@ -25,18 +25,22 @@ from .robustness import (
     robustness_study,
     sample_perturbation,
 )
+from .sweeps import CutoffSweepPoint, cutoff_sweep, parameter_sweep
 
 __all__ = [
     "DEFAULT_BLOCK_SIZE",
     "CheckpointFolder",
+    "CutoffSweepPoint",
     "PlantUncertainty",
     "RobustnessResult",
     "Runner",
     "ScaledSignal",
     "TaskError",
     "WorkerLostError",
+    "cutoff_sweep",
     "mismatched_system",
     "open_runner",
+    "parameter_sweep",
     "perturbed_scenario",
     "robustness_study",
     "run_ensemble",
