@@ -267,7 +267,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return _COMMANDS.get(args.command, getattr(args, "handler", None))(args)
+        handler = _COMMANDS.get(args.command) or args.handler  # studies set a handler
+        return handler(args)
     except (InfeasibleDesignError, VerificationError) as exc:
         print(f"eidmrc: design failed: {exc}", file=sys.stderr)
         return EXIT_DESIGN

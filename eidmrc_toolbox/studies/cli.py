@@ -39,6 +39,7 @@ import numpy as np
 
 from ..config import ConfigError
 from ..errors import InputError
+from ..scenario import Scenario
 
 __all__ = ["add_subcommands"]
 
@@ -242,6 +243,7 @@ def _cmd_study(args) -> int:
     if ("example" in study) == ("scenario" in study):
         raise ConfigError("[study] needs exactly one of example or scenario", argument="scenario")
     example = None
+    scenario: Scenario
     if "example" in study:
         if study.pop("example") != "f18":
             raise ConfigError("[study] example must be 'f18'", argument="example")
