@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import html
+import json
+import os
+from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ._validation import as_matrix, as_positive_scalar
-from .errors import DimensionError
+from .errors import DimensionError, InputError
+
+_KEYS = ("Ko", "Km", "L")
 
 __all__ = ["DesignParameters", "Gains"]
 
@@ -65,7 +73,101 @@ class Gains:
 
     def as_dict(self) -> dict[str, list[list[float]]]:
         """Nested lists, for JSON."""
-        return {k: getattr(self, k).tolist() for k in ("Ko", "Km", "L")}
+        return {k: getattr(self, k).tolist() for k in _KEYS}
+
+    def to_json(self, path: str | os.PathLike | None = None) -> str:
+        """The gains as JSON, ``{"gains": {"Ko": ..., "Km": ..., "L": ...}}`` (the CLI's layout).
+
+        Floats are written with full precision (``repr``), so :meth:`from_json`
+        gives back the same matrices bit for bit.
+
+        Parameters
+        ----------
+        path : str or path-like, optional
+            Also write the text to this file.
+
+        Returns
+        -------
+        str
+        """
+        text = json.dumps({"gains": self.as_dict()}, indent=2) + "\n"
+        if path is not None:
+            Path(path).write_text(text, encoding="utf-8")
+        return text
+
+    @classmethod
+    def from_json(cls, source: str | os.PathLike | Mapping[str, Any]) -> Gains:
+        """Gains from JSON: what :meth:`to_json` and ``eidmrc design --out FILE`` write.
+
+        Parameters
+        ----------
+        source : path-like, str or mapping
+            A file (a ``pathlib.Path``, or a string naming an existing file), JSON
+            text, or the parsed mapping. The gains are read from its ``"gains"``
+            entry when present (the CLI also stores the design summary beside
+            them), else from the top level.
+
+        Returns
+        -------
+        Gains
+
+        Raises
+        ------
+        InputError
+            Unreadable file or text, or no ``Ko``, ``Km``, ``L`` (``argument="source"``).
+
+        Examples
+        --------
+        >>> g = Gains(Ko=[[1.0, 2.0]], Km=[[3.0]], L=[[0.5], [0.25]])
+        >>> Gains.from_json(g.to_json()).Km
+        array([[3.]])
+        """
+        data = _json_source(source)
+        if isinstance(data, Mapping) and isinstance(data.get("gains"), Mapping):
+            data = data["gains"]
+        if not isinstance(data, Mapping) or any(k not in data for k in _KEYS):
+            raise InputError(
+                "source must hold the gains Ko, Km and L (at the top level or under "
+                f'"gains"); got keys {sorted(data) if isinstance(data, Mapping) else data!r}',
+                argument="source",
+            )
+        return cls(**{k: data[k] for k in _KEYS})
+
+    def __repr__(self) -> str:
+        norms = ", ".join(
+            f"{k}{getattr(self, k).shape} ||.||={np.linalg.norm(getattr(self, k), 2):.4g}"
+            for k in _KEYS
+        )
+        return f"Gains({norms})"
+
+    def _repr_html_(self) -> str:
+        rows = "".join(
+            f"<tr><th>{k}</th><td>{getattr(self, k).shape}</td><td><pre>"
+            f"{html.escape(np.array2string(getattr(self, k), precision=4))}</pre></td></tr>"
+            for k in _KEYS
+        )
+        return f"<b>Gains</b><table><tr><th></th><th>shape</th><th>value</th></tr>{rows}</table>"
+
+
+def _json_source(source) -> Any:
+    if isinstance(source, Mapping):
+        return source
+    if isinstance(source, os.PathLike) or (
+        isinstance(source, str) and not source.lstrip().startswith("{") and Path(source).is_file()
+    ):
+        try:
+            source = Path(source).read_text(encoding="utf-8")
+        except OSError as exc:
+            raise InputError(f"cannot read gains file {source}: {exc}", argument="source") from exc
+    if not isinstance(source, str):
+        raise InputError(
+            f"source must be a path, JSON text or a mapping; got {type(source).__name__}",
+            argument="source",
+        )
+    try:
+        return json.loads(source)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"source is not valid JSON: {exc}", argument="source") from exc
 
 
 @dataclass(frozen=True)

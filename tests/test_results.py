@@ -1,0 +1,84 @@
+"""Readable results: short reprs, HTML tables, printable summaries, python-control and JSON out."""
+
+import json
+
+import control
+import numpy as np
+import pytest
+
+from eidmrc_toolbox import InputError
+from eidmrc_toolbox.cli import main
+from eidmrc_toolbox.examples import f18
+from eidmrc_toolbox.gains import Gains
+from eidmrc_toolbox.sdo import simulate_sdo
+from eidmrc_toolbox.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def run():
+    ex = f18(t_final=0.3)
+    return simulate(ex, ex.paper_gains, dt=1e-3, n_paths=3, seed=11)
+
+
+def test_reprs_are_short_and_tables_name_the_signals(run):
+    ex = f18(t_final=0.3)
+    sdo = simulate_sdo(ex, ex.sdo, dt=1e-3, seed=1)
+    for obj in (run, sdo, ex.paper_gains):
+        assert len(repr(obj)) < 1000
+        assert "<table>" in obj._repr_html_()
+    text = run.summary()
+    assert "e_alpha [deg]" in text and "deltaPTV [deg]" in text and "paths     3" in text
+    # the RMS column is the mean over paths of each path's RMS over the whole run
+    row = next(line for line in text.splitlines() if "e_q [deg/s]" in line)
+    expected = np.sqrt((run.e[:, :, 1] ** 2).mean(axis=0)).mean()
+    assert float(row.split()[-2]) == pytest.approx(expected, rel=1e-3)
+
+
+def test_to_time_response_is_drawn_by_python_control(run):
+    resp = run.to_time_response(path=2)
+    assert isinstance(resp, control.TimeResponseData)
+    assert resp.output_labels == ["alpha", "q", "e_alpha", "e_q", "deltaE", "deltaPTV"]
+    assert resp.input_labels == ["r_alpha", "r_q", "wd[0]", "wd[1]"]
+    np.testing.assert_array_equal(resp.time, run.t)
+    np.testing.assert_array_equal(resp.outputs[1], run.x[:, 2, 1])
+    np.testing.assert_array_equal(resp.outputs[5], run.u[:, 2, 1])
+    np.testing.assert_array_equal(resp.inputs[0], run.r[:, 2, 0])
+    cplt = control.time_response_plot(resp)
+    assert isinstance(cplt, control.ControlPlot)
+    np.testing.assert_array_equal(cplt.lines[0, 0][0].get_ydata(), run.x[:, 2, 0])
+    sub = run.to_time_response(0, signals=["u"])
+    assert sub.noutputs == 2
+    for bad, argument in (({"path": 3}, "path"), ({"signals": ["nope"]}, "signals")):
+        with pytest.raises(InputError) as err:
+            run.to_time_response(**bad)
+        assert err.value.argument == argument
+
+
+def test_gains_json_round_trip_is_exact_and_checked(tmp_path):
+    rng = np.random.default_rng(3)
+    g = Gains(
+        Ko=rng.normal(size=(2, 3)) * 1e5, Km=rng.normal(size=(2, 1)), L=rng.normal(size=(3, 4))
+    )
+    back = Gains.from_json(g.to_json(tmp_path / "g.json"))
+    for source in (tmp_path / "g.json", str(tmp_path / "g.json"), json.loads(g.to_json())):
+        back = Gains.from_json(source)
+        for key in ("Ko", "Km", "L"):
+            np.testing.assert_array_equal(getattr(back, key), getattr(g, key))  # bit for bit
+    for bad in ('{"gains": {"Ko": [[1.0]]}}', "not json", 3.0):
+        with pytest.raises(InputError) as err:
+            Gains.from_json(bad)
+        assert err.value.argument == "source"
+
+
+def test_a_design_saved_by_the_cli_loads_with_the_same_gains(tmp_path):
+    from eidmrc_toolbox.design import design_eid_mrc
+
+    out = tmp_path / "gains.json"
+    assert main(["design", "--example", "f18", "--out", str(out)]) == 0
+    loaded = Gains.from_json(out)
+    written = json.loads(out.read_text())["gains"]
+    np.testing.assert_array_equal(loaded.Km, written["Km"])
+    ex = f18()
+    direct = design_eid_mrc(ex.plant, ex.mrc, ex.eid, **ex.paper_parameters.as_kwargs()).gains
+    for key in ("Ko", "Km", "L"):
+        np.testing.assert_allclose(getattr(loaded, key), getattr(direct, key), rtol=1e-9)
