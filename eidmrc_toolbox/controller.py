@@ -222,7 +222,7 @@ def controller_system(
     )
     names = plant.states if tracking == "state" else plant.outputs
     reference = tuple(f"r_{s}" for s in names)
-    measured_names = (plant.states if tracking == "state" else ()) + tuple(plant.outputs)
+    measured_names = (*(plant.states if tracking == "state" else ()), *plant.outputs)
     lti = control.ss(
         lti,
         inputs=[*reference, *measured_names, *signal_names("xmd", k)],
