@@ -22,11 +22,12 @@ DRAWS = re.compile(r"\bplot_\w+\(|\b\w+_plot\(|\bplt\.(subplots|figure|plot)\(")
 
 def test_tutorials_exist():
     stems = [p.stem for p in TUTORIALS]
-    assert stems[:4] == [
+    assert stems[:5] == [
         "01_frequency_design",
         "02_lmi_design",
         "03_simulation_monte_carlo",
         "04_reproduce_paper",
+        "05_design_your_plant",
     ]
 
 
