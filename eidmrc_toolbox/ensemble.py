@@ -16,9 +16,11 @@ picklable, as the toolbox's own are), a ``ThreadPoolExecutor``, or a Dask
 
 from __future__ import annotations
 
+import html
 import math
 import pickle
 import sys
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -113,11 +115,11 @@ def _step_count(t_final: float, dt: float) -> int:
     return math.ceil(ratio)
 
 
-def _progress_callback(progress) -> Callable[[float], None] | None:
+def _progress_callback(progress, total: int | None = None) -> Callable[[float], None] | None:
     if progress is None or progress is False:
         return None
     if progress is True:
-        return StderrProgress()
+        return StderrProgress(total=total)
     if callable(progress):
         return progress
     raise InputError(
@@ -216,29 +218,92 @@ def run_options(
         chunk_size=_positive_int("chunk_size", chunk_size),
         noise=bool(noise),
         executor=executor,
-        progress=_progress_callback(progress),
+        progress=_progress_callback(progress, n_paths),
     )
 
 
 class StderrProgress:
-    """A dependency-free progress bar on standard error (``progress=True``)."""
+    """A dependency-free progress bar with rate and ETA on standard error (``progress=True``).
 
-    def __init__(self, width: int = 40, stream=None):
+    On a terminal the line is redrawn in place (at most every ``interval``
+    seconds). Elsewhere (a Jupyter notebook, a log file) it writes one line per
+    quarter of the work, so a notebook cell keeps at most four lines instead of
+    hundreds of outputs.
+
+    Parameters
+    ----------
+    width : int
+        Characters of the bar.
+    stream : file-like, optional
+        Default ``sys.stderr`` at each call.
+    total : int, optional
+        Units of work in the whole run (the number of paths), for the rate.
+    unit : str
+        Name of the unit in the rate ("paths").
+    interactive : bool, optional
+        Redraw in place; default ``stream.isatty()``.
+    clock : callable, optional
+        Seconds as a float (default ``time.perf_counter``); for tests.
+    interval : float
+        Minimum seconds between redraws on a terminal.
+    """
+
+    def __init__(
+        self,
+        width: int = 40,
+        stream=None,
+        *,
+        total: int | None = None,
+        unit: str = "paths",
+        interactive: bool | None = None,
+        clock: Callable[[], float] | None = None,
+        interval: float = 0.2,
+    ):
         self.width = width
         self.stream = stream
-        self._shown = -1
+        self.total = total
+        self.unit = unit
+        self.interactive = interactive
+        self.interval = interval
+        self._clock = clock or time.perf_counter
+        self._start = self._clock()
+        self._shown = -1.0
+        self._drawn_at = -math.inf
+        self._quarter = 0
 
     def __call__(self, fraction: float) -> None:
-        percent = int(100 * min(max(fraction, 0.0), 1.0))
-        if percent == self._shown:
-            return
-        self._shown = percent
+        fraction = min(max(float(fraction), 0.0), 1.0)
+        now = self._clock()
+        if fraction < self._shown:  # a new run with the same bar
+            self._start, self._shown, self._drawn_at, self._quarter = now, -1.0, -math.inf, 0
         stream = self.stream or sys.stderr
-        filled = self.width * percent // 100
-        stream.write(f"\r[{'#' * filled}{' ' * (self.width - filled)}] {percent:3d}%")
-        if percent == 100:
-            stream.write("\n")
+        interactive = self.interactive
+        if interactive is None:
+            interactive = bool(getattr(stream, "isatty", lambda: False)())
+        if interactive:
+            if fraction == self._shown or (now - self._drawn_at < self.interval and fraction < 1):
+                return
+        else:  # one line per quarter of the work
+            quarter = int(4 * fraction)
+            if quarter <= self._quarter:
+                return
+            self._quarter = quarter
+        self._shown, self._drawn_at = fraction, now
+        line = f"[{'#' * int(self.width * fraction):<{self.width}}] {100 * fraction:3.0f}%"
+        line += self._timing(fraction, now - self._start)
+        if interactive:
+            stream.write("\r" + line + ("\n" if fraction == 1.0 else ""))
+        else:
+            stream.write(line + "\n")
         stream.flush()
+
+    def _timing(self, fraction: float, elapsed: float) -> str:
+        if fraction <= 0.0 or elapsed <= 0.0:
+            return ""
+        rate = f"{fraction * self.total / elapsed:.3g} {self.unit}/s, " if self.total else ""
+        if fraction == 1.0:
+            return f" {rate}{elapsed:.1f} s"
+        return f" {rate}{elapsed:.1f} s elapsed, ETA {elapsed * (1 - fraction) / fraction:.1f} s"
 
 
 # --------------------------------------------------------------- chunks --
@@ -445,7 +510,7 @@ def check_windows(windows, opts: RunOptions) -> tuple[tuple[float, float], ...]:
 
 
 # ---------------------------------------------------------- statistics --
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class EnsembleStatistics:
     """Monte Carlo statistics of a loop, without the paths themselves.
 
@@ -492,6 +557,37 @@ class EnsembleStatistics:
         for group in (self.mean, self.std, self.quantiles, self.rms, self.peak):
             for arr in group.values():
                 arr.setflags(write=False)
+
+    def __repr__(self) -> str:
+        fields = ", ".join(sorted(set(self.mean) | set(self.quantiles)))
+        return (
+            f"<EnsembleStatistics {self.n_paths} paths, t = {self.t[0]:g} .. {self.t[-1]:g} s "
+            f"({self.t.size} samples), dt={self.dt:g}, method={self.method}, eid={self.eid}; "
+            f"signals {fields}; {len(self.windows)} windows>"
+        )
+
+    def summary(self, name: str = "e") -> str:
+        """A printable table of the window statistics of ``name`` (see :meth:`window_table`).
+
+        Parameters
+        ----------
+        name : str
+            A signal with window statistics (default ``"e"``).
+
+        Returns
+        -------
+        str
+        """
+        lines = [repr(self), f"  {'window':<16} {'RMS mean over paths':<28} {'worst peak':<24}"]
+        for row in self.window_table(name) if name in self.rms else []:
+            win = "[{:g}, {:g})".format(*row["window"])
+            rms = " ".join(f"{v:.4g}" for v in row["rms_mean"])
+            peak = " ".join(f"{v:.4g}" for v in row["peak_max"])
+            lines.append(f"  {win:<16} {rms:<28} {peak:<24}")
+        return "\n".join(lines)
+
+    def _repr_html_(self) -> str:
+        return "<pre>" + html.escape(self.summary()) + "</pre>"
 
     def band(self, name: str = "e", *, kind: str = "std", k: float = 1.0):
         """``(lower, centre, upper)``, each (T, dim): ``mean ± k std`` or outer quantiles/median.

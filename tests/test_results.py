@@ -11,7 +11,7 @@ from eidmrc_toolbox.cli import main
 from eidmrc_toolbox.examples import f18
 from eidmrc_toolbox.gains import Gains
 from eidmrc_toolbox.sdo import simulate_sdo
-from eidmrc_toolbox.simulate import simulate
+from eidmrc_toolbox.simulate import simulate, simulate_ensemble
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +32,17 @@ def test_reprs_are_short_and_tables_name_the_signals(run):
     row = next(line for line in text.splitlines() if "e_q [deg/s]" in line)
     expected = np.sqrt((run.e[:, :, 1] ** 2).mean(axis=0)).mean()
     assert float(row.split()[-2]) == pytest.approx(expected, rel=1e-3)
+
+
+def test_ensemble_statistics_repr_and_summary():
+    ex = f18(t_final=0.3)
+    st = simulate_ensemble(ex, ex.paper_gains, dt=1e-3, n_paths=3, seed=2, windows=[(0.1, 0.3)])
+    assert len(repr(st)) < 1000 and "3 paths" in repr(st)
+    row = st.summary().splitlines()[-1]
+    assert row.split()[:2] == ["[0.1,", "0.3)"]
+    rms_mean = st.rms["e"][0].mean(axis=0)
+    np.testing.assert_allclose([float(v) for v in row.split()[2:4]], rms_mean, rtol=1e-3)
+    assert "<pre>" in st._repr_html_()
 
 
 def test_to_time_response_is_drawn_by_python_control(run):

@@ -392,10 +392,12 @@ def test_progress_callback_and_bar(capsys):
     err = capsys.readouterr().err
     assert "100%" in err and err.endswith("\n")
     buf = io.StringIO()
-    bar = StderrProgress(width=10, stream=buf)
+    bar = StderrProgress(
+        width=10, stream=buf, interactive=True, clock=iter([0.0, 2.0, 3.0]).__next__
+    )
     bar(0.5)
     bar(0.5)
-    assert buf.getvalue() == "\r[#####     ]  50%"
+    assert buf.getvalue() == "\r[#####     ]  50% 2.0 s elapsed, ETA 2.0 s"
 
 
 def test_explicit_nonlinearity_matches_the_folded_linear_one():
