@@ -36,7 +36,7 @@ from .eid import EIDFilter
 from .errors import InputError
 from .gains import Gains
 from .mrc import MRC
-from .plant import StochasticPlant
+from .plant import StochasticPlant, as_plant
 from .scenario import check_loop_dimensions, tracking_matrix
 
 __all__ = ["ClosedLoop", "augmented_matrices", "closed_loop"]
@@ -210,6 +210,7 @@ def closed_loop(
     >>> cl.order
     8
     """
+    plant = as_plant(plant)  # a control.StateSpace is converted here
     Ahat, Bhat, AShat = augmented_matrices(plant, mrc, eid, gains, tracking, hf)
     n, ne, k = plant.n, eid.order, mrc.channels
     bounds = np.cumsum([0, n, n, ne, k])

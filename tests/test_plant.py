@@ -81,3 +81,24 @@ def test_names_and_units_are_checked():
         with pytest.raises(InputError) as err:
             StochasticPlant(**kw, **bad)
         assert err.value.argument == argument
+
+
+def test_a_statespace_plant_goes_through_design_and_closed_loop(f18_example):
+    from eidmrc_toolbox import closed_loop
+    from eidmrc_toolbox.design import design_eid_mrc
+
+    ex = f18_example
+    sys = control.ss(ex.plant.A, ex.plant.B1, ex.plant.C, 0, states=["alpha", "q"])
+    spec = StochasticPlant(ex.plant.A, ex.plant.B1, ex.plant.C)  # the same linear plant, by hand
+    params = ex.paper_parameters.as_kwargs()
+    from_sys = design_eid_mrc(sys, ex.mrc, ex.eid, **params)
+    by_hand = design_eid_mrc(spec, ex.mrc, ex.eid, **params)
+    assert from_sys.success
+    for key in ("Ko", "Km", "L"):
+        np.testing.assert_allclose(
+            getattr(from_sys.gains, key), getattr(by_hand.gains, key), rtol=1e-9
+        )
+    cl_sys = closed_loop(sys, ex.mrc, ex.eid, from_sys.gains)
+    cl_spec = closed_loop(spec, ex.mrc, ex.eid, from_sys.gains)
+    for key in ("A", "Ad", "As"):
+        np.testing.assert_array_equal(getattr(cl_sys, key), getattr(cl_spec, key))

@@ -56,7 +56,7 @@ from ..eid import EIDFilter
 from ..errors import InputError, VerificationError
 from ..gains import Gains
 from ..mrc import MRC
-from ..plant import StochasticPlant
+from ..plant import StochasticPlant, as_plant
 from .certificate import Certificate
 from .mean_square import mean_square_analysis
 from .options import DesignOptions
@@ -724,5 +724,6 @@ def design_eid_mrc(
     >>> res.verification.hf_model, res.verification.hf_loop.delay_independent
     ('linear', True)
     """
+    plant = as_plant(plant)  # a control.StateSpace is converted here
     opts = _options(options, kwargs)
     return Designer(plant, mrc, eid, opts).design()
