@@ -79,7 +79,7 @@ def main() -> None:
     ens_kw = dict(
         dt=args.dt, n_paths=args.paths, seed=1, windows=[(1.0, args.t_final)], block_size=250
     )
-    unc = PlantUncertainty(A=0.05, AS=0.5, period=0.05, disturbance=0.3)
+    unc = PlantUncertainty(A=0.02, AS=0.5, period=0.05, disturbance=0.3)
     rob_kw = dict(n_samples=args.samples, seed=2, windows=[(1.0, args.t_final)], block_size=25)
     scales = list(np.geomspace(0.01, 1.0, 16))
     sweep_kw = dict(gain_bound=100.0, decay_rate=1e-3)
