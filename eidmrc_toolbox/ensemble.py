@@ -26,8 +26,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._validation import as_positive_scalar
-from .errors import ConvergenceError, InputError
+from .divergence import check_block
+from .errors import InputError
 from .integrators import METHODS, Discretisation, LinearDelaySDE, integrate_blocks
+from .workload import check_step_count, check_workload, simulation_workload
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
@@ -188,6 +190,7 @@ def run_options(
     if method not in METHODS:
         raise InputError(f"method must be one of {METHODS}; got {method!r}", argument="method")
     n_paths = _positive_int("n_paths", n_paths)
+    check_step_count(t_final, dt)  # before counting: t_final / dt may overflow
     n_steps = _step_count(t_final, dt)
     if record_every is None:
         record_every = max(1, n_steps // _DEFAULT_RECORDED)
@@ -288,8 +291,7 @@ def _run_chunk(job: _Job, start: int, stop: int, on_block=None) -> dict:
     count = np.zeros(nw, dtype=np.int64)
     seeds = _path_seeds(job, start, stop)
     for n0, Z, g in integrate_blocks(job.system, job.disc, job.n_steps, seeds, on_block=on_block):
-        if not np.isfinite(Z[-1]).all():  # once per block: NaN / inf persist once they appear
-            _diverged(Z, n0, dt)
+        check_block(Z, n0, dt, start)  # once per block: growth and NaN persist
         first = 0 if n0 == 0 else 1  # each step once: Z[0] is the previous block's last
         j = n0 + np.arange(first, Z.shape[0])
         rows = j[j % every == 0]
@@ -322,16 +324,6 @@ def _run_chunk(job: _Job, start: int, stop: int, on_block=None) -> dict:
         "sumsq": {k: v.transpose(0, 2, 1) for k, v in sumsq.items()},
         "peak": {k: v.transpose(0, 2, 1) for k, v in peak.items()},
     }
-
-
-def _diverged(Z: np.ndarray, n0: int, dt: float):
-    """Raise :class:`ConvergenceError` at the first non-finite step of the block ``Z``."""
-    s = int(np.argmax(~np.isfinite(Z).all(axis=(1, 2))))
-    raise ConvergenceError(
-        f"the simulated loop diverged: its state is not finite at t = {(n0 + s) * dt:.6g} s. "
-        "The loop is unstable (check delay_spectrum(closed_loop(...)) for the gains) or dt "
-        "is too large for the method or an explicit nonlinearity."
-    )
 
 
 def _bounds(n_paths: int, chunk_size: int) -> list[tuple[int, int]]:
@@ -378,7 +370,21 @@ def make_job(
     windows=(),
     window_fields=(),
 ) -> _Job:
-    """Bundle a system, its discretisation and the options into a chunk job."""
+    """Bundle a system, its discretisation and the options into a chunk job.
+
+    Raises
+    ------
+    InputError
+        The run would need more memory than the machine has, or more than a
+        week (:func:`~eidmrc_toolbox.workload.check_workload`).
+    """
+
+    def dims(names) -> int:
+        return sum(system.outputs[k][0].shape[0] for k in names)
+
+    check_workload(
+        simulation_workload(system, disc, opts, record_dims=dims(record), moment_dims=dims(moments))
+    )
     return _Job(
         system=system,
         disc=disc,

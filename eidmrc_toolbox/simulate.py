@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .divergence import CheckedNonlinearity
 from .ensemble import (
     DEFAULT_CHUNK_SIZE,
     EnsembleStatistics,
@@ -141,7 +142,7 @@ def eid_mrc_system(scenario: Scenario, gains: Gains, *, eid: bool = True) -> Lin
         Bd=Bd,
         Cy=Cy,
         Dy=Dy,
-        nonlinearity=plant.nonlinearity if nonlinear else None,
+        nonlinearity=CheckedNonlinearity(plant.nonlinearity) if nonlinear else None,
         Bh=np.vstack([I_n, Z((N - n, n))]) if nonlinear else None,
     )
 
@@ -358,8 +359,12 @@ def simulate_ensemble(
         ("quantile_fields", quantile_fields),
         ("window_fields", window_fields),
     ):
-        bad = [f for f in group if f not in _PATH_FIELDS]
-        if bad or isinstance(group, str):
+        bad = (
+            [group]
+            if isinstance(group, str) or not isinstance(group, (list, tuple))
+            else [f for f in group if f not in _PATH_FIELDS]
+        )
+        if bad:
             raise InputError(
                 f"{name} must be a sequence of names among {_PATH_FIELDS}; got {group!r}",
                 argument=name,

@@ -23,6 +23,7 @@ from eidmrc_toolbox import (
     StochasticPlant,
     closed_loop,
 )
+from eidmrc_toolbox.divergence import DIVERGENCE_BOUND
 from eidmrc_toolbox.ensemble import StderrProgress
 from eidmrc_toolbox.examples import f18
 from eidmrc_toolbox.integrators import euler_stable_step
@@ -528,7 +529,7 @@ def test_windows_are_clipped_to_the_run():
 @pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # squares near 1e308
 @pytest.mark.parametrize("method, dt", [("exponential", 1e-3), ("euler", 1e-4)])
 def test_a_diverging_loop_raises_instead_of_returning_nan(method, dt):
-    """dx = 1000 x dt from x0 = 1 overflows at t = ln(max float) / 1000 = 0.7098 s."""
+    """dx = 1000 x dt from x0 = 1 passes DIVERGENCE_BOUND = 1e100 at t = ln(1e100) / 1000."""
     plant = StochasticPlant(A=[[1000.0]], B1=[[1.0]], C=[[1.0]])
     sc = Scenario(
         plant=plant,
@@ -541,9 +542,9 @@ def test_a_diverging_loop_raises_instead_of_returning_nan(method, dt):
     with pytest.raises(ConvergenceError, match="diverged") as err:
         simulate(sc, gains, dt=dt, method=method, noise=False, record_every=10)
     t_bad = float(str(err.value).split("t = ")[1].split(" s")[0])
-    # the exact solution overflows at 0.7098 s (exponential); Euler's (1 + 1000 dt)^j a bit later
-    t_exact = np.log(np.finfo(float).max) / 1000.0
-    t_euler = np.log(np.finfo(float).max) / np.log1p(1000.0 * dt) * dt
+    # the exact solution leaves the bound at 0.2303 s (exponential); Euler's (1 + 1000 dt)^j later
+    t_exact = np.log(DIVERGENCE_BOUND) / 1000.0
+    t_euler = np.log(DIVERGENCE_BOUND) / np.log1p(1000.0 * dt) * dt
     expected = t_exact if method == "exponential" else t_euler
     assert abs(t_bad - expected) <= 2 * dt
     with pytest.raises(ConvergenceError):
