@@ -60,6 +60,7 @@ keys are errors, so a typo never silently falls back to a default::
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from dataclasses import dataclass, field
@@ -70,6 +71,7 @@ import numpy as np
 
 from .eid import EIDFilter
 from .errors import InputError
+from .gains import Gains
 from .mrc import MRC
 from .plant import LinearStateCoupling, StochasticPlant
 from .scenario import Scenario
@@ -84,6 +86,7 @@ __all__ = [
     "ConfigError",
     "ScenarioConfig",
     "load_config",
+    "load_gains",
     "loads_config",
     "parse_config",
     "scenario_to_toml",
@@ -139,7 +142,9 @@ class ScenarioConfig:
     design: dict[str, Any] = field(default_factory=dict)
 
 
-def _check_keys(where: str, table: Any, allowed: set[str], required: set[str] = frozenset()):
+def _check_keys(
+    where: str, table: Any, allowed: set[str], required: frozenset[str] | set[str] = frozenset()
+) -> None:
     if not isinstance(table, dict):
         raise ConfigError(f"[{where}] must be a table; got {type(table).__name__}", argument=where)
     unknown = sorted(set(table) - allowed)
@@ -187,7 +192,7 @@ def _signal(where: str, spec: Any, dim: int) -> Signal:
         if not isinstance(chan, dict) or "kind" not in chan:
             raise ConfigError(f"{name} must be a table with a 'kind'", argument=where)
         kind = chan["kind"]
-        if kind not in _CHANNEL_KINDS:
+        if not isinstance(kind, str) or kind not in _CHANNEL_KINDS:
             raise ConfigError(
                 f"{name}.kind must be one of {sorted(_CHANNEL_KINDS)}; got {kind!r}",
                 argument=where,
@@ -257,7 +262,30 @@ def parse_config(data: dict[str, Any]) -> ScenarioConfig:
     )
     design = data.get("design", {})
     _check_keys("design", design, DESIGN_KEYS)
+    if "solver_options" in design:
+        _check_solver_options(design["solver_options"])
     return ScenarioConfig(scenario=scenario, design=dict(design))
+
+
+def _check_solver_options(options: Any) -> None:
+    # Solvers convert settings to C types: a negative count (max_iter = -1) overflows
+    # there instead of being reported; every integer setting of Clarabel and SCS is a count.
+    where = "design.solver_options"
+    if not isinstance(options, dict):
+        raise ConfigError(f"{where} must be a table; got {type(options).__name__}", argument=where)
+    for key, value in options.items():
+        if not isinstance(value, (bool, int, float, str)):
+            raise ConfigError(
+                f"{where}.{key} must be a number, a bool or a string; got {type(value).__name__}",
+                argument=where,
+            )
+        if isinstance(value, int) and not isinstance(value, bool) and not 0 <= value < 2**31:
+            raise ConfigError(
+                f"{where}.{key} must be a non-negative integer below 2**31 (a count); got {value}",
+                argument=where,
+            )
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{where}.{key} must be finite; got {value}", argument=where)
 
 
 def loads_config(text: str) -> ScenarioConfig:
@@ -272,7 +300,14 @@ def loads_config(text: str) -> ScenarioConfig:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"not valid TOML: {exc}", argument="text") from exc
-    return parse_config(data)
+    except RecursionError as exc:
+        raise ConfigError(
+            "not usable TOML: arrays or tables nested too deeply", argument="text"
+        ) from exc
+    try:
+        return parse_config(data)
+    except RecursionError as exc:
+        raise ConfigError("values nested too deeply", argument="text") from exc
 
 
 def load_config(path: str | Path) -> ScenarioConfig:
@@ -284,14 +319,63 @@ def load_config(path: str | Path) -> ScenarioConfig:
         The file is missing, is not valid TOML, or its content is invalid.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read scenario file {path}: {exc}", argument="path") from exc
+    text = _read_text(path, "scenario file")
     try:
         return loads_config(text)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}", argument=exc.argument) from exc
+
+
+def _read_text(path: Path, what: str) -> str:
+    """The UTF-8 text of ``path``; every failure is a one-line :class:`ConfigError`."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise ConfigError(f"cannot read {what} {path}: {reason}", argument="path") from exc
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{what} {path} is not UTF-8 text (invalid byte at offset {exc.start})",
+            argument="path",
+        ) from exc
+
+
+def load_gains(path: str | Path) -> Gains:
+    """Read gains from a JSON file written by ``eidmrc design`` (or ``{"Ko", "Km", "L"}``).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        JSON file holding either ``{"gains": {"Ko": ..., "Km": ..., "L": ...}}``
+        or the three matrices at the top level.
+
+    Returns
+    -------
+    Gains
+
+    Raises
+    ------
+    ConfigError
+        The file cannot be read, is not UTF-8 JSON (or is nested too deeply,
+        or holds integers too long to parse), lacks ``Ko``, ``Km`` or ``L``, or
+        holds matrices :class:`Gains` refuses.
+    """
+    path = Path(path)
+    text = _read_text(path, "gains JSON")
+    try:
+        data = json.loads(text)
+    except (json.JSONDecodeError, RecursionError, ValueError) as exc:
+        reason = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)
+        raise ConfigError(f"{path} is not valid JSON: {reason}", argument="gains") from exc
+    data = data.get("gains", data) if isinstance(data, dict) else data
+    if not isinstance(data, dict) or not {"Ko", "Km", "L"} <= set(data):
+        raise ConfigError(f"{path} must hold Ko, Km and L", argument="gains")
+    try:
+        return Gains(Ko=data["Ko"], Km=data["Km"], L=data["L"])
+    except InputError as exc:
+        raise ConfigError(f"{path}: {exc}", argument="gains") from exc
 
 
 # --- writing ---------------------------------------------------------------------
@@ -336,6 +420,11 @@ def _channel_spec(sig: Signal) -> dict[str, Any]:
         "constant and zero channels)",
         argument="signals",
     )
+
+
+def _signal_of(sig: Signal | None) -> Signal:
+    # A Scenario replaces None by Zero; this only narrows the type.
+    return Zero(1) if sig is None else sig
 
 
 def _channels(sig: Signal) -> list[dict[str, Any]]:
@@ -401,14 +490,14 @@ def scenario_to_toml(scenario: Scenario, design: dict[str, Any] | None = None) -
     lines += [
         "",
         "[signals]",
-        f"reference = {_toml_value(_channels(scenario.reference))}",
-        f"disturbance = {_toml_value(_channels(scenario.disturbance))}",
+        f"reference = {_toml_value(_channels(_signal_of(scenario.reference)))}",
+        f"disturbance = {_toml_value(_channels(_signal_of(scenario.disturbance)))}",
     ]
     lines += [
         "",
         "[scenario]",
-        f"x0 = {_toml_value(scenario.x0.tolist())}",
-        f"xo0 = {_toml_value(scenario.xo0.tolist())}",
+        f"x0 = {_toml_value(np.asarray(scenario.x0).tolist())}",
+        f"xo0 = {_toml_value(np.asarray(scenario.xo0).tolist())}",
         f"t_final = {_toml_value(scenario.t_final)}",
         f"tracking = {_toml_value(scenario.tracking)}",
         f"name = {_toml_value(scenario.name)}",

@@ -181,7 +181,7 @@ def simulation_workload(
     n_rec = n_steps // opts.record_every + 1
     kept = 2 * 8.0 * n_rec * n_paths * record_dims  # chunks, then their concatenation
     moments = 2 * 8.0 * n_rec * moment_dims * (n_chunks + 1)  # mean and M2 per chunk
-    delay_rows = 0 if system.delay is None else system.Cy.shape[0]
+    delay_rows = 0 if system.delay is None or system.Cy is None else system.Cy.shape[0]
     delay_steps = 0.0 if disc.delay_steps is None else float(disc.delay_steps)
     ring = 8.0 * (delay_steps + 2) * delay_rows * chunk
     order = system.order
