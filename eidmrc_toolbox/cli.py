@@ -365,6 +365,8 @@ def _cmd_design(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
+    import matplotlib.pyplot as plt
+
     from .plots.time import plot_control, plot_tracking, plot_tracking_error
     from .reproduce import window_summary
     from .simulate import simulate
@@ -401,7 +403,9 @@ def _cmd_simulate(args) -> int:
             ("tracking_error", plot_tracking_error),
             ("control", plot_control),
         ):
-            fn(res).savefig(stage / f"{name}.png", dpi=110, bbox_inches="tight")
+            fig = fn(res).figure
+            fig.savefig(stage / f"{name}.png", dpi=110, bbox_inches="tight")
+            plt.close(fig)
     _Out(args.quiet)(f"wrote simulation.npz, summary.json and plots to {args.out}")
     return EXIT_OK
 
