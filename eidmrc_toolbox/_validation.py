@@ -184,7 +184,7 @@ def as_real_scalar(name: str, value: Any, *, allow_inf: bool = False) -> float:
     name : str
         Argument name used in error messages.
     value : float
-        A Python or numpy real number, or a 0-d / one-entry array of one.
+        A Python or numpy real number, or a 0-d array of one (not a list).
     allow_inf : bool
         Accept ``inf`` and ``-inf`` (e.g. an unbounded window).
 
@@ -199,12 +199,12 @@ def as_real_scalar(name: str, value: Any, *, allow_inf: bool = False) -> float:
         when ``allow_inf`` is false.
     """
     arr = _real_array(name, value)
-    if arr.size != 1:
+    if arr.ndim != 0:
         raise InputError(
             f"{name} must be a single real number; got an array of shape {arr.shape}",
             argument=name,
         )
-    x = float(arr.reshape(-1)[0])
+    x = float(arr)
     if np.isnan(x) or (np.isinf(x) and not allow_inf):
         raise InputError(f"{name} must be finite; got {x}", argument=name)
     return x

@@ -174,10 +174,17 @@ def simulation_workload(
     Returns
     -------
     Workload
+
+    Raises
+    ------
+    InputError
+        More than ``2**53`` paths (``argument="n_paths"``).
     """
     n_paths, n_steps = opts.n_paths, float(opts.n_steps)
+    if n_paths > MAX_STEPS:  # beyond exact floats: no estimate is needed to refuse
+        raise InputError(f"n_paths = {n_paths:.3g} is absurdly large", argument="n_paths")
     chunk = min(opts.chunk_size, n_paths)
-    n_chunks = math.ceil(n_paths / chunk)
+    n_chunks = -(-n_paths // chunk)
     n_rec = n_steps // opts.record_every + 1
     kept = 2 * 8.0 * n_rec * n_paths * record_dims  # chunks, then their concatenation
     moments = 2 * 8.0 * n_rec * moment_dims * (n_chunks + 1)  # mean and M2 per chunk

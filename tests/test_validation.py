@@ -78,7 +78,7 @@ def test_real_numbers_of_every_numpy_kind_are_accepted():
 
 def test_scalars():
     assert as_real_scalar("s", np.float32(2.0)) == 2.0
-    assert as_real_scalar("s", np.array([[4.0]])) == 4.0
+    assert as_real_scalar("s", np.array(4.0)) == 4.0
     assert as_real_scalar("s", -np.inf, allow_inf=True) == -np.inf
     for bad in ("2", True, None, 1j, [1.0, 2.0], np.nan):
         with pytest.raises(InputError) as info:
