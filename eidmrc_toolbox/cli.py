@@ -339,7 +339,7 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_design(args) -> int:
-    from .design import design_eid_mrc
+    from .design.designer import design_eid_mrc
 
     if args.out is not None:
         _check_target(args.out, folder=False, force=args.force)
