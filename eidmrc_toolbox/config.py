@@ -242,30 +242,7 @@ def parse_config(data: dict[str, Any]) -> ScenarioConfig:
     )
     design = data.get("design", {})
     _check_keys("design", design, DESIGN_KEYS)
-    if "solver_options" in design:
-        _check_solver_options(design["solver_options"])
     return ScenarioConfig(scenario=scenario, design=dict(design))
-
-
-def _check_solver_options(options: Any) -> None:
-    # Solvers convert settings to C types: a negative count (max_iter = -1) overflows
-    # there instead of being reported; every integer setting of Clarabel and SCS is a count.
-    where = "design.solver_options"
-    if not isinstance(options, dict):
-        raise ConfigError(f"{where} must be a table; got {type(options).__name__}", argument=where)
-    for key, value in options.items():
-        if not isinstance(value, (bool, int, float, str)):
-            raise ConfigError(
-                f"{where}.{key} must be a number, a bool or a string; got {type(value).__name__}",
-                argument=where,
-            )
-        if isinstance(value, int) and not isinstance(value, bool) and not 0 <= value < 2**31:
-            raise ConfigError(
-                f"{where}.{key} must be a non-negative integer below 2**31 (a count); got {value}",
-                argument=where,
-            )
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ConfigError(f"{where}.{key} must be finite; got {value}", argument=where)
 
 
 def loads_config(text: str) -> ScenarioConfig:

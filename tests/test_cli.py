@@ -278,7 +278,7 @@ def test_issue_11_failed_design_keeps_the_earlier_gains_file(tmp_path, capsys):
 
 def test_issue_11_unsuccessful_result_is_not_written(tmp_path, capsys, monkeypatch):
     """raise_on_failure = false: a result with success False must not replace the file."""
-    import eidmrc_toolbox.design as design_module
+    import eidmrc_toolbox.design.designer as design_module
 
     class Failed:
         success, status = False, "infeasible"
