@@ -42,6 +42,7 @@ that certifies stability for every delay.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg as sla
@@ -63,6 +64,23 @@ __all__ = [
 _MIN_NODES = 16
 _NODE_FACTOR = 1.15
 _NODE_MARGIN = 24
+_BAND_NODES = 64  # nodes of the widest band of the targeted method
+_METHODS = ("targeted", "dense")
+_GRID_CAP = 1e4  # the line grid stops at ||A|| + _GRID_CAP * window(max_nodes)
+
+
+class _Estimate(NamedTuple):
+    """Raw collocation roots and what certifies them, before Newton refinement."""
+
+    raw: np.ndarray  # the count rightmost, pairs completed
+    everything: np.ndarray  # all accepted eigenvalues (for the Newton gaps)
+    nodes: int
+    nodes2: int
+    change: np.ndarray  # per raw root, relative change at the second discretisation
+    cut: float
+    bound: float
+    window: float
+    problems: list[str]
 
 
 @dataclass(frozen=True, eq=False)
@@ -398,6 +416,258 @@ def _refine(A, Ad, tau, raw: np.ndarray, everything: np.ndarray) -> tuple[np.nda
     return _sort_roots(np.array(out, dtype=complex))[: raw.size], ok_all
 
 
+# ---------------------------------------------------------------------------
+# the dense method: one collocation for the whole window
+
+
+def _dense(A, U, V, tau, count, nodes, max_nodes) -> _Estimate:
+    """Today's method: grow one collocation until its window covers the frequency bound."""
+    problems = []
+    if nodes is None:
+        # start from what an unstable root could need and room for count / 2 harmonics
+        start = max(_frequency_bound(A, U, V, tau, 0.0), np.pi * count / tau)
+        M = min(nodes_for_frequency(start, tau), max_nodes)
+    else:
+        M = nodes
+    for _ in range(16):
+        window = _window(M, tau)
+        ev = _generator_eigenvalues(A, U, V, tau, M)
+        raw = _select(ev, window if nodes is None else np.inf, count)
+        if raw.size < count and nodes is None and M < max_nodes:
+            M = min(2 * M, max_nodes)  # too few roots in the window: widen it
+            continue
+        cut = raw[-1].real - 1e-4 * max(1.0, abs(raw[-1].real)) if raw.size else 0.0
+        bound = _frequency_bound(A, U, V, tau, cut)
+        need = nodes_for_frequency(bound, tau)
+        if nodes is not None or need <= M or M == max_nodes:
+            break
+        M = min(need, 2 * M, max_nodes)  # grow geometrically: the cut rises as M grows
+    if raw.size < count:
+        problems.append(
+            f"only {raw.size} of count={count} roots lie in the window |Im s| <= "
+            f"{_window(M, tau):.4g} of {M} nodes (max_nodes={max_nodes})"
+        )
+    elif bound > _window(M, tau):
+        problems.append(
+            f"{M} nodes resolve |Im s| <= {_window(M, tau):.4g} but roots with "
+            f"Re s >= {cut:.4g} may reach |Im s| = {bound:.4g}"
+            + (f" (max_nodes={max_nodes})" if M == max_nodes else "")
+        )
+    M2 = M + max(8, M // 4)
+    ev2 = _generator_eigenvalues(A, U, V, tau, M2)
+    change = np.array([np.min(np.abs(ev2 - s)) / max(1.0, abs(s)) for s in raw])
+    return _Estimate(raw, ev, M, M2, change, cut, bound, _window(M, tau), problems)
+
+
+# ---------------------------------------------------------------------------
+# the targeted method: demodulated collocations on the candidate bands
+
+
+def _band_eigenvalues(A, U, V, tau, M, center) -> np.ndarray:
+    """Collocation eigenvalues demodulated at ``center``, right near ``Im s = center``.
+
+    With ``z(theta) = e^{j center theta} y(theta)`` an eigenfunction becomes
+    ``y = e^{(s - j center) theta}``, slowly varying for ``s`` near ``j center``:
+    ``dy/dt = dy/dtheta + j center y``, ``y(0) = V' psi``, and the delayed term is
+    ``U e^{-j center tau} y(-tau)``. A band of half-width ``h`` thus needs
+    ``nodes_for_frequency(h)`` nodes wherever it lies (``center = 0`` is the
+    plain collocation).
+    """
+    if center == 0:
+        return _generator_eigenvalues(A, U, V, tau, M)
+    N, r = A.shape[0], U.shape[1]
+    D = _chebyshev(M) * (2.0 / tau)
+    G = np.zeros((N + r * M, N + r * M), dtype=complex)
+    G[:N, :N] = A
+    G[:N, N + r * (M - 1) :] = U * np.exp(-1j * center * tau)  # z(-tau) = e^{-j c tau} y(-tau)
+    G[N:, :N] = np.kron(D[1:, :1], V.T)
+    G[N:, N:] = np.kron(D[1:, 1:] + 1j * center * np.eye(M), np.eye(r))
+    return sla.eigvals(G, overwrite_a=True, check_finite=False)
+
+
+def _line(A, U, V, tau, c, cap) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``phi(c + jw)`` on a grid up to where ``phi < 1`` holds analytically.
+
+    The grid stops at ``||A|| + cap`` when that frequency is higher; the flag says so.
+    """
+    normA = np.linalg.norm(A, 2)
+    uv = np.linalg.norm(U, 2) * np.linalg.norm(V, 2)
+    # past `top`, rho <= ||G|| <= uv / (w - ||A||) < e^{c tau}
+    top = normA + uv * np.exp(min(-c * tau, 700.0))
+    cap += normA
+    omega = _frequency_grid(A, min(top, cap), tau)
+    return omega, _radius(A, U, V, c + 1j * omega) * np.exp(-c * tau), bool(top > cap)
+
+
+def _ray_clear(A, U, V, tau, c, w) -> bool:
+    """``phi < 1`` on the ray ``Im s = w``, ``Re s >= c`` (sampled)."""
+    reach = max(np.linalg.norm(A, 2) + np.linalg.norm(U, 2) * np.linalg.norm(V, 2), 10.0)
+    sigma = c + np.r_[0.0, np.geomspace(1e-3 / tau, reach, 400)]
+    return bool(np.all(_radius(A, U, V, sigma + 1j * w) * np.exp(-sigma * tau) < 1))
+
+
+def _candidate_intervals(A, U, V, tau, c, omega, phi) -> list[list[float]]:
+    """Intervals ``[a, b]`` of ``Im s >= 0`` that hold every root with ``Re s >= c``.
+
+    A root needs ``phi >= 1``, and ``log phi`` is subharmonic where ``G`` is
+    analytic (Vesentini): on a half-strip ``{Re s > c, b < Im s < a'}`` free of
+    eigenvalues of ``A`` it stays below its supremum on the boundary, the
+    segment of the line ``Re s = c`` and the rays at both ends (``phi -> 0`` as
+    ``Re s -> inf``). The intervals are the runs of the line grid where
+    ``phi >= 1`` and the eigenvalues of ``A`` right of ``c``, each widened to
+    the grid neighbours and on until ``phi < 1`` on the rays at its ends; the
+    half-strips between them are root-free. An interval reaching ``Im s = 0``
+    starts at 0 (its mirror image is covered by conjugation).
+    """
+    eigA = np.linalg.eigvals(A)
+    marks = phi >= 1
+    poles = np.searchsorted(omega, np.abs(eigA.imag[eigA.real >= c]))
+    marks[poles.clip(0, omega.size - 1)] = True
+    edges = np.flatnonzero(np.diff(np.r_[0, marks.astype(int), 0]))
+    intervals: list[list[float]] = []
+    for i, j in zip(edges[::2], edges[1::2] - 1, strict=True):
+        a, b = omega[max(i - 1, 0)], omega[min(j + 1, omega.size - 1)]
+        for _ in range(100):
+            if a > 0 and not _ray_clear(A, U, V, tau, c, a):
+                a = max(0.0, min(a / 1.1, a - 1.0 / tau))
+            elif not _ray_clear(A, U, V, tau, c, b):
+                b = max(1.1 * b, b + 1.0 / tau)
+            else:
+                break
+        while intervals and a <= intervals[-1][1]:  # widening may reach earlier intervals
+            a, b = min(a, intervals[-1][0]), max(b, intervals.pop()[1])
+        intervals.append([a, b])
+    if intervals and intervals[0][0] <= omega[1]:
+        intervals[0][0] = 0.0
+    return intervals
+
+
+def _bands(intervals, tau) -> list[tuple[float, float, int]]:
+    """Cover the intervals with touching bands ``(center, half_width, nodes)``.
+
+    At most ``_BAND_NODES`` nodes a band: the cost of a band grows as the cube
+    of its size while its cover grows linearly. A band at 0 is real and covers
+    ``[-h, h]``.
+    """
+    widest = _window(_BAND_NODES, tau)
+    out = []
+    for a, b in intervals:
+        if a == 0:
+            h = min(b, widest)
+            out.append((0.0, h, nodes_for_frequency(h, tau)))
+            a = h
+        if b > a:
+            n = int(np.ceil((b - a) / (2 * widest)))
+            h = (b - a) / (2 * n)
+            out.extend((a + (2 * i + 1) * h, h, nodes_for_frequency(h, tau)) for i in range(n))
+    return out
+
+
+def _band_roots(A, U, V, tau, bands) -> list[np.ndarray]:
+    """Per band, its eigenvalues with ``Im s >= 0`` inside its cover.
+
+    Touching bands both keep an eigenvalue within ``pad`` of their common edge,
+    and the copy from the upper band is dropped: no root falls between them.
+    """
+    out: list[np.ndarray] = []
+    previous_top = -1.0
+    for center, h, M in bands:
+        ev = _band_eigenvalues(A, U, V, tau, M, center)
+        lo = max(center - h, 0.0)
+        pad = 1e-6 * (1.0 + center + h)
+        keep = ev[(ev.imag >= (lo - pad if lo > 0 else 0.0)) & (ev.imag <= center + h + pad)]
+        if out and abs(lo - previous_top) <= pad and out[-1].size:
+            near = keep.imag <= lo + pad
+            twin = np.array(
+                [
+                    n and bool(np.min(np.abs(out[-1] - z)) <= pad)
+                    for z, n in zip(keep, near, strict=True)
+                ],
+                dtype=bool,
+            ).reshape(-1)
+            keep = keep[~twin]
+        out.append(keep)
+        previous_top = center + h
+    return out
+
+
+def _mirror(upper: np.ndarray) -> np.ndarray:
+    return np.r_[upper, upper[upper.imag > 0].conj()]
+
+
+def _predicted_cut(omega, phi, c, tau, eigA, count) -> float:
+    """Where the ``count``-th rightmost root should lie, from ``phi`` on ``Re s = c``.
+
+    Near frequency ``w`` the chain of roots of ``rho(G) e^{-s tau} = 1`` has
+    ``Re s`` about ``c + log(phi(c + jw)) / tau`` and ``tau / (2 pi)`` roots per
+    rad/s in each half-plane (one chain counted: an underestimate of the
+    density, so a low guess); the eigenvalues of ``A`` count one each.
+    """
+    with np.errstate(divide="ignore"):
+        sigma = c + np.log(phi) / tau
+    weight = 2 * np.diff(omega, append=omega[-1]) * tau / (2 * np.pi)
+    sigma, weight = np.r_[sigma, eigA.real], np.r_[weight, np.ones(eigA.size)]
+    order = np.argsort(-sigma)
+    k = int(np.searchsorted(np.cumsum(weight[order]), count))
+    return float(sigma[order[min(k, order.size - 1)]])
+
+
+def _targeted(A, U, V, tau, count, max_nodes) -> _Estimate:
+    """Roots right of a cut ``c``: bands only where the line ``Re s = c`` allows them.
+
+    ``c`` starts at the predicted real part of the ``count``-th root and is
+    lowered (from the prediction on the last line) until ``count`` roots lie
+    right of it; every root with ``Re s >= c`` is then found, the count
+    rightmost of them are reported.
+    """
+    limit = _window(max_nodes, tau)
+    eigA = np.linalg.eigvals(A)
+    omega, phi, _ = _line(A, U, V, tau, 0.0, _GRID_CAP * limit)
+    c = _predicted_cut(omega, phi, 0.0, tau, eigA, count)
+    step = 1e-3 * (1.0 + abs(c))
+    for _ in range(40):
+        c -= step
+        omega, phi, open_end = _line(A, U, V, tau, c, _GRID_CAP * limit)
+        intervals = _candidate_intervals(A, U, V, tau, c, omega, phi)
+        bound = intervals[-1][1] if intervals else 0.0
+        if open_end:
+            bound = np.inf
+        clipped = bound > limit
+        intervals = [[a, min(b, limit)] for a, b in intervals if a < limit]
+        bands = _bands(intervals, tau)
+        per_band = _band_roots(A, U, V, tau, bands)
+        upper = np.concatenate(per_band) if per_band else np.zeros(0, complex)
+        if np.count_nonzero(_mirror(upper).real >= c) >= count or clipped:
+            break
+        guess = _predicted_cut(omega, phi, c, tau, eigA, count)
+        step = max(c - guess, 2 * step)
+    everything = _mirror(upper)
+    raw = _select(everything[everything.real >= c], np.inf, count)
+    problems = []
+    if raw.size < count:
+        problems.append(
+            f"only {raw.size} of count={count} roots with Re s >= {c:.4g} lie in "
+            f"|Im s| <= {limit:.4g}, the window of max_nodes={max_nodes} nodes"
+        )
+    if clipped:
+        problems.append(
+            f"roots with Re s >= {c:.4g} may reach |Im s| = {bound:.4g}, beyond the "
+            f"window {limit:.4g} of max_nodes={max_nodes} nodes"
+        )
+    # the second discretisation, band by band: M2 = M + max(8, M // 4)
+    change = np.zeros(raw.size)
+    M = max((m for _, _, m in bands), default=0)
+    for (center, _, m), found in zip(bands, per_band, strict=True):
+        mine = [i for i, s in enumerate(raw) if np.any(found == s) or np.any(found == s.conj())]
+        if mine:
+            ev2 = _band_eigenvalues(A, U, V, tau, m + max(8, m // 4), center)
+            for i in mine:
+                s = raw[i] if center == 0 or raw[i].imag >= 0 else raw[i].conjugate()
+                change[i] = np.min(np.abs(ev2 - s)) / max(1.0, abs(s))
+    window = max((c0 + h for c0, h, _ in bands), default=0.0)
+    return _Estimate(raw, everything, M, M + max(8, M // 4), change, c, bound, window, problems)
+
+
 def delay_spectrum_matrices(
     A,
     Ad,
@@ -408,6 +678,7 @@ def delay_spectrum_matrices(
     tol: float = 1e-6,
     strict: bool = True,
     max_nodes: int = 1200,
+    method: str = "targeted",
 ) -> DelaySpectrum:
     """Rightmost roots of ``det(sI - A - Ad e^{-s tau}) = 0`` (see the module notes).
 
@@ -460,53 +731,26 @@ def delay_spectrum_matrices(
     max_nodes = _positive_int("max_nodes", max_nodes, minimum=2)
     if nodes is not None:
         nodes = _positive_int("nodes", nodes, minimum=2)
+    if method not in _METHODS:
+        raise InputError(f"method must be one of {_METHODS}; got {method!r}", argument="method")
     U, V = _factor(Ad)
     if U.shape[1] == 0:  # no delayed term: an ordinary eigenvalue problem
         roots = _select(np.linalg.eigvals(A), np.inf, count)
         be, smin = _residuals(A, Ad, tau, roots)
         return _result(roots, 0, True, 0.0, be, smin, -np.inf, 0.0, np.inf, tau, 0)
 
-    problems = []
-    if nodes is None:
-        # start from what an unstable root could need and room for count / 2 harmonics
-        start = max(_frequency_bound(A, U, V, tau, 0.0), np.pi * count / tau)
-        M = min(nodes_for_frequency(start, tau), max_nodes)
+    if method == "dense" or nodes is not None:
+        est = _dense(A, U, V, tau, count, nodes, max_nodes)
     else:
-        M = nodes
-    for _ in range(16):
-        window = _window(M, tau)
-        ev = _generator_eigenvalues(A, U, V, tau, M)
-        raw = _select(ev, window if nodes is None else np.inf, count)
-        if raw.size < count and nodes is None and M < max_nodes:
-            M = min(2 * M, max_nodes)  # too few roots in the window: widen it
-            continue
-        cut = raw[-1].real - 1e-4 * max(1.0, abs(raw[-1].real)) if raw.size else 0.0
-        bound = _frequency_bound(A, U, V, tau, cut)
-        need = nodes_for_frequency(bound, tau)
-        if nodes is not None or need <= M or M == max_nodes:
-            break
-        M = min(need, 2 * M, max_nodes)  # grow geometrically: the cut rises as M grows
-    if raw.size < count:
-        problems.append(
-            f"only {raw.size} of count={count} roots lie in the window |Im s| <= "
-            f"{_window(M, tau):.4g} of {M} nodes (max_nodes={max_nodes})"
-        )
-    elif bound > _window(M, tau):
-        problems.append(
-            f"{M} nodes resolve |Im s| <= {_window(M, tau):.4g} but roots with "
-            f"Re s >= {cut:.4g} may reach |Im s| = {bound:.4g}"
-            + (f" (max_nodes={max_nodes})" if M == max_nodes else "")
-        )
-
-    M2 = M + max(8, M // 4)
-    ev2 = _generator_eigenvalues(A, U, V, tau, M2)
-    change = np.array([np.min(np.abs(ev2 - s)) / max(1.0, abs(s)) for s in raw])
-    max_change = float(change.max()) if change.size else 0.0
+        est = _targeted(A, U, V, tau, count, max_nodes)
+    problems = list(est.problems)
+    max_change = float(est.change.max()) if est.change.size else 0.0
     if max_change > tol:
         problems.append(
-            f"roots changed by {max_change:.3g} (> tol={tol:g}) between {M} and {M2} nodes"
+            f"roots changed by {max_change:.3g} (> tol={tol:g}) between {est.nodes} and "
+            f"{est.nodes2} nodes"
         )
-    roots, newton_ok = _refine(A, Ad, tau, raw, ev)
+    roots, newton_ok = _refine(A, Ad, tau, est.raw, est.everything)
     if not newton_ok:
         problems.append("Newton refinement did not converge for every root")
     be, smin = _residuals(A, Ad, tau, roots)
@@ -518,7 +762,17 @@ def delay_spectrum_matrices(
             + ". Pass more nodes (or strict=False to inspect the estimate)."
         )
     return _result(
-        roots, M, converged, max_change, be, smin, cut, bound, _window(M, tau), tau, U.shape[1]
+        roots,
+        est.nodes,
+        converged,
+        max_change,
+        be,
+        smin,
+        est.cut,
+        est.bound,
+        est.window,
+        tau,
+        U.shape[1],
     )
 
 
@@ -553,6 +807,7 @@ def delay_spectrum(
     tol: float = 1e-6,
     strict: bool = True,
     max_nodes: int = 1200,
+    method: str = "targeted",
 ) -> DelaySpectrum:
     """Rightmost characteristic roots of a :class:`~eidmrc_toolbox.closed_loop.ClosedLoop`.
 
@@ -599,7 +854,15 @@ def delay_spectrum(
     """
     A, Ad, tau = _delay_matrices(cl)
     return delay_spectrum_matrices(
-        A, Ad, tau, count=count, nodes=nodes, tol=tol, strict=strict, max_nodes=max_nodes
+        A,
+        Ad,
+        tau,
+        count=count,
+        nodes=nodes,
+        tol=tol,
+        strict=strict,
+        max_nodes=max_nodes,
+        method=method,
     )
 
 
@@ -611,6 +874,7 @@ def spectral_abscissa(
     tol: float = 1e-6,
     strict: bool = True,
     max_nodes: int = 1200,
+    method: str = "targeted",
 ) -> float:
     """``max Re s`` over the characteristic roots of ``cl``: ``delay_spectrum(cl, ...).abscissa``.
 
@@ -634,7 +898,13 @@ def spectral_abscissa(
     -1.0495
     """
     return delay_spectrum(
-        cl, count=count, nodes=nodes, tol=tol, strict=strict, max_nodes=max_nodes
+        cl,
+        count=count,
+        nodes=nodes,
+        tol=tol,
+        strict=strict,
+        max_nodes=max_nodes,
+        method=method,
     ).abscissa
 
 
