@@ -31,10 +31,28 @@ infinitesimal generator, reduced to the delayed subspace):
    (``max_change``) and each is then refined by Newton's method on ``det D``
    (step ``1 / trace(D(s)^{-1} D'(s))``, ``D' = I + tau Ad e^{-s tau}``).
 
+That is ``method="dense"``: one eigenproblem of size ``N + rM`` for the whole
+window, costly when a chain lies far out (``M`` in the hundreds). The default
+``method="targeted"`` looks only where roots can be:
+
+5. For a cut ``c`` (the predicted real part of the ``count``-th root, from
+   ``c + log(phi(c + jw)) / tau`` along the line), the frequencies where
+   ``phi(c + jw) >= 1`` and those of eigenvalues of ``A`` right of ``c`` form
+   candidate intervals; each is widened until ``phi < 1`` on the rays
+   ``Im s = a`` and ``Im s = b``, ``Re s >= c``. The half-strips between the
+   intervals are then root-free by the subharmonic argument of step 3.
+6. The intervals are covered by touching bands of at most 64 nodes. A band
+   centred at ``w0`` collocates ``y(theta) = e^{-j w0 theta} z(theta)``, whose
+   eigenfunctions ``e^{(s - j w0) theta}`` vary slowly near ``s = j w0``, so a
+   band of half-width ``h`` needs ``nodes_for_frequency(h)`` nodes wherever it
+   lies. Each band is solved at ``M`` and ``M2`` (step 4); if fewer than
+   ``count`` roots lie right of ``c``, ``c`` is lowered and the search repeated.
+
 What is certified: the reported roots are zeros of ``det D`` to the reported
 backward errors, and the two discretisations agree; that no root with
-``Re s >= cut`` lies outside ``|Im s| <= frequency_bound`` rests on the grid
-evaluation of step 3 (a numerical, not an interval-arithmetic, certificate).
+``Re s >= cut`` lies outside ``|Im s| <= frequency_bound`` (outside the
+bands, for the targeted method) rests on the grid evaluations of steps 3 and
+5 (a numerical, not an interval-arithmetic, certificate).
 :func:`delay_independent_check` is the cheap alternative: a frequency sweep
 that certifies stability for every delay.
 """
@@ -97,7 +115,8 @@ class DelaySpectrum:
         ``max Re(roots)``, the spectral abscissa (the system is exponentially
         stable iff it is negative).
     nodes : int
-        Chebyshev nodes ``M`` of the reported discretisation.
+        Chebyshev nodes ``M`` of the reported discretisation (the largest band's
+        for the targeted method).
     converged : bool
         Whether the two discretisations agree to ``tol``, every Newton
         refinement converged and the frequency window covers ``frequency_bound``.
@@ -110,8 +129,8 @@ class DelaySpectrum:
     sigma_min : ndarray of float
         Smallest singular value of ``D(s)`` at each root.
     cut : float
-        Real part down to which the window was sized (the ``count``-th root's,
-        less a margin); roots with ``Re s >= cut`` are all inside the window.
+        Real part down to which the search was certified (at or below the
+        ``count``-th root's); roots with ``Re s >= cut`` are all inside the window.
     frequency_bound : float
         No root with ``Re s >= cut`` has ``|Im s|`` above this (see module notes).
     window : float
@@ -485,8 +504,8 @@ def _band_eigenvalues(A, U, V, tau, M, center) -> np.ndarray:
     return sla.eigvals(G, overwrite_a=True, check_finite=False)
 
 
-def _line(A, U, V, tau, c, cap) -> tuple[np.ndarray, np.ndarray, bool]:
-    """``phi(c + jw)`` on a grid up to where ``phi < 1`` holds analytically.
+def _line(A, U, V, tau, c, cap, reach) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``phi(c + jw)`` on a grid up to where ``phi < 1`` holds analytically, and to ``reach``.
 
     The grid stops at ``||A|| + cap`` when that frequency is higher; the flag says so.
     """
@@ -495,7 +514,7 @@ def _line(A, U, V, tau, c, cap) -> tuple[np.ndarray, np.ndarray, bool]:
     # past `top`, rho <= ||G|| <= uv / (w - ||A||) < e^{c tau}
     top = normA + uv * np.exp(min(-c * tau, 700.0))
     cap += normA
-    omega = _frequency_grid(A, min(top, cap), tau)
+    omega = _frequency_grid(A, min(max(top, reach), cap), tau)
     return omega, _radius(A, U, V, c + 1j * omega) * np.exp(-c * tau), bool(top > cap)
 
 
@@ -595,18 +614,19 @@ def _mirror(upper: np.ndarray) -> np.ndarray:
     return np.r_[upper, upper[upper.imag > 0].conj()]
 
 
-def _predicted_cut(omega, phi, c, tau, eigA, count) -> float:
+def _predicted_cut(omega, phi, c, tau, modes, count) -> float:
     """Where the ``count``-th rightmost root should lie, from ``phi`` on ``Re s = c``.
 
     Near frequency ``w`` the chain of roots of ``rho(G) e^{-s tau} = 1`` has
     ``Re s`` about ``c + log(phi(c + jw)) / tau`` and ``tau / (2 pi)`` roots per
     rad/s in each half-plane (one chain counted: an underestimate of the
-    density, so a low guess); the eigenvalues of ``A`` count one each.
+    density, so a low guess); the ``modes`` count one each.
     """
     with np.errstate(divide="ignore"):
         sigma = c + np.log(phi) / tau
     weight = 2 * np.diff(omega, append=omega[-1]) * tau / (2 * np.pi)
-    sigma, weight = np.r_[sigma, eigA.real], np.r_[weight, np.ones(eigA.size)]
+    sigma, weight = np.r_[sigma, modes.real], np.r_[weight, np.ones(modes.size)]
+    sigma, weight = sigma[np.isfinite(sigma)], weight[np.isfinite(sigma)]  # poles on the line
     order = np.argsort(-sigma)
     k = int(np.searchsorted(np.cumsum(weight[order]), count))
     return float(sigma[order[min(k, order.size - 1)]])
@@ -621,13 +641,16 @@ def _targeted(A, U, V, tau, count, max_nodes) -> _Estimate:
     rightmost of them are reported.
     """
     limit = _window(max_nodes, tau)
-    eigA = np.linalg.eigvals(A)
-    omega, phi, _ = _line(A, U, V, tau, 0.0, _GRID_CAP * limit)
-    c = _predicted_cut(omega, phi, 0.0, tau, eigA, count)
+    # modes blind to the delay are eigenvalues of A + Ad (and all roots are, as tau -> 0)
+    modes = np.linalg.eigvals(A + U @ V.T)
+    # the prediction wants the line out to where count roots of one chain can lie
+    reach = np.linalg.norm(A, 2) + 2 * np.pi * count / tau
+    omega, phi, _ = _line(A, U, V, tau, 0.0, _GRID_CAP * limit, reach)
+    c = _predicted_cut(omega, phi, 0.0, tau, modes, count)
     step = 1e-3 * (1.0 + abs(c))
     for _ in range(40):
         c -= step
-        omega, phi, open_end = _line(A, U, V, tau, c, _GRID_CAP * limit)
+        omega, phi, open_end = _line(A, U, V, tau, c, _GRID_CAP * limit, reach)
         intervals = _candidate_intervals(A, U, V, tau, c, omega, phi)
         bound = intervals[-1][1] if intervals else 0.0
         if open_end:
@@ -639,8 +662,12 @@ def _targeted(A, U, V, tau, count, max_nodes) -> _Estimate:
         upper = np.concatenate(per_band) if per_band else np.zeros(0, complex)
         if np.count_nonzero(_mirror(upper).real >= c) >= count or clipped:
             break
-        guess = _predicted_cut(omega, phi, c, tau, eigA, count)
-        step = max(c - guess, 2 * step)
+        # the bands' roots left of c are roots too: the count-th of them bounds the
+        # count-th root from below; else go by the prediction on this line
+        pool = -np.sort(-_mirror(upper).real)
+        guess = pool[count - 1] if pool.size >= count else -np.inf
+        guess = max(guess, _predicted_cut(omega, phi, c, tau, modes, count))
+        step = max(c - guess + 1e-3 * (1.0 + abs(guess)), 2 * step, 0.05 * (1.0 + abs(c)))
     everything = _mirror(upper)
     raw = _select(everything[everything.real >= c], np.inf, count)
     problems = []
@@ -691,8 +718,9 @@ def delay_spectrum_matrices(
     count : int
         How many rightmost roots to report (one more to complete a conjugate pair).
     nodes : int, optional
-        Force the number of Chebyshev nodes ``M`` (at least 2); by default it is
-        chosen from the frequency bound by :func:`nodes_for_frequency`.
+        Force one dense discretisation with ``M`` Chebyshev nodes (at least 2)
+        for the whole spectrum; by default the nodes are chosen from the
+        frequency bound by :func:`nodes_for_frequency`.
     tol : float
         Agreement required between the discretisations with ``M`` and
         ``M2 = M + max(8, M // 4)`` nodes (relative to ``max(1, |s|)``).
@@ -700,7 +728,11 @@ def delay_spectrum_matrices(
         Raise :class:`ConvergenceError` when not converged (else return
         ``converged=False``).
     max_nodes : int
-        Largest ``M`` the automatic choice may use.
+        Largest ``M`` the automatic choice may use; for the targeted method,
+        roots are sought up to the window of ``max_nodes`` nodes.
+    method : {"targeted", "dense"}
+        Bands only where roots can lie (default), or one collocation for the
+        whole window (see the module notes; both certify the same way).
 
     Returns
     -------
@@ -710,7 +742,7 @@ def delay_spectrum_matrices(
     ------
     InputError, DimensionError
         Bad matrices, delay, ``count``, ``nodes``, ``tol``, ``strict`` (not a
-        bool) or ``max_nodes``.
+        bool), ``max_nodes`` or ``method``.
     ConvergenceError
         ``strict`` and the discretisations disagree, Newton fails, or the
         window needs more than ``max_nodes`` nodes.
@@ -830,6 +862,8 @@ def delay_spectrum(
         ``converged=False``).
     max_nodes : int
         Largest number of nodes the automatic choice may use.
+    method : {"targeted", "dense"}
+        Bands where roots can lie (default) or one collocation for the window.
 
     Returns
     -------
@@ -881,7 +915,7 @@ def spectral_abscissa(
     Parameters
     ----------
     cl : ClosedLoop
-    count, nodes, tol, strict, max_nodes
+    count, nodes, tol, strict, max_nodes, method
         As for :func:`delay_spectrum_matrices`.
 
     Returns
