@@ -373,7 +373,7 @@ def _characteristic(A, Ad, tau, s):
 
 def _newton(A, Ad, tau, s0, radius) -> tuple[complex, bool]:
     """Newton on ``det D``; ``False`` when it leaves the disc ``|s - s0| <= radius``."""
-    s = complex(s0)
+    s, previous = complex(s0), np.inf
     for _ in range(40):
         Dm, dD = _characteristic(A, Ad, tau, s)
         try:
@@ -386,8 +386,13 @@ def _newton(A, Ad, tau, s0, radius) -> tuple[complex, bool]:
         s -= step
         if abs(s - s0) > radius:
             return complex(s0), False
-        if abs(step) <= 4 * np.finfo(float).eps * max(1.0, abs(s)):
+        scale = max(1.0, abs(s))
+        if abs(step) <= 4 * np.finfo(float).eps * scale:
             return s, True
+        # steps that stop shrinking at a tiny size are rounding in an ill-conditioned D(s)
+        if abs(step) >= 0.5 * previous and abs(step) <= 1e-7 * scale:
+            return s, True
+        previous = abs(step)
     return s, abs(step) <= 1e-10 * max(1.0, abs(s))
 
 

@@ -8,6 +8,8 @@ from scipy.special import lambertw
 
 from eidmrc_toolbox import ConvergenceError, DimensionError, InputError, closed_loop
 from eidmrc_toolbox.spectrum import (
+    _band_eigenvalues,
+    _band_roots,
     _chebyshev,
     _factor,
     _generator_eigenvalues,
@@ -147,6 +149,7 @@ def test_max_nodes_cap_is_reported():
         ((np.eye(2), np.eye(2), 1.0), {"strict": "yes"}, InputError, "strict"),
         ((np.eye(2), np.eye(2), 1.0), {"strict": 1}, InputError, "strict"),
         ((np.eye(2), np.eye(2), 1.0), {"max_nodes": 1}, InputError, "max_nodes"),
+        ((np.eye(2), np.eye(2), 1.0), {"method": "arnoldi"}, InputError, "method"),
     ],
 )
 def test_bad_input(args, kwargs, error, argument):
@@ -175,6 +178,110 @@ def test_closed_loop_wrappers_check_their_keywords():
     assert spectral_abscissa(cl, count=2, strict=np.False_, tol=1e-8, max_nodes=400) == sp.abscissa
     r = lambert_roots(-2.0, 1.0, 1.0)
     assert sp.abscissa == pytest.approx(r.real.max(), abs=1e-10)
+
+
+# --- the targeted method: what a solver that only looks somewhere can miss ---------------
+
+
+def oscillator(sig, om):
+    """Real 2x2 form of the complex scalar sig + j om."""
+    return np.array([[sig, om], [-om, sig]])
+
+
+def blocks(*mats):
+    from scipy.linalg import block_diag
+
+    return block_diag(*mats)
+
+
+def test_far_chain_is_found_beside_a_near_one():
+    """A slow scalar chain and a lightly damped mode at 300 rad/s; the far one is rightmost."""
+    tau = 1.0
+    A = blocks([[-2.0]], oscillator(-0.3, 300.0))
+    Ad = blocks([[0.5]], 0.2 * np.eye(2))
+    far = lambert_roots(-0.3 + 300j, 0.2, tau)
+    exact = _sorted(np.r_[lambert_roots(-2.0, 0.5, tau), far, far.conj()])
+    sp = delay_spectrum_matrices(A, Ad, tau, count=8)
+    assert sp.converged
+    np.testing.assert_allclose(sp.roots, exact[: sp.roots.size], atol=1e-8)
+    assert abs(sp.roots[0].imag) == pytest.approx(300.0, abs=1.0)  # not the near chain
+    # the window covers the far chain but the work does not: bands, not one big collocation
+    assert sp.window >= 300.0 and sp.nodes < nodes_for_frequency(300.0, tau) / 4
+
+
+def test_unstable_root_far_out():
+    """An unstable root at 200 rad/s behind stable low-frequency ones."""
+    tau = 0.5
+    A = blocks([[-1.0, 0.3], [0.0, -0.5]], oscillator(0.02, 200.0))
+    Ad = blocks([[0.0, 0.0], [0.0, 0.2]], 0.01 * np.eye(2))
+    up = lambert_roots(0.02 + 200j, 0.01, tau)
+    exact = _sorted(np.r_[up, up.conj(), lambert_roots(-0.5, 0.2, tau), [-1.0]])[:6]
+    sp = delay_spectrum_matrices(A, Ad, tau, count=6)
+    np.testing.assert_allclose(sp.roots, exact, atol=1e-8)
+    assert sp.abscissa == pytest.approx(exact[0].real, abs=1e-10)
+    assert sp.abscissa > 0 and not sp.is_stable
+
+
+def test_long_chain_across_several_bands():
+    """The MRC chain s = -20 + 20 e^{-2s}: 60 roots up to ~95 rad/s, three bands."""
+    sp = delay_spectrum_matrices([[-20.0]], [[20.0]], 2.0, count=60)
+    exact = _sorted(lambert_roots(-20.0, 20.0, 2.0))[: sp.roots.size]
+    assert sp.window > 2 * _window(64, 2.0)  # more than the real band and one more
+    np.testing.assert_allclose(sp.roots, exact, atol=1e-8)
+
+
+def test_root_on_the_edge_between_two_bands_is_kept_once():
+    """Two touching bands whose common edge is exactly the imaginary part of a root."""
+    a, b, tau = -20.0, 20.0, 2.0
+    exact = lambert_roots(a, b, tau)
+    edge = np.sort(exact.imag[exact.imag > 20])[0]
+    U, V = _factor(np.array([[b]]))
+    h = 8.0
+    M = nodes_for_frequency(h, tau)
+    bands = [(edge - h, h, M), (edge + h, h, M)]
+    upper = np.concatenate(_band_roots(np.array([[a]]), U, V, tau, bands))
+    inside = exact[(exact.imag >= edge - 2 * h - 1e-9) & (exact.imag <= edge + 2 * h + 1e-9)]
+    assert upper.size == inside.size  # none lost at the edge, none twice
+    assert np.max([np.min(np.abs(inside - z)) for z in upper]) < 1e-9
+
+
+def test_demodulated_band_is_the_collocation_shifted():
+    """Band eigenvalues near its centre are roots to 1e-10 though M is far below the dense need."""
+    tau, center = 2.0, 400.0
+    exact = lambert_roots(-20.0 + 0j, 20.0, tau, branches=400)
+    U, V = _factor(np.array([[20.0]]))
+    M = nodes_for_frequency(10.0, tau)
+    ev = _band_eigenvalues(np.array([[-20.0]]), U, V, tau, M, center)
+    near = ev[np.abs(ev.imag - center) <= 10.0]
+    assert near.size >= 5 and M < nodes_for_frequency(center, tau) / 10
+    assert max(np.min(np.abs(exact - z)) for z in near) < 1e-10
+
+
+def test_ill_conditioned_non_square_factor(rng):
+    """Ad of rank 2 in 5 states, seen through a similarity of condition number 1e4."""
+    a = np.array([-1.0, -2.0, -0.5, -3.0, -0.8])
+    b = np.array([0.5, -1.5, 0.0, 0.0, 0.0])
+    tau = 1.5
+    Q1, _ = np.linalg.qr(rng.normal(size=(5, 5)))
+    Q2, _ = np.linalg.qr(rng.normal(size=(5, 5)))
+    T = Q1 @ np.diag(np.logspace(0, -4, 5)) @ Q2
+    Ti = np.linalg.inv(T)
+    A, Ad = T @ np.diag(a) @ Ti, T @ np.diag(b) @ Ti
+    exact = _sorted(np.r_[lambert_roots(-1.0, 0.5, tau), lambert_roots(-2.0, -1.5, tau), a[2:]])
+    sp = delay_spectrum_matrices(A, Ad, tau, count=12)
+    assert sp.rank == 2 and sp.converged
+    np.testing.assert_allclose(sp.roots, exact[: sp.roots.size], atol=1e-7)
+
+
+def test_targeted_and_dense_agree_on_a_coupled_system(rng):
+    """A second method: the dense collocation of the whole window."""
+    A = rng.normal(size=(6, 6)) - 2.5 * np.eye(6)
+    Ad = rng.normal(size=(6, 3)) @ rng.normal(size=(3, 6)) / 3
+    dense = delay_spectrum_matrices(A, Ad, 1.5, count=12, method="dense")
+    targeted = delay_spectrum_matrices(A, Ad, 1.5, count=12)
+    assert targeted.converged and dense.converged and targeted.rank == 3
+    np.testing.assert_allclose(targeted.roots, dense.roots, atol=1e-8)
+    assert targeted.cut <= targeted.roots[-1].real
 
 
 # --- the F-18 example with the paper's gains ---------------------------------------------
