@@ -299,11 +299,11 @@ def _generator_eigenvalues(A, U, V, tau, M) -> np.ndarray:
 # frequency bound
 
 
-def _frequency_grid(A: np.ndarray, top: float, tau: float) -> np.ndarray:
+def _frequency_grid(A: np.ndarray, top: float, tau: float, per_decade: int = 200) -> np.ndarray:
     low = min(1e-3, 0.1 / tau)
     top = max(top, 10 * low)
     decades = np.log10(top / low)
-    grid = np.geomspace(low, top, int(np.ceil(200 * decades)) + 2)
+    grid = np.geomspace(low, top, int(np.ceil(per_decade * decades)) + 2)
     poles = np.abs(np.linalg.eigvals(A).imag)
     return np.unique(np.r_[0.0, grid, poles[poles <= top]])
 
@@ -509,7 +509,7 @@ def _band_eigenvalues(A, U, V, tau, M, center) -> np.ndarray:
     return sla.eigvals(G, overwrite_a=True, check_finite=False)
 
 
-def _line(A, U, V, tau, c, cap, reach) -> tuple[np.ndarray, np.ndarray, bool]:
+def _line(A, U, V, tau, c, cap, reach, per_decade=200) -> tuple[np.ndarray, np.ndarray, bool]:
     """``phi(c + jw)`` on a grid up to where ``phi < 1`` holds analytically, and to ``reach``.
 
     The grid stops at ``||A|| + cap`` when that frequency is higher; the flag says so.
@@ -519,7 +519,7 @@ def _line(A, U, V, tau, c, cap, reach) -> tuple[np.ndarray, np.ndarray, bool]:
     # past `top`, rho <= ||G|| <= uv / (w - ||A||) < e^{c tau}
     top = normA + uv * np.exp(min(-c * tau, 700.0))
     cap += normA
-    omega = _frequency_grid(A, min(max(top, reach), cap), tau)
+    omega = _frequency_grid(A, min(max(top, reach), cap), tau, per_decade)
     return omega, _radius(A, U, V, c + 1j * omega) * np.exp(-c * tau), bool(top > cap)
 
 
@@ -650,9 +650,9 @@ def _targeted(A, U, V, tau, count, max_nodes) -> _Estimate:
     modes = np.linalg.eigvals(A + U @ V.T)
     # the prediction wants the line out to where count roots of one chain can lie
     reach = np.linalg.norm(A, 2) + 2 * np.pi * count / tau
-    omega, phi, _ = _line(A, U, V, tau, 0.0, _GRID_CAP * limit, reach)
+    omega, phi, _ = _line(A, U, V, tau, 0.0, _GRID_CAP * limit, reach, per_decade=40)
     c = _predicted_cut(omega, phi, 0.0, tau, modes, count)
-    step = 1e-3 * (1.0 + abs(c))
+    step = 1e-4 * (1.0 + abs(c))  # as the dense method's margin below the count-th root
     for _ in range(40):
         c -= step
         omega, phi, open_end = _line(A, U, V, tau, c, _GRID_CAP * limit, reach)

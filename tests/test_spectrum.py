@@ -206,7 +206,7 @@ def test_far_chain_is_found_beside_a_near_one():
     np.testing.assert_allclose(sp.roots, exact[: sp.roots.size], atol=1e-8)
     assert abs(sp.roots[0].imag) == pytest.approx(300.0, abs=1.0)  # not the near chain
     # the window covers the far chain but the work does not: bands, not one big collocation
-    assert sp.window >= 300.0 and sp.nodes < nodes_for_frequency(300.0, tau) / 4
+    assert sp.window >= 300.0 and sp.nodes <= 64 < nodes_for_frequency(300.0, tau)
 
 
 def test_unstable_root_far_out():
