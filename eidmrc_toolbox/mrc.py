@@ -30,13 +30,22 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import cast
 
 import control
 import numpy as np
+import numpy.typing as npt
 import scipy.linalg
 from scipy.optimize import brentq
 
-from ._validation import as_matrix, as_positive_scalar, as_vector, frozen_array
+from ._validation import (
+    as_matrix,
+    as_positive_scalar,
+    as_real_array,
+    as_vector,
+    check_hurwitz,
+    frozen_array,
+)
 from .errors import DimensionError, InputError, PadeRangeWarning
 from .plant import signal_names
 
@@ -93,23 +102,18 @@ class MRC:
     """
 
     period: float
-    cutoff: float | np.ndarray
-    channels: int | None = None
+    cutoff: npt.ArrayLike
+    # normalised to the number of channels in __post_init__ (None: from the cutoff)
+    channels: int = None  # type: ignore[assignment]
 
     def __post_init__(self):
         period = as_positive_scalar("period", self.period)
-        raw = np.asarray(self.cutoff, dtype=float) if _is_numeric(self.cutoff) else None
-        if raw is None:
-            raise InputError(
-                f"cutoff must be a positive number, a vector or a square matrix; "
-                f"got {type(self.cutoff).__name__}",
-                argument="cutoff",
-            )
+        raw = as_real_array("cutoff", self.cutoff)
         if raw.ndim == 0:
             k = 1 if self.channels is None else _positive_int("channels", self.channels)
             wm = np.eye(k) * as_positive_scalar("cutoff", raw)
         elif raw.ndim == 1:
-            if raw.size == 0 or not np.all(np.isfinite(raw)) or np.any(raw <= 0):
+            if raw.size == 0 or np.any(raw <= 0):
                 raise InputError(
                     f"cutoff entries must be positive and finite; got {raw}",
                     argument="cutoff",
@@ -117,13 +121,9 @@ class MRC:
             wm = np.diag(raw)
         else:
             wm = np.array(as_matrix("cutoff", raw, square=True))
-            eig = np.linalg.eigvals(wm)
-            if np.any(eig.real <= 0):
-                raise InputError(
-                    "a cutoff matrix wm must have eigenvalues with positive real parts "
-                    f"(so that Mrc(s) = wm (sI + wm)^-1 is a stable low-pass); got {eig}",
-                    argument="cutoff",
-                )
+            check_hurwitz(
+                "cutoff", wm, sign=+1, what="Mrc(s) = wm (sI + wm)^-1 must be a stable low-pass"
+            )
         if self.channels is not None and _positive_int("channels", self.channels) != wm.shape[0]:
             raise DimensionError(
                 f"channels={self.channels} does not match the cutoff of size {wm.shape[0]}",
@@ -136,7 +136,7 @@ class MRC:
     @property
     def wm(self) -> np.ndarray:
         """The cutoff matrix ``wm`` (k x k)."""
-        return self.cutoff
+        return cast(np.ndarray, self.cutoff)
 
     @property
     def is_diagonal(self) -> bool:
@@ -211,7 +211,7 @@ class MRC:
         k = self.channels
         if self.is_diagonal:
             d = np.diag(self.wm)
-            out = np.zeros((w.size, k, k), dtype=complex)
+            out = np.zeros((w.size, k, k), dtype=np.complex128)
             out[:, np.arange(k), np.arange(k)] = d / (1j * w[:, None] + d)
             return out
         shifted = 1j * w[:, None, None] * np.eye(k) + self.wm
@@ -418,7 +418,7 @@ class MRC:
             out.append(
                 brentq(lambda w, i=i: singular(w)[i] - level, grid[j - 1], grid[j], xtol=1e-12)
             )
-        return frozen_array(out)
+        return frozen_array(np.array(out))
 
     def _pade_delay(self, order: int) -> control.StateSpace:
         A, B, C, D = _unit_pade_realisation(order)
@@ -634,14 +634,6 @@ def _choice(name: str, value, options: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in options:
         raise InputError(f"{name} must be one of {options}; got {value!r}", argument=name)
     return value
-
-
-def _is_numeric(value) -> bool:
-    try:
-        np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        return False
-    return True
 
 
 def _positive_int(name: str, value) -> int:
