@@ -600,16 +600,9 @@ def _band_roots(A, U, V, tau, bands) -> list[np.ndarray]:
         lo = max(center - h, 0.0)
         pad = 1e-6 * (1.0 + center + h)
         keep = ev[(ev.imag >= (lo - pad if lo > 0 else 0.0)) & (ev.imag <= center + h + pad)]
-        if out and abs(lo - previous_top) <= pad and out[-1].size:
-            near = keep.imag <= lo + pad
-            twin = np.array(
-                [
-                    n and bool(np.min(np.abs(out[-1] - z)) <= pad)
-                    for z, n in zip(keep, near, strict=True)
-                ],
-                dtype=bool,
-            ).reshape(-1)
-            keep = keep[~twin]
+        if out and abs(lo - previous_top) <= pad and out[-1].size and keep.size:
+            gap = np.abs(keep[:, None] - out[-1][None, :]).min(axis=1)
+            keep = keep[~((keep.imag <= lo + pad) & (gap <= pad))]
         out.append(keep)
         previous_top = center + h
     return out
