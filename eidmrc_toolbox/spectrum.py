@@ -730,7 +730,10 @@ def delay_spectrum_matrices(
         roots are sought up to the window of ``max_nodes`` nodes.
     method : {"targeted", "dense"}
         Bands only where roots can lie (default), or one collocation for the
-        whole window (see the module notes; both certify the same way).
+        whole window (see the module notes; both certify the same way). When
+        roots may lie beyond the window of ``max_nodes`` nodes, the targeted
+        method hands over to the dense one, whose estimate within that window
+        is returned (unconverged).
 
     Returns
     -------
@@ -773,6 +776,8 @@ def delay_spectrum_matrices(
         est = _dense(A, U, V, tau, count, nodes, max_nodes)
     else:
         est = _targeted(A, U, V, tau, count, max_nodes)
+        if est.problems:  # roots beyond the window of max_nodes: the dense estimate within it
+            est = _dense(A, U, V, tau, count, None, max_nodes)
     problems = list(est.problems)
     max_change = float(est.change.max()) if est.change.size else 0.0
     if max_change > tol:

@@ -209,6 +209,18 @@ def test_far_chain_is_found_beside_a_near_one():
     assert sp.window >= 300.0 and sp.nodes <= 64 < nodes_for_frequency(300.0, tau)
 
 
+def test_far_chain_beyond_max_nodes_is_not_converged():
+    """With the 300 rad/s chain outside the window of max_nodes: an estimate, never converged."""
+    A = blocks([[-2.0]], oscillator(-0.3, 300.0))
+    Ad = blocks([[0.5]], 0.2 * np.eye(2))
+    sp = delay_spectrum_matrices(A, Ad, 1.0, count=2, max_nodes=100, strict=False)
+    assert not sp.converged and sp.window < 300.0
+    near = _sorted(lambert_roots(-2.0, 0.5, 1.0))
+    assert sp.abscissa == pytest.approx(near[0].real, abs=1e-8)  # the best within the window
+    with pytest.raises(ConvergenceError, match="max_nodes"):
+        delay_spectrum_matrices(A, Ad, 1.0, count=2, max_nodes=100)
+
+
 def test_unstable_root_far_out():
     """An unstable root at 200 rad/s behind stable low-frequency ones."""
     tau = 0.5
