@@ -64,10 +64,20 @@ _STUDY_KEYS = {
 
 def _executor_args(p: argparse.ArgumentParser) -> None:
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, help="start a local Dask cluster of N processes")
-    where.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler, tcp://host:8786")
-    p.add_argument("--out", required=True, type=Path, help="output folder (also the checkpoint)")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    where.add_argument(
+        "--workers", type=int, help="start a local Dask cluster of N processes (default: serial)"
+    )
+    where.add_argument(
+        "--scheduler", metavar="ADDRESS", help="Dask scheduler tcp://host:8786 (default: none)"
+    )
+    p.add_argument(
+        "--out", required=True, type=Path, help="output folder, also the checkpoint (required)"
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out (default: refuse a used folder)",
+    )
 
 
 def add_subcommands(sub) -> None:
@@ -79,21 +89,31 @@ def add_subcommands(sub) -> None:
         From ``parser.add_subparsers()``; each command sets ``handler``.
     """
     ens = sub.add_parser("ensemble", help="Monte Carlo statistics in resumable blocks of paths")
-    ens.add_argument("scenario", nargs="?", help="scenario TOML file")
+    ens.add_argument("scenario", nargs="?", help="scenario TOML file (default: --example)")
     ens.add_argument("--example", choices=["f18"], help="use a built-in example")
-    ens.add_argument("--gains", required=True, help="gains JSON or 'paper' (with --example)")
-    ens.add_argument("--paths", type=int, default=1000)
-    ens.add_argument("--block-size", type=int, default=250)
-    ens.add_argument("--dt", type=float, default=1e-4)
-    ens.add_argument("--t-final", type=float, default=None)
-    ens.add_argument("--seed", type=int, default=0)
-    ens.add_argument("--no-eid", action="store_true")
-    ens.add_argument("--windows", default="", help="RMS windows 'a,b;c,d' (s), e.g. '10,15;35,45'")
+    ens.add_argument(
+        "--gains", required=True, help="gains JSON or 'paper' with --example (required)"
+    )
+    ens.add_argument("--paths", type=int, default=1000, help="paths (default: 1000)")
+    ens.add_argument("--block-size", type=int, default=250, help="paths per task (default: 250)")
+    ens.add_argument("--dt", type=float, default=1e-4, help="time step (default: 1e-4)")
+    ens.add_argument(
+        "--t-final", type=float, default=None, help="horizon (default: the scenario's)"
+    )
+    ens.add_argument("--seed", type=int, default=0, help="root seed (default: 0)")
+    ens.add_argument("--no-eid", action="store_true", help="u = ue (default: with EID)")
+    ens.add_argument(
+        "--windows",
+        default="",
+        help="RMS windows 'a,b;c,d' in s, e.g. '10,15;35,45' (default: none)",
+    )
     _executor_args(ens)
     ens.set_defaults(handler=_cmd_ensemble)
 
     st = sub.add_parser("study", help="run a TOML-described study (robustness or ensemble)")
-    st.add_argument("file", type=Path, help="study TOML file (see eidmrc_toolbox.studies.cli)")
+    st.add_argument(
+        "file", type=Path, help="study TOML file, see eidmrc_toolbox.studies.cli (required)"
+    )
     _executor_args(st)
     st.set_defaults(handler=_cmd_study)
 
