@@ -71,6 +71,7 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=1000)
     ap.add_argument("--t-final", type=float, default=4.0)
     ap.add_argument("--dt", type=float, default=1e-3)
+    ap.add_argument("--workers", default="1,2", help="Dask cluster sizes (default: 1,2)")
     args = ap.parse_args()
     if args.quick:
         args.paths, args.samples, args.t_final = 1000, 40, 2.0
@@ -101,7 +102,8 @@ def main() -> None:
     report["sweep_serial_s"] = time.perf_counter() - t
     report["serial_peak_rss_mb"] = _peak_rss_mb()
 
-    for n in (1, 2):
+    sizes = [int(w) for w in args.workers.split(",")]
+    for n in sizes:
         cluster, client = _cluster(n)
         try:
             client.run(lambda: __import__("eidmrc_toolbox.studies"))  # imports off the clock
@@ -170,7 +172,7 @@ def main() -> None:
         f"{args.samples / report['robustness_serial_s']:.3g} | "
         f"{len(scales) / report['sweep_serial_s']:.3g} | - | - |"
     )
-    for n in (1, 2):
+    for n in sizes:
         r = report[f"dask_{n}"]
         print(
             f"| Dask, {n} worker(s) | {ps / r['ensemble_s']:.3g} | "
