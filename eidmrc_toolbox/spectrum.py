@@ -320,8 +320,19 @@ def _radius(A, U, V, s) -> np.ndarray:
         except np.linalg.LinAlgError:  # some s on an eigenvalue of A: point by point
             out[start : start + z.size] = [_radius_at(Si, U, V) for Si in S]
             continue
-        out[start : start + z.size] = np.abs(np.linalg.eigvals(V.T @ X)).max(axis=1)
+        out[start : start + z.size] = _largest_modulus(V.T @ X)
     return out
+
+
+def _largest_modulus(G: np.ndarray) -> np.ndarray:
+    """Spectral radii of a stack of ``r x r`` matrices (closed forms for ``r <= 2``)."""
+    if G.shape[-1] == 1:
+        return np.abs(G[:, 0, 0])
+    if G.shape[-1] == 2:  # t +- q: the larger modulus has no cancellation
+        t = 0.5 * (G[:, 0, 0] + G[:, 1, 1])
+        q = np.sqrt(t * t - (G[:, 0, 0] * G[:, 1, 1] - G[:, 0, 1] * G[:, 1, 0]))
+        return np.maximum(np.abs(t + q), np.abs(t - q))
+    return np.abs(np.linalg.eigvals(G)).max(axis=1)
 
 
 def _radius_at(S: np.ndarray, U: np.ndarray, V: np.ndarray) -> float:
