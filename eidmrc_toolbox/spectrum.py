@@ -659,17 +659,31 @@ def _targeted(A, U, V, tau, count, max_nodes) -> _Estimate:
     step = 1e-4 * (1.0 + abs(c))  # as the dense method's margin below the count-th root
     for _ in range(40):
         c -= step
-        omega, phi, open_end = _line(A, U, V, tau, c, _GRID_CAP * limit, reach)
+        omega, phi, open_end = _line(A, U, V, tau, c, _GRID_CAP * limit, 0.0)
         intervals = _candidate_intervals(A, U, V, tau, c, omega, phi)
         bound = intervals[-1][1] if intervals else 0.0
         if open_end:
             bound = np.inf
         clipped = bound > limit
-        intervals = [[a, min(b, limit)] for a, b in intervals if a < limit]
+        if clipped:  # beyond max_nodes: the caller falls back to the dense method
+            return _Estimate(
+                np.zeros(0, complex),
+                np.zeros(0, complex),
+                0,
+                0,
+                np.zeros(0),
+                c,
+                bound,
+                limit,
+                [
+                    f"roots with Re s >= {c:.4g} may reach |Im s| = {bound:.4g}, beyond the "
+                    f"window {limit:.4g} of max_nodes={max_nodes} nodes"
+                ],
+            )
         bands = _bands(intervals, tau)
         per_band = _band_roots(A, U, V, tau, bands)
         upper = np.concatenate(per_band) if per_band else np.zeros(0, complex)
-        if np.count_nonzero(_mirror(upper).real >= c) >= count or clipped:
+        if np.count_nonzero(_mirror(upper).real >= c) >= count:
             break
         # the bands' roots left of c are roots too: the count-th of them bounds the
         # count-th root from below; else go by the prediction on this line
@@ -684,11 +698,6 @@ def _targeted(A, U, V, tau, count, max_nodes) -> _Estimate:
         problems.append(
             f"only {raw.size} of count={count} roots with Re s >= {c:.4g} lie in "
             f"|Im s| <= {limit:.4g}, the window of max_nodes={max_nodes} nodes"
-        )
-    if clipped:
-        problems.append(
-            f"roots with Re s >= {c:.4g} may reach |Im s| = {bound:.4g}, beyond the "
-            f"window {limit:.4g} of max_nodes={max_nodes} nodes"
         )
     # the second discretisation, band by band: M2 = M + max(8, M // 4)
     change = np.zeros(raw.size)
