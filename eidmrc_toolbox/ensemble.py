@@ -550,6 +550,8 @@ class EnsembleStatistics:
     record_every: int
     seed_entropy: object
     eid: bool | None = None
+    names: dict | None = None  # channel names per signal and units, as on SimulationResult
+    units: dict | None = None
 
     def __post_init__(self):
         self.t.setflags(write=False)
@@ -565,6 +567,13 @@ class EnsembleStatistics:
             f"({self.t.size} samples), dt={self.dt:g}, method={self.method}, eid={self.eid}; "
             f"signals {fields}; {len(self.windows)} windows>"
         )
+
+    def channel_label(self, name: str, i: int) -> str:
+        """Axis label of channel ``i`` of signal ``name``: ``"e_alpha [deg]"`` or ``"e[0]"``."""
+        given = (self.names or {}).get(name)
+        channel = given[i] if given is not None and i < len(given) else f"{name}[{i}]"
+        unit = (self.units or {}).get(channel)
+        return f"{channel} [{unit}]" if unit else channel
 
     def summary(self, name: str = "e") -> str:
         """A printable table of the window statistics of ``name`` (see :meth:`window_table`).
@@ -647,6 +656,8 @@ def merge_statistics(
     windows,
     window_fields,
     eid: bool | None = None,
+    names: dict | None = None,
+    units: dict | None = None,
 ) -> EnsembleStatistics:
     """Combine the chunks' partial statistics (Chan's pairwise mean / M2 merge)."""
     mean, std = {}, {}
@@ -690,4 +701,6 @@ def merge_statistics(
         record_every=opts.record_every,
         seed_entropy=opts.seed_entropy,
         eid=eid,
+        names=names,
+        units=units,
     )

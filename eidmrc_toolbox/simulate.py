@@ -396,6 +396,7 @@ def simulate_ensemble(
         window_fields=tuple(window_fields),
     )
     chunks = run_chunks(job, opts)
+    names, units = loop_signal_names(_sc.plant, _sc.tracking)
     return merge_statistics(
         chunks,
         opts,
@@ -405,4 +406,6 @@ def simulate_ensemble(
         windows=wins,
         window_fields=tuple(window_fields),
         eid=bool(eid),
+        names=names,
+        units=units,
     )

@@ -130,6 +130,7 @@ def test_ensemble_bands(runs, kind):
     for source in (st, res):
         cplt = plot_ensemble(source, "e", kind=kind, k=2.0)
         assert cplt.figure.get_suptitle() == "3 paths"
+        assert cplt.axes[1, 0].get_ylabel() == "e_q [deg/s]"
         for i, ax in enumerate(cplt.axes[:, 0]):
             centre = ax.get_lines()[0].get_ydata()
             band = next(c for c in ax.collections if isinstance(c, PolyCollection))

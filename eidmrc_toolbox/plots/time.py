@@ -431,7 +431,7 @@ def plot_ensemble(
     if isinstance(source, EnsembleStatistics):
         lower, centre, upper = source.band(name, kind=kind, k=k)
         t, n_paths = source.t, source.n_paths
-        ylabels = [f"{name}[{i}]" for i in range(centre.shape[1])]
+        ylabels = [source.channel_label(name, i) for i in range(centre.shape[1])]
     elif isinstance(source, TimeSeriesResult):
         if kind == "std":
             centre, s = source.mean(name), source.std(name)
