@@ -62,6 +62,39 @@ class EIDFilter:
             object.__setattr__(self, key, val)
 
     @classmethod
+    def from_ss(cls, sys: control.StateSpace) -> EIDFilter:
+        """The filter realised by a continuous-time ``control.StateSpace`` (its A, B, C).
+
+        Parameters
+        ----------
+        sys : control.StateSpace
+            Square (``m`` inputs, ``m`` outputs), strictly proper (``D = 0``), stable.
+
+        Returns
+        -------
+        EIDFilter
+
+        Raises
+        ------
+        InputError
+            Not a continuous-time ``StateSpace``, not square, ``D`` not zero, or unstable.
+
+        Examples
+        --------
+        >>> fe = EIDFilter.from_ss(control.ss([[-11.0]], [[10.0]], [[1.0]], 0))
+        >>> np.round(fe.dc_gain, 4)
+        array([[0.9091]])
+        """
+        _check_lti("sys", sys)
+        if sys.ninputs != sys.noutputs:
+            raise InputError(
+                f"sys must be square (Fe maps w_hat to ye, both of the plant's input size); "
+                f"got {sys.noutputs} outputs x {sys.ninputs} inputs",
+                argument="sys",
+            )
+        return cls(Ae=sys.A, Be=sys.B, Ce=sys.C)
+
+    @classmethod
     def first_order(cls, cutoff, leak=1.0, gain=1.0) -> EIDFilter:
         """A first-order low-pass per channel, ``Fe_i(s) = gain_i wc_i / (s + wc_i + leak_i)``.
 
@@ -154,6 +187,18 @@ class EIDFilter:
             states=signal_names("xe", self.order),
             name="Fe",
         )
+
+
+def _check_lti(name: str, sys) -> None:
+    # a continuous-time, strictly proper StateSpace (shared with MRC.from_lowpass)
+    if not isinstance(sys, control.StateSpace):
+        raise InputError(
+            f"{name} must be a control.StateSpace; got {type(sys).__name__}", argument=name
+        )
+    if not control.isctime(sys, strict=True):
+        raise InputError(f"{name} must be continuous-time; got dt = {sys.dt}", argument=name)
+    if np.any(np.asarray(sys.D) != 0):
+        raise InputError(f"{name} must be strictly proper (D = 0)", argument=name)
 
 
 def _per_channel(name: str, value, size: int) -> np.ndarray:

@@ -133,6 +133,58 @@ class MRC:
         object.__setattr__(self, "cutoff", frozen_array(wm))
         object.__setattr__(self, "channels", wm.shape[0])
 
+    @classmethod
+    def from_lowpass(cls, period: float, lowpass: control.StateSpace) -> MRC:
+        """The MRC whose low-pass is the given system: ``lowpass = wm (sI + wm)^-1``.
+
+        Any minimal ``k``-state realisation ``(A, B, C, 0)`` of that transfer
+        matrix has ``C`` invertible, ``wm = C B`` and ``A = -B C`` (it is
+        ``T^-1 (-wm) T, T^-1 wm, T``); these are checked.
+
+        Parameters
+        ----------
+        period : float
+            The delay ``P`` (s).
+        lowpass : control.StateSpace
+            ``k`` states, ``k`` inputs and outputs, ``D = 0``, continuous time.
+
+        Returns
+        -------
+        MRC
+
+        Raises
+        ------
+        InputError
+            ``lowpass`` is not such a first-order low-pass with unit DC gain.
+
+        Examples
+        --------
+        >>> mrc = MRC.from_lowpass(2.0, control.ss([[-5.0]], [[5.0]], [[1.0]], 0))
+        >>> float(mrc.wm[0, 0])
+        5.0
+        """
+        from .eid import _check_lti
+
+        _check_lti("lowpass", lowpass)
+        A, B, C = (np.asarray(M, dtype=float) for M in (lowpass.A, lowpass.B, lowpass.C))
+        k = A.shape[0]
+        square = B.shape == (k, k) and C.shape == (k, k)
+        if not square or np.linalg.matrix_rank(C) < k:
+            raise InputError(
+                f"lowpass must have as many states as inputs and outputs and an invertible C "
+                f"(a minimal realisation of wm (sI + wm)^-1); got {k} states, "
+                f"{lowpass.ninputs} inputs, {lowpass.noutputs} outputs",
+                argument="lowpass",
+            )
+        scale = max(np.linalg.norm(A), np.linalg.norm(B @ C))
+        if np.linalg.norm(A + B @ C) > 1e-9 * scale:
+            raise InputError(
+                "lowpass is not of the form wm (sI + wm)^-1 (unit DC gain, first order): "
+                "A + B C must vanish",
+                argument="lowpass",
+            )
+        return cls(period=period, cutoff=C @ B)
+
     @property
     def wm(self) -> np.ndarray:
         """The cutoff matrix ``wm`` (k x k)."""

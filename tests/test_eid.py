@@ -162,3 +162,20 @@ def test_estimator_rejects_bad_arguments():
         with pytest.raises(error) as info:
             eid_estimator(*args)
         assert info.value.argument == argument
+
+
+def test_from_ss_realises_the_same_filter():
+    # a second-order, coupled 2-channel filter from a state space
+    A = np.array([[-30.0, 1.0, 0.0], [0.0, -40.0, 0.0], [2.0, 0.0, -5.0]])
+    B = np.array([[30.0, 0.0], [0.0, 40.0], [0.0, 1.0]])
+    C = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]])
+    sys = control.ss(A, B, C, 0)
+    fe = EIDFilter.from_ss(sys)
+    for w in (0.0, 3.0, 300.0):
+        np.testing.assert_allclose(fe.system()(1j * w), sys(1j * w), rtol=1e-12)
+    with pytest.raises(InputError, match="square"):
+        EIDFilter.from_ss(control.ss(A, B, C[:1], 0))
+    with pytest.raises(InputError, match="strictly proper"):
+        EIDFilter.from_ss(control.ss(A, B, C, np.eye(2)))
+    with pytest.raises(InputError, match="StateSpace"):
+        EIDFilter.from_ss("Fe")

@@ -402,3 +402,20 @@ def test_cutoff_tradeoff_rejects_bad_input(args, kwargs, argument):
     with pytest.raises(InputError) as info:
         cutoff_tradeoff(*args, **kwargs)
     assert info.value.argument == argument
+
+
+def test_from_lowpass_recovers_wm_from_any_realisation():
+    rng = np.random.default_rng(4)
+    wm = np.array([[30.0, 5.0, 0.0], [-2.0, 10.0, 1.0], [0.0, 0.5, 200.0]])  # coupled, stiff
+    lp = MRC(1.5, wm).lowpass()
+    T = rng.normal(size=(3, 3)) + 3 * np.eye(3)  # a similarity transform
+    other = control.ss(np.linalg.solve(T, lp.A @ T), np.linalg.solve(T, lp.B), lp.C @ T, 0)
+    for sys in (lp, other):
+        mrc = MRC.from_lowpass(1.5, sys)
+        np.testing.assert_allclose(mrc.wm, wm, rtol=1e-10, atol=1e-10)
+        assert mrc.period == 1.5
+    with pytest.raises(InputError) as err:  # DC gain 1/2: not wm (sI + wm)^-1
+        MRC.from_lowpass(1.0, control.ss([[-2.0]], [[1.0]], [[1.0]], 0))
+    assert err.value.argument == "lowpass"
+    with pytest.raises(InputError, match="strictly proper"):
+        MRC.from_lowpass(1.0, control.ss([[-2.0]], [[2.0]], [[1.0]], [[0.1]]))
