@@ -63,7 +63,14 @@ def test_tutorial_executes_as_a_notebook_with_inline_figures(path, tmp_path, mon
     )
     client.execute()
     assert list(work.iterdir()) == [], "tutorials must not write to the working folder"
-    drawing = 0
+    problems, drawing = figure_problems(nb)
+    assert not problems, "\n\n".join(problems)
+    assert drawing > 0, "every tutorial draws at least one figure"
+
+
+def figure_problems(nb) -> tuple[list[str], int]:
+    """Cells that draw without an inline figure, or show a figure as text; and the drawing count."""
+    problems, drawing = [], 0
     for cell in nb.cells:
         if cell.cell_type != "code":
             continue
@@ -74,12 +81,25 @@ def test_tutorial_executes_as_a_notebook_with_inline_figures(path, tmp_path, mon
             for o in outputs
             if "image/png" not in o.get("data", {})
         ]
-        assert not any("<Figure size" in t for t in texts), (
-            f"a figure shown as text, not inline, in cell:\n{cell.source[:300]}"
-        )
+        if any("<Figure size" in t for t in texts):
+            problems.append(f"a figure shown as text, not inline, in:\n{cell.source[:300]}")
         if _draws(cell.source):
             drawing += 1
-            assert any("image/png" in o.get("data", {}) for o in outputs), (
-                f"no inline figure in a cell that draws:\n{cell.source[:300]}"
-            )
-    assert drawing > 0, "every tutorial draws at least one figure"
+            if not any("image/png" in o.get("data", {}) for o in outputs):
+                problems.append(f"no inline figure in a cell that draws:\n{cell.source[:300]}")
+    return problems, drawing
+
+
+def test_figure_check_catches_text_figures_and_missing_images():
+    new = nbformat.v4.new_output
+    figure = new("display_data", data={"image/png": "...", "text/plain": "<Figure size 6x4>"})
+    as_text = new("execute_result", data={"text/plain": "<Figure size 640x480>"}, execution_count=1)
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [
+        nbformat.v4.new_code_cell("cplt = plot_lowpass(mrc)", outputs=[figure]),
+        nbformat.v4.new_code_cell("fig = plot_tracking(runs).figure\nfig", outputs=[as_text]),
+        nbformat.v4.new_code_cell("control.bode_plot(sys)", outputs=[]),
+        nbformat.v4.new_code_cell("x = 1", outputs=[]),
+    ]
+    problems, drawing = figure_problems(nb)
+    assert drawing == 3 and len(problems) == 3  # text figure, and two cells without an image
