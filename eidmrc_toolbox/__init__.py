@@ -48,7 +48,7 @@ from .signals import Constant, Ramp, Signal, Sinusoid, Stack, Zero
 from .simulate import simulate, simulate_ensemble
 from .spectrum import DelaySpectrum, delay_independent_check, delay_spectrum, spectral_abscissa
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"  # the only place the version is written (pyproject reads it)
 
 # name -> module, imported on first attribute access (PEP 562)
 _LAZY = {

@@ -14,7 +14,7 @@ paper's state tracking, ``T = C`` output tracking) and the MRC realisation
     dxe = [(Ae + Be Ce) xe + Be B1+ L C xd] dt
     dxm = -T dx + [-wm xm - wm T x + wm xm(t - P)] dt
 
-which gives the block matrices below; for ``T = I`` they are NOTES.md's
+which gives the block matrices below; for ``T = I`` they are ``docs/paper_notes.md``'s
 corrected reading of the paper's garbled (14).
 
 Like the paper, (14) takes ``Hf = 0``: the nonlinearity is part of the lumped

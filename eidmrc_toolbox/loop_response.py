@@ -1,6 +1,6 @@
 """Closed-loop frequency response of the EID-MRC loop with the exact delay ``e^{-jwP}``.
 
-The loop is built from its signal equations (NOTES.md, "The loop, in signals"),
+The loop is built from its signal equations (docs/paper_notes.md, "The loop, in signals"),
 with ``r`` and ``wd`` as inputs and the noise and ``Hf`` left out::
 
     x  = (sI - A)^{-1} (B1 u + B2 wd),          y = C x,   e = r - T x

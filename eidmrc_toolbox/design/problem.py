@@ -33,9 +33,10 @@ left inverse of ``B1``)::
 using ``W1 = Ko X1``, ``W3 = Km X4`` and ``L C X~2 = L X2 C = W2 C`` (which is
 what the structure constraint (16) ``C X~2 = X2 C`` is for, ``W2 = L X2``).
 ``Ahat X~ + X~ Ahat' = Mhat + Mhat'``; its blocks are the paper's
-``Xi(1,1) ... Xi(4,4)`` with three typos fixed (NOTES.md): ``B`` is ``B1`` in
-``Xi(1,1)``, ``-gamma^2 wm X4`` is ``-gamma (wm X4 + X4 wm')`` in ``Xi(4,4)`` and
-``Y4`` is ``Y~4`` in ``Xi(4,8)``. Two more order slips, not in NOTES.md:
+``Xi(1,1) ... Xi(4,4)`` with three typos fixed (``docs/paper_notes.md``, part 2,
+item 1): ``B`` is ``B1`` in ``Xi(1,1)``, ``-gamma^2 wm X4`` is
+``-gamma (wm X4 + X4 wm')`` in ``Xi(4,4)`` and ``Y4`` is ``Y~4`` in ``Xi(4,8)``.
+Two more order slips (item 2 there):
 ``Xi(1,4)`` has ``-sigma X1 wm'`` (printed ``-sigma wm X1'``) and ``Xi(2,4)``
 ``-rho X~2 wm'`` (printed ``-rho wm X~2``); they agree only when ``wm``
 commutes with ``X1`` and ``X~2`` (``wm = w I``), not for ``diag(250, 100)``.
