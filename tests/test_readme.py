@@ -21,7 +21,10 @@ def test_python_tour_runs():
 
 
 def test_ci_runs_the_readme_test_command():
-    command = 'python3 -m venv .venv && .venv/bin/pip install -e ".[test]" && .venv/bin/ruff check . && .venv/bin/ruff format --check . && .venv/bin/mypy && .venv/bin/pytest'
+    command = (
+        'python3 -m venv .venv && .venv/bin/pip install -e ".[test]" && .venv/bin/ruff check . '
+        "&& .venv/bin/ruff format --check . && .venv/bin/mypy && .venv/bin/pytest"
+    )
     assert command in README
     assert command in (ROOT / ".ci" / "run").read_text(encoding="utf-8")
     assert "eidmrc reproduce f18 --out results" in README
