@@ -80,10 +80,25 @@ def test_drift_matches_signal_equations_for_random_mimo(rng):
 
 
 def test_paper_gains_have_the_stiff_mode(f18_example):
+    """``Ahat`` is block triangular: rows xd, xe see only xd, xe (the observer error and the
+    filter), so its spectrum is that of two blocks written here from the specifications.
+    The stiff mode is the one the paper notes quote (near -5.5e4, docs/paper_notes.md)."""
     ex = f18_example
-    cl = closed_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains)
-    eig = np.linalg.eigvals(cl.A)
-    assert eig.real.min() == pytest.approx(-5.49e4, rel=0.01)
+    plant, mrc, eid, g = ex.plant, ex.mrc, ex.eid, ex.paper_gains
+    A, B1, C = plant.A, plant.B1, plant.C
+    wm = mrc.wm
+    tracking = np.block([[A + B1 @ g.Ko, B1 @ g.Km], [-(wm + A + B1 @ g.Ko), -wm - B1 @ g.Km]])
+    error = np.block(
+        [
+            [A - g.L @ C, -B1 @ eid.Ce],
+            [eid.Be @ plant.B1_pinv @ g.L @ C, eid.Ae + eid.Be @ eid.Ce],
+        ]
+    )
+    expected = np.concatenate([np.linalg.eigvals(tracking), np.linalg.eigvals(error)])
+    eig = np.linalg.eigvals(closed_loop(plant, mrc, eid, g).A)
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(np.sort_complex(eig), np.sort_complex(expected), atol=1e-9 * scale)
+    assert eig.real.min() == pytest.approx(-5.5e4, rel=0.01)
 
 
 def test_gain_shape_errors(f18_example):

@@ -19,7 +19,6 @@ from eidmrc_toolbox import (
 from eidmrc_toolbox.design.designer import design_eid_mrc
 from eidmrc_toolbox.design.problem import sdp_solvers
 from eidmrc_toolbox.design.structure import check_structure
-from eidmrc_toolbox.design.verification import lmi_matrix, reduced_indices
 from eidmrc_toolbox.spectrum import (
     delay_independent_check,
     delay_independent_check_matrices,
@@ -72,11 +71,10 @@ def test_f18_exact_design_is_verified(f18_exact, f18_example):
     np.testing.assert_array_equal(cl.A, res.closed_loop.A)
     assert delay_independent_check(cl).stable_for_all_delays
     cert = res.certificate
-    Y = np.eye(8)
-    Y[6:, 6:] = cert.blocks["Y4"]
-    M = lmi_matrix(cl, cert.X_tilde, Y)
-    idx = reduced_indices(cl)
-    assert np.linalg.eigvalsh(M[np.ix_(idx, idx)])[-1] == pytest.approx(v.lmi_max_eig)
+    # a second method: the Ito generator (21) of the functional (19) itself, in Pb = X~^{-1}
+    # and Qb = Y~^{-1} (no congruence, no Schur complement, no reduction), must be negative
+    # definite; scaled by D = diag(|Omega_ii|^{-1/2}) (same inertia) as its entries span decades
+    assert _generator_max_eig(cl, cert.P_bar, cert.Q_bar) < 0
     np.testing.assert_allclose(cert.P_bar @ cert.X_tilde, np.eye(8), atol=1e-8)
     # gains from (18): Ko X1 = W1, Km X4 = W3, L X2 = W2
     b = cert.blocks
@@ -96,6 +94,16 @@ def test_f18_exact_design_is_verified(f18_exact, f18_example):
     assert digest["verification"]["passed"] is True
 
 
+def _generator_max_eig(cl, Pb, Qb):
+    """Largest eigenvalue of the diagonally scaled ``Omega`` of (21) (module docstring of
+    eidmrc_toolbox.design.problem), written here from the closed-loop matrices."""
+    A, Ad, As = cl.A, cl.Ad, cl.As
+    omega = np.block([[Pb @ A + A.T @ Pb + Qb + As.T @ Pb @ As, Pb @ Ad], [Ad.T @ Pb, -Qb]])
+    omega = 0.5 * (omega + omega.T)
+    d = 1.0 / np.sqrt(np.abs(np.diag(omega)))
+    return float(np.linalg.eigvalsh(d[:, None] * omega * d[None, :])[-1])
+
+
 def _characteristic_root(cl, s, iterations=50):
     """Newton on det(sI - A - Ad e^{-s P}) with the step 1 / tr(D(s)^{-1} D'(s))."""
     eye = np.eye(cl.order)
@@ -111,11 +119,12 @@ def _characteristic_root(cl, s, iterations=50):
 
 
 def test_unconverged_spectrum_is_only_an_estimate(f18_exact):
-    """F-18: 48 nodes miss the roots -0.86 +- 474j; the report must not call -1.002 the abscissa."""
+    """F-18: 48 nodes miss the roots -0.86 +- 474j; the report must not call its estimate the
+    abscissa (the estimate lies to the left of a root found independently)."""
     res = f18_exact
     v = res.verification
     assert not v.spectrum_converged and v.spectral_abscissa is None
-    assert v.spectral_abscissa_estimate == pytest.approx(-1.002, abs=5e-3)
+    assert v.spectral_abscissa_estimate is not None
     # a true root to the right of the estimate (independent Newton on the characteristic matrix)
     root = _characteristic_root(res.closed_loop, -0.9 + 474.0j)
     # -0.86 to 1e-2: the huge gains (~1e5) move this root by ~4e-3 when B1+ changes by 1e-7
