@@ -207,11 +207,12 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    from .frequency_report import write_frequency_report
+    from .frequency_report import summary_text, write_frequency_report
 
     cfg, example = _load(args)
     kw = {"points": 400} if args.quick else {}
     summary = write_frequency_report(cfg.scenario, args.out, **kw)
+    print(summary_text(summary))
     if args.gains:
         from .closed_loop import closed_loop
         from .spectrum import delay_independent_check, delay_spectrum

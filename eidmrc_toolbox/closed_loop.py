@@ -58,6 +58,8 @@ class ClosedLoop:
         The period ``P``.
     partition : dict of str -> slice
         Where ``xo``, ``xd``, ``xe``, ``xm`` sit in ``psi``.
+    tracking : {"state", "output"}
+        The tracking mode the loop was built for.
     """
 
     A: np.ndarray

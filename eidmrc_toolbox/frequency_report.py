@@ -7,10 +7,8 @@ paper's F-18 scenario, or call :func:`write_frequency_report` with any
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
-import warnings
 from pathlib import Path
 
 import control
@@ -18,7 +16,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .eid import eid_estimator
-from .errors import InputError, PadeRangeWarning
+from .errors import InputError
 from .examples.f18 import F18Scenario, f18
 from .frequency import cutoff_tradeoff, harmonic_precision
 from .mrc import MAX_PADE_ORDER, PADE_TOL, pade_order, pade_validity
@@ -176,7 +174,17 @@ def _dc_gains(scenario: Scenario, L) -> dict:
 
 
 def summary_text(summary: dict) -> str:
-    """A short human-readable digest of :func:`write_frequency_report`'s summary."""
+    """A short human-readable digest of :func:`write_frequency_report`'s summary.
+
+    Parameters
+    ----------
+    summary : dict
+        What :func:`write_frequency_report` returned.
+
+    Returns
+    -------
+    str
+    """
     pade = summary["pade"]
     needed = pade["order_needed_for_cutoff"]
     lines = [
@@ -203,20 +211,25 @@ def summary_text(summary: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command line: ``python -m eidmrc_toolbox.frequency_report --out DIR [--quick]``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m eidmrc_toolbox.frequency_report",
-        description="Frequency-domain report (Bode, harmonic precision, Padé validity, "
-        "cutoff trade-off) of the paper's F-18 scenario.",
-    )
-    parser.add_argument("--out", required=True, help="output directory")
-    parser.add_argument("--quick", action="store_true", help="coarse frequency grid")
-    args = parser.parse_args(argv)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", PadeRangeWarning)  # the report never relies on one
-        summary = write_frequency_report(None, args.out, points=200 if args.quick else 2000)
-    print(summary_text(summary))
-    return 0
+    """``python -m eidmrc_toolbox.frequency_report --out DIR [--quick]``, through the CLI.
+
+    The same as ``eidmrc check --example f18 --out DIR [--quick]``: the command line is
+    :mod:`eidmrc_toolbox.cli`; this entry point only keeps the old spelling working.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments after the program name (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The CLI's exit status.
+    """
+    from .cli import main as cli_main
+
+    args = sys.argv[1:] if argv is None else list(argv)
+    return cli_main(["check", "--example", "f18", *args])
 
 
 if __name__ == "__main__":

@@ -1,7 +1,10 @@
 """The public namespace: every exported name resolves, and cvxpy loads only on demand."""
 
+import ast
+import importlib.metadata
 import subprocess
 import sys
+from pathlib import Path
 
 import eidmrc_toolbox
 import eidmrc_toolbox.plots
@@ -28,3 +31,62 @@ def test_unknown_attribute_raises_attribute_error():
         assert "no_such_name" in str(exc)
     else:  # pragma: no cover
         raise AssertionError("expected AttributeError")
+
+
+def test_design_package_names_resolve_and_verify_is_the_function():
+    import eidmrc_toolbox.design as design
+
+    for name in design.__all__:
+        assert getattr(design, name) is not None, name
+    assert callable(design.verify) and design.verify.__module__.endswith(".verification")
+    assert eidmrc_toolbox.verify is design.verify
+
+
+APPS = {"cli", "reproduce", "frequency_report", "plots", "examples"}
+
+
+def _imported_modules(path):
+    """Relative package imports of one source file, as top-level package module names."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    depth = len(path.relative_to(PACKAGE).parts) - 1  # 0 for top-level modules
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.level:
+            parts = path.relative_to(PACKAGE).parts[:-1]
+            base = list(parts[: len(parts) - (node.level - 1)]) if node.level - 1 <= depth else []
+            target = [*base, *(node.module.split(".") if node.module else [])]
+            names = [a.name for a in node.names] if not node.module else []
+            for t in [target] if node.module else [[*base, n] for n in names]:
+                if t:
+                    out.add(t[0])
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("eidmrc_toolbox."):
+                    out.add(a.name.split(".")[1])
+    return out
+
+
+PACKAGE = Path(eidmrc_toolbox.__file__).parent
+
+
+def test_core_modules_import_no_app():
+    """The apps (cli, reproduce, frequency_report, plots, examples) sit on the core, never under."""
+    offenders = {}
+    for path in PACKAGE.rglob("*.py"):
+        top = path.relative_to(PACKAGE).parts[0].removesuffix(".py")
+        if top in APPS or top == "__init__":
+            continue
+        bad = _imported_modules(path) & APPS
+        if bad:
+            offenders[str(path.relative_to(PACKAGE))] = sorted(bad)
+    assert offenders == {}
+
+
+def test_the_checker_sees_an_app_import():
+    assert "plots" in _imported_modules(PACKAGE / "cli.py")
+    assert "examples" in _imported_modules(PACKAGE / "reproduce.py")
+
+
+def test_typed_package_with_one_version():
+    assert (PACKAGE / "py.typed").is_file()
+    assert importlib.metadata.version("eidmrc-toolbox") == eidmrc_toolbox.__version__

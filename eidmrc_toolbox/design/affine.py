@@ -19,7 +19,22 @@ __all__ = ["Affine", "Space", "bmat", "scalar_eye", "sym_blocks", "symmetrize"]
 
 
 class Affine:
-    """``M(x)`` with ``vec(M) = F @ x + c``; ``F`` dense (small problems) or sparse CSR."""
+    """``M(x)`` with ``vec(M) = F @ x + c``.
+
+    Parameters
+    ----------
+    F : numpy.ndarray or scipy.sparse.csr_array
+        ``(rows * cols, nv)`` coefficients (dense for small problems).
+    c : numpy.ndarray
+        ``(rows * cols,)`` constant part.
+    shape : (int, int)
+        ``(rows, cols)`` of ``M``.
+
+    Notes
+    -----
+    ``ndarray @ Affine`` works (``__array_ufunc__ = None`` hands it to
+    :meth:`__rmatmul__`).
+    """
 
     __array_ufunc__ = None  # make ``ndarray @ Affine`` call Affine.__rmatmul__
 
@@ -117,7 +132,23 @@ def _transpose_perm(r: int, c: int) -> np.ndarray:
 def bmat(
     blocks: Sequence[Sequence], rows: Sequence[int], cols: Sequence[int], nv: int, dense: bool
 ) -> Affine:
-    """Block matrix from ``Affine`` / ndarray / ``None`` (zero) blocks of the given sizes."""
+    """Block matrix from ``Affine`` / ndarray / ``None`` (zero) blocks of the given sizes.
+
+    Parameters
+    ----------
+    blocks : sequence of sequences
+        Rows of blocks: ``Affine``, array-like or ``None`` (zero).
+    rows, cols : sequence of int
+        Block row heights and column widths.
+    nv : int
+        Length of the decision vector.
+    dense : bool
+        Dense or sparse coefficients.
+
+    Returns
+    -------
+    Affine
+    """
     R, C = sum(rows), sum(cols)
     r_off, c_off = np.cumsum([0, *rows]), np.cumsum([0, *cols])
     const = np.zeros(R * C)
@@ -155,7 +186,17 @@ def bmat(
 
 
 def symmetrize(M: Affine) -> Affine:
-    """``(M + M') / 2``, bitwise symmetric (so the solver sees an exactly symmetric LMI)."""
+    """``(M + M') / 2``, bitwise symmetric (so the solver sees an exactly symmetric LMI).
+
+    Parameters
+    ----------
+    M : Affine
+        A square affine matrix.
+
+    Returns
+    -------
+    Affine
+    """
     perm = _transpose_perm(*M.shape)
     F = 0.5 * (M.F + M.F[perm])
     if not M.dense:
@@ -164,7 +205,23 @@ def symmetrize(M: Affine) -> Affine:
 
 
 def sym_blocks(upper: dict, sizes: Sequence[int], nv: int, dense: bool) -> Affine:
-    """Symmetric block matrix from its diagonal and upper blocks ``{(i, j): block}``."""
+    """Symmetric block matrix from its diagonal and upper blocks ``{(i, j): block}``.
+
+    Parameters
+    ----------
+    upper : dict of (int, int) -> Affine or array_like
+        Blocks with ``i <= j``; the lower ones are their transposes.
+    sizes : sequence of int
+        Block sizes.
+    nv : int
+        Length of the decision vector.
+    dense : bool
+        Dense or sparse coefficients.
+
+    Returns
+    -------
+    Affine
+    """
     k = len(sizes)
     grid = [[None] * k for _ in range(k)]
     for (i, j), blk in upper.items():
@@ -227,7 +284,19 @@ def _tril_index(n: int) -> np.ndarray:
 
 
 def scalar_eye(t: Affine, size: int) -> Affine:
-    """``t I_size`` for a 1 x 1 affine ``t``."""
+    """``t I_size`` for a 1 x 1 affine ``t``.
+
+    Parameters
+    ----------
+    t : Affine
+        A 1 x 1 affine scalar.
+    size : int
+        Size of the identity.
+
+    Returns
+    -------
+    Affine
+    """
     e = np.eye(size).reshape(-1, order="F")
     if t.dense:
         F = np.outer(e, t.F[0])

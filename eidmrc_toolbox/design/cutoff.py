@@ -90,7 +90,13 @@ class CutoffSelection:
 
 @dataclass(frozen=True, eq=False)
 class CutoffSweep:
-    """Result of :func:`sweep_cutoff`: feasibility and gains over a grid of scales."""
+    """Result of :func:`sweep_cutoff`: feasibility and gains over a grid of scales.
+
+    Attributes
+    ----------
+    points : tuple of CutoffPoint
+        One per scale, in the order given.
+    """
 
     points: tuple
 

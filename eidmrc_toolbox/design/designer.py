@@ -121,7 +121,17 @@ class SolverInfo:
 
 @dataclass(frozen=True)
 class Timings:
-    """Wall-clock seconds of the three stages."""
+    """Wall-clock seconds of the three stages.
+
+    Attributes
+    ----------
+    build : float
+        Validation, structural checks and building the problem.
+    solve : float
+        The solve(s).
+    verify : float
+        Extracting the gains and the certificate, and verification.
+    """
 
     build: float
     solve: float

@@ -127,6 +127,17 @@ def decoupled_residual(cl: ClosedLoop, formulation: str = "exact") -> float:
 
     Zero by the structure of ``Bhat`` and ``AShat``; a positive value means the
     reduction does not apply to this closed loop.
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+        The closed loop.
+    formulation : {"exact", "paper"}
+        Both keep the same delayed and noise rows.
+
+    Returns
+    -------
+    float
     """
     part = cl.partition
     not_xm = np.r_[0 : part["xm"].start]
