@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -495,3 +496,75 @@ def test_bad_clarabel_option_value_is_an_input_error_not_infeasible(f18_example)
     with pytest.raises(InputError) as err:
         design_eid_mrc(ex.plant, ex.mrc, ex.eid, solver_options={"max_iter": -1})
     assert err.value.argument == "solver_options"
+
+
+# the design layer, bottom to top: a module imports and calls only modules before it
+LAYERS = [
+    "options",
+    "certificate",
+    "structure",
+    "affine",
+    "problem",
+    "matrices",
+    "mean_square",
+    "verification",
+    "designer",
+    "cutoff",
+]
+
+
+def test_design_modules_import_only_lower_layers():
+    import ast
+    from pathlib import Path
+
+    import eidmrc_toolbox.design as design
+
+    root = Path(design.__file__).parent
+    for i, name in enumerate(LAYERS):
+        tree = ast.parse((root / f"{name}.py").read_text(encoding="utf-8"))
+        used = {
+            node.module.split(".")[0]
+            for node in ast.walk(tree)
+            if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module
+        }
+        assert used <= set(LAYERS[:i]), (name, used - set(LAYERS[:i]))
+    assert sorted(LAYERS) == sorted(p.stem for p in root.glob("*.py") if p.stem != "__init__"), (
+        "a new design module must take its place in LAYERS"
+    )
+
+
+@pytest.mark.parametrize("formulation", ["exact", "paper"])
+def test_a_design_call_goes_down_the_layers(f18_example, formulation):
+    """Calls the designer makes into the design layer: options, structure, problem, then
+    verification; each module is entered in one stretch and never again after the next."""
+    ex = f18_example
+    calls = []
+
+    def profile(frame, event, arg):
+        if event != "call" or frame.f_back is None:
+            return
+        caller = frame.f_back.f_globals.get("__name__", "")
+        callee = frame.f_globals.get("__name__", "")
+        if caller == "eidmrc_toolbox.design.designer" and callee.startswith(
+            "eidmrc_toolbox.design."
+        ):
+            module = callee.rsplit(".", 1)[-1]
+            if module != "designer" and (not calls or calls[-1] != module):
+                calls.append(module)
+
+    sys.setprofile(profile)
+    try:
+        design_eid_mrc(
+            ex.plant,
+            ex.mrc,
+            ex.eid,
+            formulation=formulation,
+            raise_on_failure=False,
+            spectrum=False,
+        )
+    finally:
+        sys.setprofile(None)
+    assert len(calls) == len(set(calls)), calls  # no module re-entered after handing on
+    assert calls == sorted(calls, key=LAYERS.index), calls
+    assert calls[0] == "options" and calls[-1] == "verification"
+    assert ("mean_square" in calls) == (formulation == "paper")

@@ -7,14 +7,14 @@ from eidmrc_toolbox import MRC, EIDFilter, InputError, StochasticPlant, closed_l
 from eidmrc_toolbox.design import affine
 from eidmrc_toolbox.design import problem as lmi_mod
 from eidmrc_toolbox.design.certificate import complete_y_tilde
-from eidmrc_toolbox.design.mean_square import mean_square_lmi
-from eidmrc_toolbox.design.problem import DesignLMI
-from eidmrc_toolbox.design.verification import (
+from eidmrc_toolbox.design.matrices import (
     decoupled_residual,
     lmi_matrix,
     mean_square_matrix,
     reduced_indices,
 )
+from eidmrc_toolbox.design.mean_square import mean_square_lmi
+from eidmrc_toolbox.design.problem import DesignLMI
 from eidmrc_toolbox.spectrum import delay_spectrum
 
 

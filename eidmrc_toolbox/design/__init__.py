@@ -7,6 +7,7 @@ One job per module, data flowing one way (options -> problem -> certificate -> v
 * :mod:`.affine`: matrices affine in the decision vector, for cvxpy;
 * :mod:`.problem`: the Theorem 3.1 LMIs as a cvxpy problem (derivation there);
 * :mod:`.certificate`: the plain :class:`Certificate`, its completion and JSON;
+* :mod:`.matrices`: the same LMIs rebuilt in numpy from a closed loop;
 * :mod:`.verification`: :func:`verify` in numpy only (no cvxpy), usable on a saved certificate;
 * :mod:`.mean_square`: the mean-square analysis LMI for fixed gains;
 * :mod:`.designer`: :func:`design_eid_mrc`, :class:`Designer`, :class:`DesignResult`;

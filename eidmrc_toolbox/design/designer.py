@@ -431,7 +431,6 @@ class Designer:
                 raise InputError(
                     f"{key} must be a {kind.__name__}; got {type(obj).__name__}", argument=key
                 )
-        check_solver(options)
         check_structure(
             plant,
             mrc,
@@ -440,6 +439,7 @@ class Designer:
             formulation=options.formulation,
             decay_rate=options.decay_rate,
         )
+        check_solver(options)
         self.plant, self.mrc, self.eid, self.options = plant, mrc, eid, options
         t0 = time.perf_counter()
         self.problem: DesignLMI = build_problem(plant, mrc, eid, options, parametric=parametric)
@@ -518,9 +518,23 @@ class Designer:
             Verification failed and ``raise_on_failure`` is true.
         """
         opts, plant, mrc = self.options, self.plant, self.current_mrc
+        outcome = self._outcome
+        if outcome is None:
+            raise InputError("solve the problem before finishing it", argument="designer")
         t2 = time.perf_counter()
+        # everything the problem layer gives, before handing on to verification
         gains = self.problem.gains()
         cert = self.problem.certificate()
+        info = SolverInfo(
+            solver=opts.solver,
+            status=outcome.status,
+            solve_time=outcome.solve_time,
+            num_iters=outcome.num_iters,
+            lmi_dimension=self.problem.main_lmi_dim,
+            num_variables=self.problem.num_variables,
+            num_solves=solves,
+            gain_scale=gain_scale,
+        )
         cl = closed_loop(plant, mrc, self.eid, gains, tracking=opts.tracking)
         report = None
         if opts.verify:
@@ -533,17 +547,6 @@ class Designer:
             analysis = mean_square_analysis(cl, opts) if opts.formulation == "paper" else None
             report = verify(cl, cert, opts, hf_loop=hf_loop, general_hf=general, analysis=analysis)
         t3 = time.perf_counter()
-        outcome = self._outcome
-        info = SolverInfo(
-            solver=opts.solver,
-            status=self.problem.problem.status if outcome is None else outcome.status,
-            solve_time=None if outcome is None else outcome.solve_time,
-            num_iters=None if outcome is None else outcome.num_iters,
-            lmi_dimension=self.problem.main_lmi_dim,
-            num_variables=self.problem.num_variables,
-            num_solves=solves,
-            gain_scale=gain_scale,
-        )
         status = "unverified" if report is None else ("verified" if report.passed else "failed")
         result = DesignResult(
             gains=gains,

@@ -15,9 +15,9 @@ import numpy as np
 from ..closed_loop import ClosedLoop
 from ..errors import InputError
 from .certificate import AnalysisCertificate
+from .matrices import mean_square_blocks
 from .options import DesignOptions
 from .problem import ACCEPTED_STATUSES
-from .verification import mean_square_blocks
 
 __all__ = ["mean_square_analysis", "mean_square_lmi"]
 
