@@ -203,7 +203,7 @@ def reproduce_f18(
         info["wall_time_s"] = time.perf_counter() - t0
         sets["design"] = (g, info)
 
-    common = dict(dt=dt, seed=seed, n_paths=1)
+    common: dict[str, Any] = {"dt": dt, "seed": seed, "n_paths": 1}
     est_window, B1 = _clip(ESTIMATION_WINDOW, t_final), ex.plant.B1
     say(f"simulating the SDO baseline ({t_final:g} s, dt = {dt:g})")
     sdo = simulate_sdo(ex, ex.sdo, **common)
