@@ -29,7 +29,6 @@ KNOWN_GAPS = {
     "eidmrc_toolbox.config.loads_config",
     "eidmrc_toolbox.config.parse_config",
     "eidmrc_toolbox.ensemble.RunOptions",
-    "eidmrc_toolbox.ensemble.StderrProgress",
     "eidmrc_toolbox.examples.f18.F18Scenario",
     "eidmrc_toolbox.integrators.Discretisation",
     "eidmrc_toolbox.integrators.euler_stable_step",
