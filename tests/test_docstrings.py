@@ -23,7 +23,6 @@ KNOWN_GAPS = {
     "eidmrc_toolbox.errors.InfeasibleDesignError",
     "eidmrc_toolbox.sdo.SDOResult",
     "eidmrc_toolbox.results.SimulationResult",
-    "eidmrc_toolbox.cli.main",
     "eidmrc_toolbox.config.ScenarioConfig",
     "eidmrc_toolbox.config.load_config",
     "eidmrc_toolbox.config.loads_config",
