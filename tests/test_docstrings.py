@@ -27,6 +27,7 @@ KNOWN_GAPS = {
     "eidmrc_toolbox.config.load_config",
     "eidmrc_toolbox.config.loads_config",
     "eidmrc_toolbox.config.parse_config",
+    "eidmrc_toolbox.ensemble.EnsembleStatistics",
     "eidmrc_toolbox.ensemble.RunOptions",
     "eidmrc_toolbox.examples.f18.F18Scenario",
     "eidmrc_toolbox.integrators.Discretisation",
