@@ -415,7 +415,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    from .frequency_report import write_frequency_report
+    from .frequency_report import summary_text, write_frequency_report
 
     _check_target(args.out, folder=True, force=args.force)
     cfg, example = _load(args)
@@ -423,7 +423,7 @@ def _cmd_check(args) -> int:
     out = _Out(args.quiet)
     kw = {"points": 400} if args.quick else {}
     with _staged_folder(args.out, force=args.force) as stage:
-        write_frequency_report(cfg.scenario, stage, **kw)
+        out(summary_text(write_frequency_report(cfg.scenario, stage, **kw)))
         if gains is not None:
             from .closed_loop import closed_loop
             from .spectrum import delay_independent_check, delay_spectrum
