@@ -29,7 +29,18 @@ _FORMAT = 1
 
 
 def fingerprint(*objects) -> str:
-    """SHA-256 of the pickled ``objects`` (arrays, dataclasses, signals): what fixes the result."""
+    """SHA-256 of the pickled ``objects`` (arrays, dataclasses, signals): what fixes the result.
+
+    Parameters
+    ----------
+    *objects
+        Everything the numbers of a run depend on.
+
+    Returns
+    -------
+    str
+        Hex digest.
+    """
     return hashlib.sha256(pickle.dumps(objects, protocol=4)).hexdigest()
 
 

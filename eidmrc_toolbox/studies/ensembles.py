@@ -37,7 +37,20 @@ DEFAULT_BLOCK_SIZE = 250
 
 
 def block_bounds(n: int, block_size: int) -> list[tuple[int, int]]:
-    """``[(0, b), (b, 2b), ...]`` covering ``range(n)`` in blocks of ``block_size``."""
+    """``[(0, b), (b, 2b), ...]`` covering ``range(n)`` in blocks of ``block_size``.
+
+    Parameters
+    ----------
+    n : int
+        Number of items.
+    block_size : int
+        Items per block (the last block may be shorter).
+
+    Returns
+    -------
+    list of (int, int)
+        Half-open index ranges.
+    """
     return [(a, min(a + block_size, n)) for a in range(0, n, block_size)]
 
 

@@ -41,6 +41,15 @@ __all__ = ["Runner", "TaskError", "WorkerLostError", "open_runner"]
 class WorkerLostError(EidMrcError):
     """Workers died and the retries were spent; ``lost`` lists the unfinished tasks.
 
+    Parameters
+    ----------
+    message : str
+        What happened.
+    lost : sequence of int
+        Indices of the tasks without a result.
+    finished : int
+        Tasks that did finish.
+
     Attributes
     ----------
     lost : tuple of int

@@ -61,7 +61,17 @@ _DISTRIBUTIONS = ("uniform", "normal")
 
 @dataclass(frozen=True)
 class ScaledSignal(Signal):
-    """``scale * signal(t)`` channel by channel (a perturbed disturbance)."""
+    """``scale * signal(t)`` channel by channel (a perturbed disturbance).
+
+    Parameters
+    ----------
+    signal : Signal
+        The nominal signal.
+    scale : array_like (dim,)
+        Finite factors, one per channel.
+    dim : int
+        Set from ``signal``; any value given is replaced.
+    """
 
     signal: Signal
     scale: np.ndarray
