@@ -211,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex = sub.add_parser("example-config", help="print a built-in example as a scenario TOML")
     ex.add_argument("example", choices=["f18"], help="the example to print")
 
-    from .studies.cli import add_subcommands  # ensemble, study (E12)
+    from .study_cli import add_subcommands  # ensemble, study (E12)
 
     add_subcommands(sub)
     return parser

@@ -42,7 +42,7 @@ def test_design_package_names_resolve_and_verify_is_the_function():
     assert eidmrc_toolbox.verify is design.verify
 
 
-APPS = {"cli", "reproduce", "frequency_report", "plots", "examples"}
+APPS = {"cli", "study_cli", "reproduce", "frequency_report", "plots", "examples"}
 
 
 def _imported_modules(path):

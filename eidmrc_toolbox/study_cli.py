@@ -37,9 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from ..config import ConfigError
-from ..errors import InputError
-from ..scenario import Scenario
+from .config import ConfigError
+from .errors import InputError
+from .scenario import Scenario
 
 __all__ = ["add_subcommands"]
 
@@ -112,7 +112,7 @@ def add_subcommands(sub) -> None:
 
     st = sub.add_parser("study", help="run a TOML-described study (robustness or ensemble)")
     st.add_argument(
-        "file", type=Path, help="study TOML file, see eidmrc_toolbox.studies.cli (required)"
+        "file", type=Path, help="study TOML file, see eidmrc_toolbox.study_cli (required)"
     )
     _executor_args(st)
     st.set_defaults(handler=_cmd_study)
@@ -167,7 +167,7 @@ def _write_summary(out: Path, data: dict) -> None:
 
 
 def _ensemble(scenario, gains, executor, out: Path, resume: bool, **kw) -> dict:
-    from .ensembles import run_ensemble
+    from .studies.ensembles import run_ensemble
 
     st = run_ensemble(
         scenario,
@@ -199,7 +199,7 @@ def window_rows(st) -> list[dict]:
 
 
 def _cmd_ensemble(args) -> int:
-    from ..cli import _load, _read_gains
+    from .cli import _load, _read_gains
 
     cfg, example = _load(args)
     gains = _read_gains(args.gains, example)
@@ -254,8 +254,8 @@ def _read_study(path: Path) -> dict:
 
 
 def _cmd_study(args) -> int:
-    from ..cli import _read_gains
-    from ..config import load_config
+    from .cli import _read_gains
+    from .config import load_config
 
     data = _read_study(args.file)
     study: dict = dict(data["study"])
@@ -267,7 +267,7 @@ def _cmd_study(args) -> int:
     if "example" in study:
         if study.pop("example") != "f18":
             raise ConfigError("[study] example must be 'f18'", argument="example")
-        from ..examples import f18
+        from .examples import f18
 
         example = f18()
         scenario = example
@@ -297,8 +297,8 @@ def _robustness(scenario, gains, uncertainty: dict, windows, executor, args, stu
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..plots.robustness import plot_robustness
-    from .robustness import PlantUncertainty, robustness_study
+    from .plots.robustness import plot_robustness
+    from .studies.robustness import PlantUncertainty, robustness_study
 
     try:
         u = PlantUncertainty(**uncertainty)
