@@ -68,5 +68,17 @@ def test_issue_11_nan_from_the_nonlinearity_is_named_as_such():
         simulate(sc, gains, t_final=1.0, dt=1e-2, noise=False)
     assert 0.3 < _time_in(str(info.value)) <= 0.31 + 1e-9
     assert "loop is unstable" not in str(info.value)
+    from eidmrc_toolbox.examples import f18
+    from eidmrc_toolbox.sdo import simulate_sdo
+
+    ex = f18(t_final=1.0)
+    ex = Scenario(
+        plant=StochasticPlant(A=ex.plant.A, B1=ex.plant.B1, C=ex.plant.C, nonlinearity=_nan_after),
+        mrc=ex.mrc,
+        eid=ex.eid,
+        t_final=1.0,
+    )
+    with pytest.raises(ConvergenceError, match="nonlinearity returned NaN"):
+        simulate_sdo(ex, f18().sdo, dt=1e-3, noise=False)
     checked = CheckedNonlinearity(lambda t, x: 2 * x)
     np.testing.assert_array_equal(checked(0.0, np.ones((3, 2))), 2 * np.ones((3, 2)))
