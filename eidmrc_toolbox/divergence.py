@@ -17,7 +17,13 @@ import numpy as np
 
 from .errors import ConvergenceError
 
-__all__ = ["DIVERGENCE_BOUND", "CheckedNonlinearity", "check_block", "diverged"]
+__all__ = [
+    "DIVERGENCE_BOUND",
+    "CheckedNonlinearity",
+    "check_block",
+    "checked_nonlinearity",
+    "diverged",
+]
 
 #: Largest state magnitude a simulation accepts.
 DIVERGENCE_BOUND = 1e100
@@ -103,3 +109,18 @@ class CheckedNonlinearity:
             f"the plant nonlinearity returned NaN or inf at t = {float(t):.6g} s{where}; "
             "the loop's state was finite there: the nonlinearity is at fault, not the loop"
         )
+
+
+def checked_nonlinearity(func: Callable | None) -> CheckedNonlinearity | None:
+    """``func`` wrapped in a :class:`CheckedNonlinearity`; ``None`` stays ``None``.
+
+    Parameters
+    ----------
+    func : callable or None
+        A plant's ``Hf(t, x)``.
+
+    Returns
+    -------
+    CheckedNonlinearity or None
+    """
+    return None if func is None else CheckedNonlinearity(func)

@@ -43,7 +43,7 @@ from typing import ClassVar
 import numpy as np
 
 from ._validation import as_matrix, as_positive_scalar
-from .divergence import CheckedNonlinearity
+from .divergence import checked_nonlinearity
 from .ensemble import DEFAULT_CHUNK_SIZE, concatenate_records, make_job, run_chunks, run_options
 from .errors import DimensionError, InputError
 from .integrators import LinearDelaySDE, discretise, linear_coupling_matrix
@@ -229,7 +229,7 @@ def sdo_system(scenario: Scenario, sdo: SDOParameters) -> LinearDelaySDE:
         # v(0) = L x0 gives xi_hat(0) = 0: the observer starts without a disturbance estimate
         z0=np.concatenate([scenario.x0, L @ scenario.x0]),
         outputs=outputs,
-        nonlinearity=CheckedNonlinearity(plant.nonlinearity) if nonlinear else None,
+        nonlinearity=checked_nonlinearity(plant.nonlinearity) if nonlinear else None,
         Bh=np.vstack([np.eye(n), L]) if nonlinear else None,
     )
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .divergence import CheckedNonlinearity
+from .divergence import checked_nonlinearity
 from .ensemble import (
     DEFAULT_CHUNK_SIZE,
     EnsembleStatistics,
@@ -142,7 +142,7 @@ def eid_mrc_system(scenario: Scenario, gains: Gains, *, eid: bool = True) -> Lin
         Bd=Bd,
         Cy=Cy,
         Dy=Dy,
-        nonlinearity=CheckedNonlinearity(plant.nonlinearity) if nonlinear else None,
+        nonlinearity=checked_nonlinearity(plant.nonlinearity) if nonlinear else None,
         Bh=np.vstack([I_n, Z((N - n, n))]) if nonlinear else None,
     )
 
