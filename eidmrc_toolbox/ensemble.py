@@ -539,6 +539,10 @@ class EnsembleStatistics:
     window_samples : ndarray (n_windows,)
         Integration steps inside each window.
     dt, method, record_every, seed_entropy, eid : run metadata.
+    names : dict of str to tuple of str, optional
+        Channel names per signal, as on :class:`~eidmrc_toolbox.results.SimulationResult`.
+    units : dict of str to str, optional
+        Unit per channel name.
     """
 
     t: np.ndarray
