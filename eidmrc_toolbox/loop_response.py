@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from ._validation import frozen_array
+from ._validation import as_vector, frozen_array
 from .eid import EIDFilter, eid_estimator
 from .errors import InputError
 from .frequency import _harmonic_numbers
@@ -44,6 +44,7 @@ __all__ = [
     "LoopShape",
     "cut_loop",
     "harmonic_tracking",
+    "input_gain_loop",
     "loop_response",
     "loop_shape",
     "loop_shape_grid",
@@ -183,6 +184,58 @@ def cut_loop(
         check_unused=False,
         name="eidmrc_cut",
     )
+
+
+def input_gain_loop(
+    plant: StochasticPlant,
+    mrc: MRC,
+    eid: EIDFilter,
+    gains: Gains,
+    input_gain,
+    *,
+    tracking: str = "state",
+    with_eid: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, Ad)`` of ``psi' = A psi + Ad psi(t - P)`` with the plant driven by ``diag(k) u``.
+
+    An actuator whose gain on input channel ``i`` is ``k_i`` instead of one; the
+    delay system (with the exact delay) can then be checked by
+    :func:`~eidmrc_toolbox.spectrum.delay_spectrum_matrices`,
+    :func:`~eidmrc_toolbox.spectrum.delay_independent_check_matrices` or
+    :func:`~eidmrc_toolbox.delay_margin.delay_margins_matrices`.
+
+    Parameters
+    ----------
+    plant, mrc, eid, gains, tracking, with_eid
+        As in :func:`cut_loop`.
+    input_gain : array_like (m,)
+        Positive or negative finite factors ``k_i``.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        ``A`` and ``Ad`` (states of the interconnection; ``Ad`` has rank ``k``).
+
+    Raises
+    ------
+    InputError, DimensionError
+        Bad specifications or ``input_gain`` not ``m`` finite numbers.
+    """
+    k = _check(plant, mrc, eid, gains, tracking)
+    kappa = as_vector("input_gain", input_gain, size=plant.m)
+    sys = cut_loop(
+        plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid, break_at_input=True
+    )
+    m = plant.m
+    actuator = _static(np.diag(kappa), signal_names("u", m), signal_names("up", m), "actuator")
+    loop = control.interconnect(
+        [sys, actuator],
+        inputs=signal_names("xmd", k),
+        outputs=signal_names("xm", k),
+        check_unused=False,
+    )
+    # xm = e + v has no direct term from xmd, so closing xmd = xm(t - P) is a state delay
+    return np.asarray(loop.A, dtype=float), np.asarray(loop.B @ loop.C, dtype=float)
 
 
 def _evaluate(sys: control.StateSpace, s: np.ndarray) -> np.ndarray:
