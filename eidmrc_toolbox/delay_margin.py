@@ -241,7 +241,7 @@ def _crossing_frequencies(A: np.ndarray, Ad: np.ndarray) -> list[tuple[float, fl
         w, theta = got
         if w < 0:  # the conjugate crossing: (w, theta) -> (-w, -theta)
             w, theta = -w, -theta
-        if w <= 1e-12 * max(1.0, np.linalg.norm(A, 2)):
+        if w <= 1e-12 * max(1.0, float(np.linalg.norm(A, 2))):
             continue  # s = 0 does not depend on tau; reported as zero_root
         theta = float(np.remainder(theta, 2 * np.pi))
         if not any(abs(w - f) <= 1e-8 * w and _same_phase(theta, t) for f, t in found):

@@ -138,9 +138,10 @@ def cut_loop(
     n, m, p, q = plant.n, plant.m, plant.p, plant.q
     T = tracking_matrix(plant, tracking)
     drive = "up" if break_at_input else "u"
+    B2 = np.asarray(plant.B2, dtype=float)  # never None after validation
     plant_sys = control.ss(
         plant.A,
-        np.hstack([plant.B1, plant.B2]),
+        np.hstack([plant.B1, B2]),
         np.vstack([plant.C, np.eye(n)]),
         np.zeros((q + n, m + p)),
         inputs=signal_names(drive, m) + signal_names("wd", p),
@@ -541,7 +542,10 @@ class ChannelMargins:
     they occur (rad/s; ``nan`` and ``inf`` margins when there is no crossing).
     Crossings are located on the grid and refined on the exact loop (no
     interpolation), so they are exact for every crossing the grid brackets.
-    ``phase_crossings`` and ``gain_crossings`` count them.
+    ``phase_crossings`` and ``gain_crossings`` count them. ``delay_margin``
+    (s) is the smallest delay in this channel alone that puts a root on the
+    axis: ``min ((angle L_i - 180 deg) mod 360 deg) / w`` over the gain
+    crossovers (``inf`` without one).
     """
 
     channel: int
@@ -553,6 +557,7 @@ class ChannelMargins:
     stability_margin_frequency: float
     phase_crossings: int
     gain_crossings: int
+    delay_margin: float = np.inf
 
 
 @dataclass(frozen=True, eq=False)
@@ -569,19 +574,31 @@ class LoopShape:
     sigma_S, sigma_T : ndarray (N, m)
         Singular values of ``S`` and ``T``, descending.
     peak_S, peak_T : float
-        ``max sigma_max`` (grid maximum refined on the exact loop).
+        ``max sigma_max`` (the grid's local maxima refined on the exact loop).
     peak_S_frequency, peak_T_frequency : float
     disk_margin : float
         ``alpha = 2 / max sigma_max(S - T)``: the loop tolerates every input
         perturbation ``(I + D/2)(I - D/2)^{-1}`` with ``||D|| < alpha`` (balanced
         disk margin for fully coupled complex ``D``; a lower bound on the
         multiloop one). For one channel it is the usual disk margin.
+    disk_margin_frequency : float
+        Where ``sigma_max(S - T)`` peaks (rad/s).
     disk_gain_margin : tuple of float
         Gain range ``((2 - alpha)/(2 + alpha), (2 + alpha)/(2 - alpha))`` it guarantees.
     disk_phase_margin : float
         ``2 atan(alpha / 2)`` in degrees.
     channels : tuple of ChannelMargins
-        Loop-at-a-time margins.
+        Loop-at-a-time margins (with each channel's own delay margin).
+    input_delay_margin : float
+        The smallest delay ``tau`` (s) common to every input channel
+        (``u -> e^{-s tau} u``) that puts a root on the imaginary axis: where an
+        eigenvalue of ``L(jw)`` has modulus one, ``((arg lambda - pi) mod 2 pi) / w``;
+        ``inf`` when no eigenvalue locus crosses the unit circle.
+    input_delay_frequency : float
+        The crossing frequency of that root (rad/s; ``nan`` without one).
+    bandwidth_T : float
+        Complementary-sensitivity bandwidth: the highest frequency where
+        ``sigma_max(T)`` is at least ``1/sqrt(2)`` (0 when it never is).
     """
 
     omega: np.ndarray
@@ -598,9 +615,58 @@ class LoopShape:
     disk_gain_margin: tuple
     disk_phase_margin: float
     channels: tuple
+    disk_margin_frequency: float = np.nan
+    input_delay_margin: float = np.inf
+    input_delay_frequency: float = np.nan
+    bandwidth_T: float = 0.0
+
+    def margins(self) -> dict:
+        """The margins as one flat, JSON-ready mapping (for reports and summaries).
+
+        Returns
+        -------
+        dict
+            ``disk_margin``, ``disk_gain_margin``, ``disk_phase_margin_deg``,
+            ``input_delay_margin_s``, ``bandwidth_T``, ``peak_S``, ``peak_T`` and
+            per channel ``gain_margin``, ``phase_margin_deg``, ``delay_margin_s``.
+        """
+        return {
+            "disk_margin": self.disk_margin,
+            "disk_margin_frequency": self.disk_margin_frequency,
+            "disk_gain_margin": list(self.disk_gain_margin),
+            "disk_phase_margin_deg": self.disk_phase_margin,
+            "input_delay_margin_s": self.input_delay_margin,
+            "bandwidth_T": self.bandwidth_T,
+            "peak_S": self.peak_S,
+            "peak_T": self.peak_T,
+            "channels": [
+                {
+                    "channel": c.channel,
+                    "gain_margin": c.gain_margin,
+                    "phase_margin_deg": c.phase_margin,
+                    "delay_margin_s": c.delay_margin,
+                }
+                for c in self.channels
+            ],
+        }
 
     def loop_at_a_time(self, channel: int) -> control.FrequencyResponseData:
-        """``L_i``: channel ``i`` broken, the other input channels closed (SISO FRD)."""
+        """``L_i``: channel ``i`` broken, the other input channels closed (SISO FRD).
+
+        Parameters
+        ----------
+        channel : int
+            Input channel ``0..m-1``.
+
+        Returns
+        -------
+        control.FrequencyResponseData
+
+        Raises
+        ------
+        InputError
+            ``channel`` out of range or not an integer.
+        """
         m = self.L.ninputs
         if (
             isinstance(channel, bool)
@@ -640,6 +706,11 @@ def _bisect(f, a: np.ndarray, b: np.ndarray, fa: np.ndarray, iterations: int = 4
     return 0.5 * (a + b)
 
 
+def _phase_to_minus_one(L: np.ndarray) -> np.ndarray:
+    """Phase lag (rad, in ``[0, 2 pi)``) that turns ``L`` into the negative real axis."""
+    return np.remainder(np.angle(L) - np.pi, 2 * np.pi)
+
+
 def _channel_margins(loop, w: np.ndarray, Li: np.ndarray, i: int) -> ChannelMargins:
     """Margins of ``L_i`` (``loop(w)`` evaluates it exactly), grid crossings refined."""
     from scipy.optimize import minimize_scalar
@@ -655,7 +726,9 @@ def _channel_margins(loop, w: np.ndarray, Li: np.ndarray, i: int) -> ChannelMarg
     wgc = _bisect(lambda x: np.abs(loop(x)) - 1, w[gc], w[gc + 1], mag[gc]) if gc.size else gc
     with np.errstate(divide="ignore"):
         gm_all = 1.0 / np.abs(Lpc)
-    pm_all = np.remainder(np.angle(loop(wgc), deg=True), 360.0) - 180.0 if wgc.size else wgc
+    Lgc = loop(wgc) if wgc.size else np.zeros(0, complex)
+    pm_all = np.remainder(np.angle(Lgc, deg=True), 360.0) - 180.0
+    delay = float(np.min(_phase_to_minus_one(Lgc) / wgc)) if wgc.size else np.inf
     j = int(np.argmin(np.abs(1 + Li)))
     lo, hi = w[max(j - 1, 0)], w[min(j + 1, w.size - 1)]
     wsm, sm = w[j], float(np.abs(1 + Li[j]))
@@ -680,32 +753,64 @@ def _channel_margins(loop, w: np.ndarray, Li: np.ndarray, i: int) -> ChannelMarg
         stability_margin_frequency=float(wsm),
         phase_crossings=int(wpc.size),
         gain_crossings=int(wgc.size),
+        delay_margin=delay,
     )
 
 
 def _refine_peak(f, w: np.ndarray, values: np.ndarray) -> tuple[float, float]:
-    """Maximum of ``f`` near the grid maximum (bounded scalar search on the neighbours)."""
-    from scipy.optimize import minimize_scalar
+    """Maximum of ``f`` (vectorised): every local grid maximum refined between its neighbours.
 
-    j = int(np.argmax(values))
-    best = (float(values[j]), float(w[j]))
-    lo, hi = w[max(j - 1, 0)], w[min(j + 1, w.size - 1)]
-    if hi > lo:
-        res = minimize_scalar(
-            lambda x: -f(x), bounds=(lo, hi), method="bounded", options={"xatol": 1e-12 * hi}
+    The MRC's resonances sit just below the harmonics and are far narrower than
+    any grid, but their tails make the nearest grid point a local maximum; a
+    golden-section search on all local maxima at once (40 steps) finds them.
+    """
+    interior = np.where((values[1:-1] >= values[:-2]) & (values[1:-1] >= values[2:]))[0] + 1
+    local = np.unique(np.r_[interior, 0, values.size - 1, np.argmax(values)]).astype(int)
+    a = w[np.maximum(local - 1, 0)]
+    b = w[np.minimum(local + 1, w.size - 1)]
+    ratio = (np.sqrt(5) - 1) / 2
+    c, d = b - ratio * (b - a), a + ratio * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(40):
+        left = fc > fd  # keep [a, d] (old c becomes d), else [c, b] (old d becomes c)
+        b, a = np.where(left, d, b), np.where(left, a, c)
+        new_c, new_d = b - ratio * (b - a), a + ratio * (b - a)
+        fx = f(np.where(left, new_c, new_d))
+        c, d, fc, fd = (
+            np.where(left, new_c, d),
+            np.where(left, c, new_d),
+            np.where(left, fx, fd),
+            np.where(left, fc, fx),
         )
-        if -res.fun > best[0]:
-            best = (float(-res.fun), float(res.x))
-    return best
+    cand_w = np.r_[w[local], c, d]
+    cand_f = np.r_[values[local], fc, fd]
+    i = int(np.argmax(cand_f))
+    return float(cand_f[i]), float(cand_w[i])
 
 
-def loop_shape_grid(mrc: MRC, points_per_harmonic: int = 64, upper: float | None = None):
-    """Default ``omega`` of :func:`loop_shape`: log grid plus a fine linear grid.
+def loop_shape_grid(
+    mrc: MRC,
+    points_per_harmonic: int = 64,
+    upper: float | None = None,
+    *,
+    modes=None,
+    points_per_decade: int = 200,
+) -> np.ndarray:
+    """Default ``omega`` of :func:`loop_shape`: chosen from the MRC and the loop's own modes.
 
-    :meth:`MRC.frequency_grid` merged with a linear grid of spacing
-    ``w0 / points_per_harmonic`` up to ``upper`` (default twice the largest
-    MRC cutoff): the loop gain wiggles at every harmonic, and crossings between
-    grid points further apart than a wiggle are missed.
+    Three parts, merged:
+
+    * :meth:`MRC.frequency_grid` (log-spaced plus every harmonic);
+    * a linear grid of spacing ``w0 / points_per_harmonic`` up to ``upper``
+      (default twice the largest MRC cutoff): the loop gain wiggles at every
+      harmonic, and crossings between grid points further apart than a wiggle
+      are missed;
+    * when the closed-loop ``modes`` are given, a log grid of
+      ``points_per_decade`` from the grid's bottom to ten times the fastest mode
+      (high-gain loops peak far above the MRC cutoffs), plus the frequency
+      ``|lambda|`` and ``|Im lambda|`` of each mode with a cluster of points
+      ``|lambda| (1 +- k zeta)`` around it (``zeta`` its damping), where a
+      resonance can hide.
 
     Parameters
     ----------
@@ -717,6 +822,10 @@ def loop_shape_grid(mrc: MRC, points_per_harmonic: int = 64, upper: float | None
     upper : float, optional
         Top of the linear grid (rad/s); default twice the largest magnitude of
         an eigenvalue of ``mrc.wm``.
+    modes : array_like of complex, optional
+        Eigenvalues of the loop (e.g. of the delay-cut loop and of ``A + Ad``).
+    points_per_decade : int
+        Density of the log grid that reaches past the fastest mode.
 
     Returns
     -------
@@ -728,11 +837,96 @@ def loop_shape_grid(mrc: MRC, points_per_harmonic: int = 64, upper: float | None
     >>> g = loop_shape_grid(MRC(2.0, 10.0), points_per_harmonic=4)
     >>> bool(np.all(np.diff(g) > 0)), bool(np.max(np.diff(g[g <= 20.0])) <= np.pi / 4 + 1e-12)
     (True, True)
+    >>> bool(loop_shape_grid(MRC(2.0, 10.0), modes=[-1e5]).max() >= 1e6)
+    True
     """
     top = 2.0 * float(np.abs(np.linalg.eigvals(mrc.wm)).max()) if upper is None else upper
-    fine = np.arange(1, int(np.ceil(top * points_per_harmonic / mrc.fundamental)) + 1)
-    fine = fine * (mrc.fundamental / points_per_harmonic)
-    return np.unique(np.r_[mrc.frequency_grid(), fine])
+    count = int(np.ceil(top * points_per_harmonic / mrc.fundamental))
+    fine = np.arange(1, count + 1) * (mrc.fundamental / points_per_harmonic)
+    base = mrc.frequency_grid()
+    parts = [base, fine]
+    if modes is not None:
+        lam = np.asarray(modes, dtype=complex).reshape(-1)
+        lam = lam[np.isfinite(lam) & (np.abs(lam) > 0)]
+        if lam.size:
+            fastest = float(np.abs(lam).max())
+            high = max(10.0 * fastest, float(base[-1]))
+            decades = np.log10(high / base[0])
+            parts.append(np.geomspace(base[0], high, int(np.ceil(decades * points_per_decade)) + 1))
+            mag = np.abs(lam)
+            zeta = np.clip(-lam.real / mag, 1e-6, 1.0)
+            offsets = np.r_[-np.geomspace(1, 1e-3, 12), 0.0, np.geomspace(1e-3, 1, 12)]
+            cluster = mag[:, None] * (1 + 0.5 * zeta[:, None] * offsets[None, :])
+            parts += [cluster.ravel(), np.abs(lam.imag)]
+    grid = np.unique(np.concatenate(parts))
+    return grid[grid > 0]
+
+
+def _loop_modes(plant, mrc, eid, gains, tracking, with_eid, broken) -> np.ndarray:
+    """Frequencies where the loop at the plant input can still change (as complex 'modes').
+
+    The eigenvalues of the closed loop with the delay line cut and at ``P = 0``
+    (``A``, ``A + Ad``), those of the loop broken at the input, and the
+    high-frequency crossover ``||C_u B_up||`` of ``L(s) ~ C_u B_up / s``: a
+    high-gain loop crosses over far above its fastest closed-loop mode.
+    """
+    A, Ad = input_gain_loop(
+        plant, mrc, eid, gains, np.ones(plant.m), tracking=tracking, with_eid=with_eid
+    )
+    k, p = mrc.channels, plant.p
+    Bu = np.asarray(broken.B, dtype=float)[:, k + k + p :]
+    Cu = np.asarray(broken.C, dtype=float)[k + k :, :]
+    crossover = float(np.linalg.norm(Cu @ Bu, 2))
+    return np.r_[
+        np.linalg.eigvals(A),
+        np.linalg.eigvals(A + Ad),
+        np.linalg.eigvals(np.asarray(broken.A, dtype=float)),
+        -crossover,
+    ]
+
+
+def _input_delay_margin(input_loop, w: np.ndarray, H: np.ndarray) -> tuple[float, float]:
+    """Uniform input delay that puts a root on the axis, from the eigenvalue loci of ``L``.
+
+    The number of eigenvalues of ``L(jw)`` outside the unit circle changes where a
+    locus crosses it; each change is bracketed on the grid and bisected on that
+    count (ordering of the eigenvalues plays no part).
+    """
+
+    def outside(x):
+        return np.sum(np.abs(np.linalg.eigvals(-input_loop(x))) > 1, axis=-1)
+
+    count = np.sum(np.abs(np.linalg.eigvals(-H)) > 1, axis=-1)
+    brackets = np.where(count[:-1] != count[1:])[0]
+    best, where = np.inf, np.nan
+    for j in brackets:
+        a, b, ca = w[j], w[j + 1], count[j]
+        for _ in range(60):
+            mid = 0.5 * (a + b)
+            if outside(np.array([mid]))[0] == ca:
+                a = mid
+            else:
+                b = mid
+        x = 0.5 * (a + b)
+        lam = np.linalg.eigvals(-input_loop(np.array([x]))[0])
+        lam = lam[np.argmin(np.abs(np.abs(lam) - 1))]
+        tau = float(_phase_to_minus_one(lam) / x)
+        if tau < best:
+            best, where = tau, float(x)
+    return best, where
+
+
+def _bandwidth(f, w: np.ndarray, sT: np.ndarray) -> float:
+    """Highest frequency with ``sigma_max(T) >= 1/sqrt(2)``, bisected on the grid bracket."""
+    level = 1 / np.sqrt(2)
+    above = np.where(sT >= level)[0]
+    if above.size == 0:
+        return 0.0
+    j = int(above[-1])
+    if j == w.size - 1:
+        return float(w[-1])
+    a, b = np.array([w[j]]), np.array([w[j + 1]])
+    return float(_bisect(lambda x: f(x) - level, a, b, np.array([sT[j] - level]))[0])
 
 
 def loop_shape(
@@ -749,20 +943,28 @@ def loop_shape(
 
     Margins are meaningful only for a stable loop (check
     :func:`~eidmrc_toolbox.spectrum.delay_spectrum` first). Crossings and peaks
-    are found on ``omega`` and refined on the exact loop; features narrower
-    than the grid spacing can be missed, so keep the default fine grid
-    (:func:`loop_shape_grid`) or pass a finer one near the crossovers.
+    are found on ``omega`` and refined on the exact loop. The default grid
+    (:func:`loop_shape_grid` with the loop's own modes) reaches ten times past
+    the fastest closed-loop mode and the high-frequency crossover of ``L``, and
+    clusters points at every mode, so the peak of high-gain loops (far above
+    the MRC cutoffs) is on it.
 
     Parameters
     ----------
     plant, mrc, eid, gains, tracking, with_eid
         As in :func:`loop_response`.
     omega : array_like, optional
-        Positive increasing frequencies (rad/s); default :func:`loop_shape_grid`.
+        Positive increasing frequencies (rad/s); default :func:`loop_shape_grid`
+        with ``modes`` the eigenvalues of the loop.
 
     Returns
     -------
     LoopShape
+
+    Raises
+    ------
+    InputError, DimensionError
+        Bad specifications, gains or ``omega``.
 
     Examples
     --------
@@ -773,11 +975,15 @@ def loop_shape(
     (['up[0]', 'up[1]'], 2)
     """
     k = _check(plant, mrc, eid, gains, tracking)
-    w = loop_shape_grid(mrc) if omega is None else as_omega(omega)
     m, p = plant.m, plant.p
     sys = cut_loop(
         plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid, break_at_input=True
     )
+    if omega is None:
+        modes = _loop_modes(plant, mrc, eid, gains, tracking, with_eid, sys)
+        w = loop_shape_grid(mrc, modes=modes)
+    else:
+        w = as_omega(omega)
     eye = np.eye(m)
 
     def input_loop(x):  # u = H up at frequencies x
@@ -795,18 +1001,17 @@ def loop_shape(
     T = eye - S
     sS = np.linalg.svd(S, compute_uv=False)
     sT = np.linalg.svd(T, compute_uv=False)
-    peak_S = _refine_peak(lambda x: sigma([x], "S")[0], w, sS[:, 0])
-    peak_T = _refine_peak(lambda x: sigma([x], "T")[0], w, sT[:, 0])
-    peak_ST = _refine_peak(
-        lambda x: sigma([x], "S-T")[0], w, np.linalg.norm(S - T, ord=2, axis=(1, 2))
-    )[0]
-    alpha = 2.0 / peak_ST
+    peak_S = _refine_peak(lambda x: sigma(x, "S"), w, sS[:, 0])
+    peak_T = _refine_peak(lambda x: sigma(x, "T"), w, sT[:, 0])
+    peak_ST = _refine_peak(lambda x: sigma(x, "S-T"), w, np.linalg.norm(S - T, ord=2, axis=(1, 2)))
+    alpha = 2.0 / peak_ST[0]
     up, u = signal_names("up", m), signal_names("u", m)
     gm = ((2 - alpha) / (2 + alpha), (2 + alpha) / (2 - alpha)) if alpha < 2 else (0.0, np.inf)
     channels = tuple(
         _channel_margins(lambda x, i=i: _single_loop(input_loop(x), i), w, _single_loop(H, i), i)
         for i in range(m)
     )
+    delay, delay_w = _input_delay_margin(input_loop, w, H)
     return LoopShape(
         omega=frozen_array(w),
         L=_frd(-H, w, up, u, "L"),
@@ -822,4 +1027,8 @@ def loop_shape(
         disk_gain_margin=(float(gm[0]), float(gm[1])),
         disk_phase_margin=float(np.degrees(2 * np.arctan(alpha / 2))),
         channels=channels,
+        disk_margin_frequency=peak_ST[1],
+        input_delay_margin=delay,
+        input_delay_frequency=delay_w,
+        bandwidth_T=_bandwidth(lambda x: sigma(x, "T"), w, sT[:, 0]),
     )

@@ -21,6 +21,7 @@ from eidmrc_toolbox.loop_response import (
     loop_shape,
     loop_shape_grid,
 )
+from eidmrc_toolbox.mrc import pade_validity
 from eidmrc_toolbox.plots.loopshape import (
     plot_harmonic_tracking,
     plot_loop_gains,
@@ -405,3 +406,97 @@ def test_harmonic_plot_bars(f18_example):
         plot_harmonic_tracking(*tables, labels=["one"])
     with pytest.raises(InputError, match="LoopShape"):
         plot_sensitivities(tables[0])
+
+
+# --- grids chosen from the loop, delay margins, bandwidth --------------------------------
+
+
+def wide_grid(mrc):
+    """A grid that knows nothing of the loop: 1e-3 .. 1e10 rad/s plus the harmonic grid."""
+    return np.unique(np.r_[np.geomspace(1e-3, 1e10, 16000), loop_shape_grid(mrc)])
+
+
+@pytest.fixture(scope="module")
+def f18_designs(f18_example):
+    from eidmrc_toolbox.design import design_eid_mrc
+    from eidmrc_toolbox.riccati import riccati_gains
+
+    ex = f18_example
+    return {
+        "paper": ex.paper_gains,
+        "lmi": design_eid_mrc(ex.plant, ex.mrc, ex.eid).gains,
+        # Riccati gains closing at 3e4 rad/s: T's bandwidth lies far above the MRC cutoffs
+        "high_gain": riccati_gains(
+            ex.plant, ex.mrc, ex.eid, bandwidth=3e4, observer_speed=1e6
+        ).gains,
+        # its worst point is a resonance 0.01 rad/s below the third harmonic
+        "resonance": riccati_gains(
+            ex.plant, ex.mrc, ex.eid, bandwidth=3e3, observer_speed=1e6
+        ).gains,
+    }
+
+
+@pytest.mark.parametrize("name", ["paper", "lmi", "high_gain", "resonance"])
+def test_default_grid_finds_the_true_disk_margin(f18_example, f18_designs, name):
+    ex, g = f18_example, f18_designs[name]
+    ls = loop_shape(ex.plant, ex.mrc, ex.eid, g)
+    wide = loop_shape(ex.plant, ex.mrc, ex.eid, g, omega=wide_grid(ex.mrc))
+    assert ls.disk_margin == pytest.approx(wide.disk_margin, rel=0.05)
+    assert ls.peak_S == pytest.approx(wide.peak_S, rel=0.05)
+    assert ls.bandwidth_T == pytest.approx(wide.bandwidth_T, rel=0.05)
+    if name == "high_gain":  # beyond the MRC-only grid's top (10 x 250 rad/s)
+        assert ls.bandwidth_T > 1e4
+        old = loop_shape(ex.plant, ex.mrc, ex.eid, g, omega=loop_shape_grid(ex.mrc))
+        assert old.bandwidth_T < 0.1 * wide.bandwidth_T
+    if name == "resonance":
+        assert abs(ls.disk_margin_frequency - 3 * np.pi) < 0.05
+
+
+def pade_actuator_loop(plant, mrc, eid, gains, tau, order=4):
+    """(A, Ad) of the loop with every plant input delayed by tau (Pade of high order)."""
+    sys = cut_loop(plant, mrc, eid, gains, break_at_input=True)
+    m, k = plant.m, mrc.channels
+    num, den = control.pade(tau, order)
+    blocks = [sys] + [
+        control.tf2ss(control.tf(num, den), inputs=f"u[{i}]", outputs=f"up[{i}]", name=f"d{i}")
+        for i in range(m)
+    ]
+    loop = control.interconnect(
+        blocks,
+        inputs=[f"xmd[{i}]" for i in range(k)],
+        outputs=[f"xm[{i}]" for i in range(k)],
+        check_unused=False,
+    )
+    return np.asarray(loop.A), np.asarray(loop.B @ loop.C)
+
+
+def test_input_delay_margin_is_where_the_delayed_loop_loses_stability():
+    """Every input delayed by tau (Pade, valid far beyond the crossing): the delay spectrum
+    is stable at 0.9 tau_m and unstable at 1.1 tau_m; and a single-channel delay margin is
+    never below the common one's frequency-domain bound."""
+    spec = TWO_CHANNEL_LOOP
+    ls = loop_shape(*spec)
+    tau = ls.input_delay_margin
+    assert 0 < tau < np.inf and ls.input_delay_frequency > 0
+    # the Pade approximant follows the delay's phase up beyond the crossing's w tau
+    assert ls.input_delay_frequency * tau * 1.1 < pade_validity(4, 1.0)
+    period = spec[1].period
+    stable = delay_spectrum_matrices(*pade_actuator_loop(*spec, 0.9 * tau), period, count=4)
+    unstable = delay_spectrum_matrices(*pade_actuator_loop(*spec, 1.1 * tau), period, count=4)
+    assert stable.abscissa < 0 < unstable.abscissa
+    for ch in ls.channels:
+        assert ch.delay_margin > 0
+        pm = np.radians(ch.phase_margin)
+        if np.isfinite(pm) and pm > 0:
+            assert ch.delay_margin <= pm / ch.gain_crossover + 1e-12
+
+
+def test_bandwidth_of_a_scalar_loop_matches_a_dense_grid():
+    plant, mrc, eid, gains = SCALAR_LOOP
+    ls = loop_shape(plant, mrc, eid, gains)
+    w = np.geomspace(1e-3, 1e3, 100001)
+    T = np.abs(loop_shape(plant, mrc, eid, gains, omega=w).T.frdata[0, 0])
+    dense = w[np.where(T >= 1 / np.sqrt(2))[0][-1]]
+    assert ls.bandwidth_T == pytest.approx(dense, rel=3e-4)
+    margins = ls.margins()
+    assert margins["bandwidth_T"] == ls.bandwidth_T and len(margins["channels"]) == 1
