@@ -15,6 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from .closed_loop import closed_loop
@@ -113,7 +114,7 @@ def _stability(ex, gains: Gains, max_nodes: int) -> dict[str, Any]:
 
 
 def _design(ex, design_kwargs: dict[str, Any]) -> tuple[Gains, dict[str, Any]]:
-    from .design import design_eid_mrc  # the designer pulls in cvxpy: import on use
+    from .design.designer import design_eid_mrc  # the designer pulls in cvxpy: import on use
 
     kwargs = {**ex.paper_parameters.as_kwargs(), **design_kwargs}
     res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, tracking=ex.tracking, **kwargs)
@@ -130,9 +131,11 @@ def _jsonable(v) -> bool:
     return True
 
 
-def _save(fig, path: Path, title: str) -> str:
+def _save(cplt, path: Path, title: str) -> str:
+    fig = cplt.figure
     fig.suptitle(title)
     fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)  # the plots are pyplot figures (inline in notebooks)
     return path.name
 
 
