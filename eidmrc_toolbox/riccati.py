@@ -21,9 +21,15 @@ and picks the gains from two Riccati equations:
 Defaults derived from the plant (documented so a user can reproduce them):
 ``Q = T' T`` normalised to unit norm plus ``1e-6 I`` (weight on the tracked
 quantity, every mode observable in the cost), ``R = r0 I`` with
-``r0 = (sigma_max(B1) / wc)^2`` and ``wc = bandwidth`` (default the largest MRC
-cutoff): the fastest input direction closes near ``wc``.
-``wo = observer_speed`` (default ``100 wc``).
+``r0 = (sigma_min(B1) / wc)^2`` and ``wc = bandwidth`` (default four times the
+largest MRC cutoff): the weakest input direction closes near ``wc``, the
+strongest near ``cond(B1) wc``. A scalar ``R`` keeps the LQR guarantees at the
+plant input (``sigma_max(S) <= 1`` for the state loop: gain margin
+``[1/2, inf)``, 60 degrees of phase in every channel); the observer and the MRC
+erode them only where they are slower than the state loop.
+``wo = observer_speed`` (default ``1000 wc`` for ``"fast"``, ``wc^2`` for
+``"kalman"``). On F-18 the defaults give an input disk margin of about 1.2
+with a smaller tracking error than the LMI design (``tests/test_riccati.py``).
 """
 
 from __future__ import annotations
@@ -112,15 +118,15 @@ def riccati_gains(
         tracking, ``q`` for output tracking).
     tracking : {"state", "output"}
     bandwidth : float, optional
-        ``wc`` (rad/s) for the default input weight; default the largest
-        magnitude of an eigenvalue of ``mrc.wm``.
+        ``wc`` (rad/s) for the default input weight; default four times the
+        largest magnitude of an eigenvalue of ``mrc.wm``.
     state_weight : array_like (n, n), optional
         ``Q`` (symmetric positive semidefinite).
     input_weight : array_like (m, m), optional
         ``R`` (symmetric positive definite).
     observer : {"fast", "kalman"}
     observer_speed : float, optional
-        ``wo`` (rad/s) of ``"fast"`` (default ``100 wc``) or the process-noise
+        ``wo`` (rad/s) of ``"fast"`` (default ``1000 wc``) or the process-noise
         weight ``q`` of ``"kalman"`` (default ``wc^2``).
     decay_rate : float
         Shift ``A`` by ``decay_rate I`` in the LQR so every state pole has
@@ -163,7 +169,7 @@ def riccati_gains(
     A, B1, C = (np.asarray(M, dtype=float) for M in (plant.A, plant.B1, plant.C))
     n, m, q = plant.n, plant.m, plant.q
     wc = (
-        float(np.abs(np.linalg.eigvals(mrc.wm)).max())
+        4.0 * float(np.abs(np.linalg.eigvals(mrc.wm)).max())
         if bandwidth is None
         else as_positive_scalar("bandwidth", bandwidth)
     )
@@ -175,7 +181,7 @@ def riccati_gains(
     else:
         Q = _weight("state_weight", state_weight, n)
     if input_weight is None:
-        R = (np.linalg.norm(B1, 2) / wc) ** 2 * np.eye(m)
+        R = (np.linalg.svd(B1, compute_uv=False)[-1] / wc) ** 2 * np.eye(m)
     else:
         R = _weight("input_weight", input_weight, m)
     try:
@@ -197,7 +203,7 @@ def riccati_gains(
                 argument="observer",
             )
         wo = (
-            100.0 * wc
+            1000.0 * wc
             if observer_speed is None
             else as_positive_scalar("observer_speed", observer_speed)
         )

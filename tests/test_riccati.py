@@ -6,8 +6,9 @@ import pytest
 import scipy.linalg as sla
 
 from eidmrc_toolbox import MRC, EIDFilter, InputError, StochasticPlant
-from eidmrc_toolbox.loop_response import loop_shape
+from eidmrc_toolbox.loop_response import input_gain_loop, loop_shape
 from eidmrc_toolbox.riccati import riccati_gains
+from eidmrc_toolbox.spectrum import delay_independent_check_matrices, delay_spectrum_matrices
 
 
 def test_f18_gains_solve_the_care_and_place_the_observer(f18_example):
@@ -19,8 +20,9 @@ def test_f18_gains_solve_the_care_and_place_the_observer(f18_example):
     np.testing.assert_allclose(des.gains.Km, des.K)  # u = K e: LQR on the tracking error
     np.testing.assert_allclose(des.gains.Ko, 0 * des.K, atol=1e-9 * np.abs(des.K).max())
     np.testing.assert_allclose(np.sort(des.observer_poles.real), [-2e4, -2e4], rtol=1e-9)
-    # R = (sigma_max(B1) / wc)^2 I
-    assert des.R[0, 0] == pytest.approx((np.linalg.norm(B1, 2) / 500.0) ** 2)
+    # R = (sigma_min(B1) / wc)^2 I: the weakest input direction closes near wc
+    assert des.R[0, 0] == pytest.approx((np.linalg.svd(B1, compute_uv=False)[-1] / 500.0) ** 2)
+    assert np.abs(des.state_poles).min() == pytest.approx(500.0, rel=0.05)
 
 
 def test_output_tracking_with_a_kalman_observer_on_a_tall_plant(rng):
@@ -62,3 +64,41 @@ def test_bad_arguments(f18_example):
         riccati_gains(ex.plant, ex.mrc, ex.eid, decay_rate=-1.0)
     with pytest.raises(InputError, match="plant"):
         riccati_gains("plant", ex.mrc, ex.eid)
+
+
+@pytest.fixture(scope="module")
+def f18_margin_aware(f18_example):
+    ex = f18_example
+    return riccati_gains(ex.plant, ex.mrc, ex.eid).gains
+
+
+def test_f18_default_design_has_unit_disk_margin_and_survives_actuator_gains(
+    f18_example, f18_margin_aware
+):
+    """Done-when of issue 9 (margins part): disk margin >= 1 and, in the delay system itself,
+    stability for every delay with actuator gains 0.5 .. 2 on each channel."""
+    ex, g = f18_example, f18_margin_aware
+    ls = loop_shape(ex.plant, ex.mrc, ex.eid, g)
+    assert ls.disk_margin >= 1.0
+    lo, hi = ls.disk_gain_margin
+    assert lo < 0.5 and hi > 2.0  # what the disk guarantees, checked directly below
+    for k0 in (0.5, 0.8, 1.25, 2.0):
+        for k1 in (0.5, 1.0, 2.0):
+            A, Ad = input_gain_loop(ex.plant, ex.mrc, ex.eid, g, [k0, k1])
+            assert delay_independent_check_matrices(A, Ad).stable_for_all_delays
+    A, Ad = input_gain_loop(ex.plant, ex.mrc, ex.eid, g, [2.0, 0.5])
+    assert delay_spectrum_matrices(A, Ad, ex.mrc.period, count=4).abscissa < 0
+
+
+def test_f18_default_design_tracks_better_than_the_lmi_design(f18_example, f18_margin_aware):
+    """RMS tracking error on [35, 45) (the disturbance ramps): per channel no worse."""
+    from eidmrc_toolbox import simulate
+    from eidmrc_toolbox.design import design_eid_mrc
+
+    ex = f18_example
+    lmi = design_eid_mrc(ex.plant, ex.mrc, ex.eid).gains
+    rms = [
+        simulate(ex, g, t_final=45.0, dt=2e-4, seed=2019).rms((35.0, 45.0), "e").ravel()
+        for g in (lmi, f18_margin_aware)
+    ]
+    assert np.all(rms[1] <= rms[0])
