@@ -421,16 +421,20 @@ def f18_designs(f18_example):
     from eidmrc_toolbox.riccati import riccati_gains
 
     ex = f18_example
+
+    def R(wc):  # the strongest input direction closes near wc
+        return (np.linalg.norm(ex.plant.B1, 2) / wc) ** 2 * np.eye(2)
+
     return {
         "paper": ex.paper_gains,
         "lmi": design_eid_mrc(ex.plant, ex.mrc, ex.eid).gains,
         # Riccati gains closing at 3e4 rad/s: T's bandwidth lies far above the MRC cutoffs
         "high_gain": riccati_gains(
-            ex.plant, ex.mrc, ex.eid, bandwidth=3e4, observer_speed=1e6
+            ex.plant, ex.mrc, ex.eid, input_weight=R(3e4), observer_speed=1e6
         ).gains,
         # its worst point is a resonance 0.01 rad/s below the third harmonic
         "resonance": riccati_gains(
-            ex.plant, ex.mrc, ex.eid, bandwidth=3e3, observer_speed=1e6
+            ex.plant, ex.mrc, ex.eid, input_weight=R(3e3), observer_speed=1e6
         ).gains,
     }
 

@@ -14,17 +14,34 @@ __all__ = ["check_structure"]
 
 
 def _uncontrollable_modes(A: np.ndarray, B: np.ndarray, threshold: float) -> np.ndarray:
-    """Eigenvalues with ``Re >= threshold`` that fail the PBH rank test for ``(A, B)``."""
+    """Eigenvalues with ``Re >= threshold`` that fail the PBH rank test for ``(A, B)``.
+
+    Each distinct eigenvalue is listed as many times as ``[lambda I - A, B]``
+    loses rank (its geometric, not algebraic, multiplicity of uncontrollability):
+    a double integrator with one uncontrollable chain lists ``0`` once.
+    """
     n = A.shape[0]
-    bad = []
+    scale = max(1.0, float(np.abs(A).max()))
+    distinct: list[complex] = []
     for lam in np.linalg.eigvals(A):
+        if all(abs(lam - d) > 1e-6 * scale for d in distinct):
+            distinct.append(complex(lam))
+    bad = []
+    for lam in distinct:
         if lam.real < threshold:
             continue
         M = np.hstack([lam * np.eye(n) - A, B])
         s = np.linalg.svd(M, compute_uv=False)
-        if s[-1] <= 1e-9 * max(1.0, s[0]):
-            bad.append(lam)
+        bad += [lam] * int(np.sum(s <= 1e-9 * max(1.0, s[0])))
     return np.array(bad)
+
+
+def _kernel_compression(A: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """``V2' A V2``: ``A`` compressed onto ``ker C`` (``V2`` an orthonormal basis of it)."""
+    _, sv, Vt = np.linalg.svd(C)
+    rank = int(np.sum(sv > 1e-12 * max(1.0, sv[0]))) if sv.size else 0
+    V2 = Vt[rank:].T
+    return V2.T @ A @ V2
 
 
 def check_structure(
@@ -76,9 +93,21 @@ def check_structure(
       block of ``Ahat X~ + X~ Ahat'`` involves no gain.
     * ``(A, B1)`` stabilisable and ``(C, A)`` detectable (modes with
       ``Re >= -decay_rate``): ``A + B1 Ko`` and ``A - L C`` are diagonal blocks.
+    * exact formulation: ``V2' A V2`` Hurwitz with real parts below
+      ``-decay_rate``, ``V2`` an orthonormal basis of ``ker C``. Under
+      ``C X~2 = X2 C`` (``X~2 = V blockdiag(X21, X22) V'``) the observer term
+      ``L C X~2`` vanishes on ``ker C``, so the principal block of
+      ``Ahat X~ + X~ Ahat'`` on those directions is
+      ``rho (V2' A V2 X22 + X22 V2' A' V2)`` (plus ``2 alpha`` and the positive
+      ``X~ Q X~`` terms), which no gain, cutoff or EID leak touches. An
+      integrator in an unmeasured direction (a double integrator measured in
+      position, vehicle steering) fails it.
     * exact formulation: ``rank(T B1) = k`` (``rank(B1) = n`` for state
       tracking, ``rank(C B1) = q`` for output tracking); see the proof in
       :mod:`eidmrc_toolbox.design.problem`.
+
+    Modes are listed by geometric multiplicity (once per missing rank of the
+    PBH matrix).
 
     Examples
     --------
@@ -122,6 +151,27 @@ def check_structure(
             status="structural",
             hint="the plant must be detectable (lower decay_rate)",
         )
+    if formulation == "exact" and plant.q < plant.n:
+        eig = np.linalg.eigvals(_kernel_compression(plant.A, plant.C))
+        worst = float(eig.real.max())
+        if worst >= -decay_rate:
+            stable_anyway = worst < 0
+            raise InfeasibleDesignError(
+                f"A compressed onto ker C (V2' A V2, the state directions C does not measure) "
+                f"has eigenvalues {np.round(eig, 6).tolist()}, real part up to {worst:.4g}; "
+                f"under C X~2 = X2 C the LMI block on ker C is rho (V2' A V2 X22 + X22 "
+                f"V2' A' V2) and needs them below -decay_rate = {-decay_rate:.4g}. It depends "
+                "on A and C only: no gain, MRC cutoff or EID leak changes it.",
+                status="structural",
+                hint=(
+                    f"lower decay_rate below {-worst:.4g}"
+                    if stable_anyway
+                    else "measure the unmeasured integrating direction (add an output so that "
+                    "A compressed onto ker C is Hurwitz), or use a synthesis that does not "
+                    "need the certificate's C X~2 = X2 C structure; lowering the MRC cutoff "
+                    "or changing the EID filter cannot help"
+                ),
+            )
     if formulation == "exact":
         TB = T @ plant.B1
         rank = int(np.linalg.matrix_rank(TB))
