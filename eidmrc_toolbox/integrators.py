@@ -10,38 +10,76 @@ with ``g`` known inputs (reference and disturbance), ``y`` a delayed output
 (the MRC's ``xm``), ``h`` an optional nonlinearity and ``w`` one scalar Wiener
 process per path (Itô).
 
-Methods (``dt = Δ``, ``t_n = n Δ``):
+Methods (``dt = Δ``, ``t_n = n Δ``, ``Φ = e^{MΔ}``):
 
-``"exponential"`` (default)
-    ``z[n+1] = Φ (z[n] + S z[n] ΔW[n]) + G0 g[n] + G1 g[n+1] + D0 y_d[n] + D1 y_d[n+1]
-    + H0 h(t_n, z[n])`` with ``Φ = e^{MΔ}``. The linear drift is integrated
-    exactly; ``g`` and the delayed output are first-order holds (linear between
-    grid points), so the deterministic part is second-order accurate for smooth
-    inputs and exact for piecewise-linear ones. ``h`` is frozen over a step
-    (first order; a :class:`~eidmrc_toolbox.plant.LinearStateCoupling` is
-    folded into ``M`` instead, see :func:`linear_coupling_matrix`). The noise is
-    the exponential Euler-Maruyama term ``Φ S z ΔW``: strong order 1/2, weak
-    order 1, and the mean of a linear SDE is exact. No step-size limit from the
-    stiffness of ``M``. Where an input jumps between grid points, or the
-    delayed output carries a transient faster than ``Δ`` (the echo, one period
-    later, of a stiff initial transient), the hold is first-order accurate
-    locally.
+``"exponential"`` (default): stochastic exponential step
+    ``z[n+1] = Φ z[n] + J[n] S z[n] + G0 g(t_n+) + G1 g(t_{n+1}-) + D0 y_d[n] + D1 y_d[n+1]
+    + H0 h(t_n, z[n])`` with the stochastic convolution
+    ``J[n] = ∫_{t_n}^{t_{n+1}} e^{M(t_{n+1}-s)} dw(s)``, an N x N Gaussian
+    matrix sampled exactly, jointly with ``ΔW[n]``. The noise coefficient is
+    frozen at ``S z[n]`` over the step; everything else about the linear part
+    is exact. So a stiff mode (``|λ| Δ >> 1``) receives its correct variance
+    ``≈ 1 / (2|λ|)`` per unit noise instead of the ``Δ e^{-2|λ|Δ}`` of
+    injecting the noise at the start of the step; additive noise (``S z``
+    constant over the step) is sampled exactly at any step; with
+    multiplicative noise the method has strong order 1/2 and weak order 1
+    (the frozen coefficient), and the mean of a linear SDE is exact.
+
+    *Sampling* ``J``. Only the columns ``R`` of ``J`` that ``S`` reaches (its
+    non-zero rows) matter. ``X(u) = [vec J(u)[:, R]; W(u)]`` solves the linear
+    SDE ``dX = A X du + β dW`` with ``A = diag(I ⊗ M, 0)``,
+    ``β = [vec I[:, R]; 1]``, ``X(0) = 0``, so ``X(Δ)`` is Gaussian with mean 0
+    and covariance ``Q = ∫_0^Δ e^{Au} β β' e^{A'u} du``. ``Q`` is computed
+    without cancellation for any stiffness: Van Loan's block exponential on a
+    step ``h = Δ / 2^k`` with ``||A|| h <= 1/4`` (no large exponentials), then
+    ``k`` doublings ``Q(2h) = Q(h) + e^{Ah} Q(h) e^{A'h}`` (sums of positive
+    semidefinite terms). No eigenvectors of ``M`` are used, so complex pairs,
+    Jordan blocks and ill-conditioned eigenvectors need no special care. The
+    symmetric eigendecomposition ``Q = V Λ V'`` (real and backward stable) is
+    truncated to the ``r`` eigenvalues above ``1e-13 λ_max`` (the rest is
+    rounding: the entries of ``J`` span at most ``N + 1`` functions of ``u``,
+    numerically far fewer), and ``X = V_r Λ_r^{1/2} η`` with ``r``
+    independent standard normals ``η`` per step and path. Hence
+    ``J S z = Σ_j Ψ_j z η_j`` with fixed matrices ``Ψ_j`` and
+    ``ΔW = f' η`` (``Discretisation.wiener_weights``). ``r = 4`` for the F-18
+    loop at Δ = 1e-4: four normals per step instead of one, which makes
+    drawing them the dominant cost of a step.
+``"exponential-euler"``
+    ``z[n+1] = Φ (z[n] + S z[n] ΔW[n]) + ...``, the noise injected at the
+    start of the step and then damped by ``Φ`` (one normal per step). Its
+    variance is badly low for ``|λ| Δ >~ 0.1`` (23 % too low on the F-18
+    loop at Δ = 1e-4); kept for comparison.
 ``"euler"`` (reference)
-    Euler-Maruyama, ``z[n+1] = z[n] + Δ (M z[n] + Bg g[n] + Bd y_d[n] + Bh h) + S z[n] ΔW[n]``:
+    Euler-Maruyama, ``z[n+1] = z[n] + Δ (M z[n] + Bg g(t_n+) + Bd y_d[n] + Bh h) + S z[n] ΔW[n]``:
     deterministic order 1, strong order 1/2, weak order 1. Mean-square stable
     on the linear drift only if ``|1 + Δ λ| < 1`` for every eigenvalue ``λ`` of
     ``M`` with negative real part (``Δ |λ| < 2`` for real ``λ``); a larger step
     is refused.
 
+Inputs: the exponential methods hold ``g`` first-order over each step
+between its one-sided limits ``g(t_n+)`` and ``g(t_{n+1}-)``
+(:func:`~eidmrc_toolbox.signals.evaluate_limit`), so the deterministic part
+is exact for piecewise-linear inputs whose jumps lie on the grid (the F-18
+ramps) and second-order accurate for smooth ones; a jump between grid points
+is smeared over its step (first order locally). ``h`` is frozen over a step
+(first order; a :class:`~eidmrc_toolbox.plant.LinearStateCoupling` is folded
+into ``M`` instead, see :func:`linear_coupling_matrix`).
+
 Delay line: ``y(s) = 0`` for ``s < 0`` (the delay line starts empty) and
 ``y(0) = Cy z0 + Dy g(0)``; a first-order hold that ends exactly at ``s = 0``
 uses the left limit 0. ``P / Δ`` need not be an integer: between grid points
-``y`` is interpolated linearly (second order). At least two steps per delay
-(``P / Δ >= 2``) are required.
+``y`` is interpolated linearly (second order), and the step that contains
+``t = P`` is split there: zero delayed input before ``P``, a hold from
+``y(0)`` to ``y(t_{n+1} - P)`` after (``Discretisation.D0_start``,
+``D1_start``). The delayed output is held between its grid values (a jump of
+``Dy g`` itself is not treated one-sidedly), and a transient faster than
+``Δ`` in it (the echo, one period later, of a stiff initial transient) is
+first-order accurate locally. At least two steps per delay (``P / Δ >= 2``)
+are required.
 
-Random numbers: path ``i`` draws ``ΔW`` from its own generator seeded with
-``SeedSequence(entropy, spawn_key=(i,))``, so a path's noise depends neither
-on how paths are chunked nor on which worker integrates them.
+Random numbers: path ``i`` draws its normals from its own generator seeded
+with ``SeedSequence(entropy, spawn_key=(i,))``, so a path's noise depends
+neither on how paths are chunked nor on which worker integrates them.
 """
 
 from __future__ import annotations
@@ -58,22 +96,25 @@ from scipy.linalg.blas import dgemm
 from ._validation import frozen_array
 from .errors import DimensionError, InputError, StepSizeWarning
 from .plant import LinearStateCoupling
-from .signals import Signal, evaluate
+from .signals import Signal, evaluate, evaluate_limit
 
 __all__ = [
     "METHODS",
     "Discretisation",
     "LinearDelaySDE",
+    "convolution_covariance",
     "discretise",
     "euler_stable_step",
     "integrate_blocks",
     "linear_coupling_matrix",
 ]
 
-METHODS = ("exponential", "euler")
+METHODS = ("exponential", "exponential-euler", "euler")
 _BLOCK_ELEMENTS = 1 << 20  # 8 MB of float64 per block of step slots (cache-sized)
-_NOISE_STEPS = 1024  # Wiener increments drawn per path and generator call
+_NOISE_STEPS = 128  # steps of normals drawn per path and generator call (cache-sized)
 _INTEGER_TOL = 1e-9
+_RANK_TOL = 1e-13  # eigenvalues of the noise covariance below this x the largest are rounding
+_DOUBLING_NORM = 0.25  # ||A|| h at which Van Loan's exponential starts the doublings
 
 
 def linear_coupling_matrix(nonlinearity, n: int) -> np.ndarray | None:
@@ -152,8 +193,14 @@ class LinearDelaySDE:
 class Discretisation:
     """One-step matrices of a :class:`LinearDelaySDE` for a step ``dt`` and a method.
 
-    ``z[n+1] = Phi z[n] + Psi (z[n, w] ΔW) + G0 g[n] + G1 g[n+1] + D0 y_d[n] + D1 y_d[n+1]
-    + H0 h[n]`` where ``w = noise_cols`` are the columns of ``S`` that are not zero.
+    ``z[n+1] = Phi z[n] + Σ_j Psi_j (z[n, w] η_j[n]) + G0 g(t_n+) + G1 g(t_{n+1}-)
+    + D0 y_d[n] + D1 y_d[n+1] + H0 h[n]`` where ``w = noise_cols`` are the
+    columns of ``S`` that are not zero, ``η[n]`` holds ``noise_rank``
+    independent standard normals per path and ``Psi = [Psi_1, ..., Psi_r]``
+    (column block ``j`` multiplies ``z[n, w] η_j``). The Wiener increment of
+    the step is ``ΔW = wiener_weights' η``. ``D0_start``, ``D1_start`` replace
+    ``D0``, ``D1`` in the step that contains ``t = P`` when ``P / dt`` is not an
+    integer (``None`` otherwise).
     """
 
     dt: float
@@ -161,12 +208,21 @@ class Discretisation:
     Phi: np.ndarray
     Psi: np.ndarray
     noise_cols: slice
+    noise_rank: int
+    wiener_weights: np.ndarray
     G0: np.ndarray
     G1: np.ndarray
     D0: np.ndarray | None
     D1: np.ndarray | None
     H0: np.ndarray | None
     delay_steps: float | None
+    D0_start: np.ndarray | None = None
+    D1_start: np.ndarray | None = None
+
+    @property
+    def noise_rows(self) -> int:
+        """Rows of noise products in a step slot: ``noise_rank`` x the noise columns."""
+        return self.noise_rank * (self.noise_cols.stop - self.noise_cols.start)
 
     @property
     def max_block(self) -> int | None:
@@ -202,6 +258,70 @@ def _phi_integrals(M: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np
     return E[:N, :N], E[:N, N : 2 * N], E[:N, 2 * N :]
 
 
+def convolution_covariance(M: np.ndarray, columns, dt: float) -> np.ndarray:
+    """Covariance of ``X = [vec J[:, columns]; ΔW]``, ``J = ∫_0^dt e^{M(dt-s)} dw(s)``.
+
+    ``J`` is the stochastic convolution of one step (scalar Wiener process
+    ``w``); ``vec`` stacks the selected columns of ``J`` one below the other.
+    Computed as ``Q = ∫_0^dt e^{Au} β β' e^{A'u} du`` with ``A = diag(I ⊗ M, 0)``
+    and ``β = [vec I[:, columns]; 1]``: Van Loan's block exponential on a step
+    ``h = dt / 2^k`` with ``||A|| h <= 1/4``, then ``k`` doublings
+    ``Q(2h) = Q(h) + e^{Ah} Q(h) e^{A'h}``, so no large exponential (and no
+    cancellation) occurs however stiff ``M`` is.
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        Drift matrix (N, N).
+    columns : sequence of int
+        Columns ``R`` of ``J`` to include (the rows that the diffusion reaches).
+    dt : float
+        Step length, positive.
+
+    Returns
+    -------
+    numpy.ndarray
+        Symmetric positive semidefinite ``Q`` of shape
+        (N len(R) + 1, N len(R) + 1); the last row and column belong to ``ΔW``.
+    """
+    N = M.shape[0]
+    R = [int(c) for c in columns]
+    nr = len(R)
+    d = N * nr + 1
+    A = np.zeros((d, d))
+    A[: N * nr, : N * nr] = np.kron(np.eye(nr), M)
+    beta = np.zeros(d)
+    beta[[j * N + c for j, c in enumerate(R)]] = 1.0
+    beta[-1] = 1.0
+    norm = float(np.linalg.norm(M, 1)) * dt
+    k = max(0, math.ceil(math.log2(norm / _DOUBLING_NORM))) if norm > _DOUBLING_NORM else 0
+    h = dt / 2**k
+    X = np.zeros((2 * d, 2 * d))
+    X[:d, :d] = -A
+    X[:d, d:] = np.outer(beta, beta)
+    X[d:, d:] = A.T
+    E = scipy.linalg.expm(X * h)
+    expA = E[d:, d:].T  # e^{A h}
+    Q = expA @ E[:d, d:]
+    for _ in range(k):
+        Q = Q + expA @ Q @ expA.T
+        expA = expA @ expA
+    return (Q + Q.T) / 2
+
+
+def _convolution_factor(M: np.ndarray, S: np.ndarray, cols: slice, dt: float):
+    """``Psi = [Psi_1 .. Psi_r]`` with ``J S z = Σ_j Psi_j z[cols] η_j``, and ``f`` (``ΔW = f'η``)."""
+    N = M.shape[0]
+    R = np.flatnonzero(np.any(S != 0, axis=1))
+    Q = convolution_covariance(M, R, dt)
+    lam, V = np.linalg.eigh(Q)
+    keep = lam > _RANK_TOL * lam[-1]
+    F = V[:, keep][:, ::-1] * np.sqrt(lam[keep][::-1])  # largest first
+    S_R = S[R][:, cols]
+    blocks = [F[: N * R.size, j].reshape(R.size, N).T @ S_R for j in range(F.shape[1])]
+    return np.hstack(blocks), F[-1].copy()
+
+
 def _noise_columns(S: np.ndarray) -> slice:
     cols = np.flatnonzero(np.any(S != 0, axis=0))
     if cols.size == 0:
@@ -220,8 +340,10 @@ def discretise(
         The system to discretise.
     dt : float
         Step size ``Δ`` (positive; validated by the callers).
-    method : {"exponential", "euler"}
-        Exponential integrator with first-order holds, or Euler-Maruyama.
+    method : {"exponential", "exponential-euler", "euler"}
+        Stochastic exponential step (exact stochastic convolution), exponential
+        step with the noise injected at the start of the step, or
+        Euler-Maruyama (see the module docstring).
     noise : bool
         Keep the diffusion term; with ``False`` the step has no noise columns
         (``Psi`` is empty) and paths are deterministic.
@@ -229,7 +351,8 @@ def discretise(
     Returns
     -------
     Discretisation
-        ``Phi``, ``Psi`` and the hold matrices ``G0, G1`` (inputs),
+        ``Phi``, the noise map ``Psi`` (``noise_rank`` column blocks), the
+        hold matrices ``G0, G1`` (inputs),
         ``D0, D1`` (delayed output; ``None`` without delay) and ``H0``
         (nonlinearity; ``None`` without one), plus ``P / dt``.
 
@@ -282,28 +405,43 @@ def discretise(
             )
         Phi = np.eye(N) + dt * M
         Gam0, Gam1 = dt * np.eye(N), np.zeros((N, N))
-        Psi_full = system.S
     else:
         Phi, Gam0, Gam1 = _phi_integrals(M, dt)
-        Psi_full = Phi @ system.S
     cols = _noise_columns(system.S) if noise else slice(0, 0)
+    if method == "exponential" and cols.stop > cols.start:
+        Psi, weights = _convolution_factor(M, system.S, cols, dt)
+    else:  # one normal per step: ΔW = sqrt(dt) η
+        Psi = math.sqrt(dt) * (system.S if method == "euler" else Phi @ system.S)[:, cols]
+        weights = np.array([math.sqrt(dt)])
     first, second = Gam0 - Gam1 / dt, Gam1 / dt  # FOH weights of the values at t_n, t_n+1
-    D0 = D1 = None
+    D0 = D1 = D0_start = D1_start = None
     if system.delay is not None:
         D0, D1 = first @ system.Bd, second @ system.Bd
+        assert delay_steps is not None
+        if method != "euler" and abs(delay_steps - round(delay_steps)) > _INTEGER_TOL * delay_steps:
+            # the step containing t = P: no delayed input before P, a hold of
+            # y from y(0) to y(t_n+1 - P) over the remaining h = t_n+1 - P
+            h = (math.floor(delay_steps) + 1 - delay_steps) * dt
+            _, Gam0h, Gam1h = _phi_integrals(M, h)
+            D0_start = frozen_array((Gam0h - Gam1h / h) @ system.Bd)
+            D1_start = frozen_array(Gam1h / h @ system.Bd)
     H0 = None if system.nonlinearity is None else Gam0 @ system.Bh
     return Discretisation(
         dt=float(dt),
         method=method,
         Phi=frozen_array(Phi),
-        Psi=frozen_array(Psi_full[:, cols]),
+        Psi=frozen_array(Psi),
         noise_cols=cols,
+        noise_rank=0 if cols.stop == cols.start else weights.size,
+        wiener_weights=frozen_array(weights),
         G0=frozen_array(first @ system.Bg),
         G1=frozen_array(second @ system.Bg),
         D0=None if D0 is None else frozen_array(D0),
         D1=None if D1 is None else frozen_array(D1),
         H0=None if H0 is None else frozen_array(H0),
         delay_steps=delay_steps,
+        D0_start=D0_start,
+        D1_start=D1_start,
     )
 
 
@@ -325,6 +463,9 @@ class _DelayLine:
         self.Cy, self.Dy = system.Cy, system.Dy
         self.kd = system.Cy.shape[0]
         self.use_end = bool(np.any(disc.D1 != 0))  # Euler holds y_d[n] only
+        # the step t_n < P < t_n+1 starts its (split) hold at y(0), see D0_start
+        split = not self.integer and disc.D0_start is not None and self.use_end
+        self.start_step = math.floor(D) if split else None
         # Until step D the delayed output is the empty pre-history: no buffer needed.
         self.active = n_steps >= D - _INTEGER_TOL
         self.L = self.Dc + 1
@@ -368,6 +509,8 @@ class _DelayLine:
         vals[~valid] = 0.0
         kd = self.kd
         slots[:, :kd] = vals[:-1]
+        if self.start_step is not None and n0 <= self.start_step < n0 + b:
+            slots[self.start_step - n0, :kd] = self.ring[0]  # y(0), step 0 is still held
         if self.use_end:
             slots[:, kd:] = vals[1:]
             if self.integer:
@@ -400,21 +543,21 @@ _gemm = _make_gemm()
 
 
 class _Noise:
-    """Wiener increments, path ``i`` from its own generator, handed out in blocks of steps.
+    """Standard normals, ``rank`` per step, path ``i`` from its own generator, in blocks of steps.
 
-    Each path's normals are drawn ``_NOISE_STEPS`` at a time (few generator
-    calls); a path's stream does not depend on how steps are blocked.
+    Each path's normals are drawn ``_NOISE_STEPS`` steps at a time (few
+    generator calls); a path's stream does not depend on how steps are blocked.
     """
 
-    def __init__(self, seeds: list[np.random.SeedSequence], dt: float):
+    def __init__(self, seeds: list[np.random.SeedSequence], rank: int):
         self.gens = [np.random.default_rng(s) for s in seeds]
-        self.buf = np.empty((len(seeds), _NOISE_STEPS))
+        self.rank = rank
+        self.buf = np.empty((len(seeds), _NOISE_STEPS * rank))
         self.pos = _NOISE_STEPS
-        self.scale = math.sqrt(dt)
 
     def take(self, out: np.ndarray) -> None:
-        """Fill ``out`` (b, paths) with the next ``b`` increments of every path."""
-        done, b = 0, out.shape[0]
+        """Fill ``out`` (b, rank, paths) with the next ``b`` steps of normals of every path."""
+        done, b, r = 0, out.shape[0], self.rank
         while done < b:
             if self.pos == _NOISE_STEPS:
                 for row, gen in zip(self.buf, self.gens, strict=True):
@@ -422,9 +565,8 @@ class _Noise:
                 self.pos = 0
             k = min(b - done, _NOISE_STEPS - self.pos)
             # read the buffer contiguously, write strided (the faster order)
-            np.multiply(
-                self.buf[:, self.pos : self.pos + k], self.scale, out=out[done : done + k].T
-            )
+            piece = self.buf[:, self.pos * r : (self.pos + k) * r]
+            np.copyto(out[done : done + k].reshape(k * r, -1).T, piece)
             self.pos += k
             done += k
 
@@ -455,11 +597,11 @@ def integrate_blocks(
     ``g`` (b+1, ng) the inputs there. ``Z`` is reused: consume it before the
     next iteration. ``on_block(steps_done)`` is called after each block.
 
-    Layout: each step's slot holds ``[z; z_w ΔW; 1; y_d[n]; y_d[n+1]]`` (paths
+    Layout: each step's slot holds ``[z; z_w η_1; ..; z_w η_r; 1; y_d[n]; y_d[n+1]]`` (paths
     contiguous), so one ``dgemm`` with the step matrix ``[Φ, Ψ, c_n, D0, D1]``
     advances every path, noise, held inputs and delayed outputs included,
     writing the next slot's state in place. What does not depend on the
-    current state (inputs, delayed outputs, Wiener increments) is filled in
+    current state (inputs, delayed outputs, normals) is filled in
     for a whole block at once. Two calls per step (a multiply and a
     ``dgemm``), no allocation.
 
@@ -472,7 +614,7 @@ def integrate_blocks(
     n_steps : int
         Number of steps from ``t = 0``.
     seeds : list of numpy.random.SeedSequence
-        One seed per path of the chunk; path ``i`` draws its Wiener increments
+        One seed per path of the chunk; path ``i`` draws its normals
         from a generator seeded by ``seeds[i]``. ``len(seeds)`` is the number
         of paths.
     on_block : callable, optional
@@ -496,7 +638,8 @@ def integrate_blocks(
     """
     n_paths, N, dt = len(seeds), system.order, disc.dt
     cols = disc.noise_cols
-    nw = cols.stop - cols.start
+    nc, rank = cols.stop - cols.start, disc.noise_rank
+    nw = disc.noise_rows
     delay = _DelayLine(system, disc, n_paths, n_steps) if system.delay is not None else None
     nd = 0 if delay is None else delay.rows
     K = N + nw + 1 + nd  # slot rows: state, noise products, a row of ones, delayed values
@@ -509,15 +652,21 @@ def integrate_blocks(
     W = np.empty((block, N, K))
     W[:, :, :N] = disc.Phi
     W[:, :, N : N + nw] = disc.Psi
+    start_step, start_hold = None, None
     if delay is not None:
+        assert disc.D0 is not None and disc.D1 is not None
         W[:, :, N + nw + 1 :] = np.hstack([disc.D0, disc.D1] if delay.use_end else [disc.D0])
         delay.write(0, Z[:1, :N], evaluate(system.inputs, [0.0]))
+        if delay.start_step is not None:
+            assert disc.D0_start is not None and disc.D1_start is not None
+            start_step, start_hold = delay.start_step, np.hstack([disc.D0_start, disc.D1_start])
     if nw:
-        noise = _Noise(seeds, dt)
-        dW = np.empty((block, n_paths))
+        noise = _Noise(seeds, rank)
+        eta = np.empty((block, rank, n_paths))
     G0T, G1T = disc.G0.T, disc.G1.T
     nl = system.nonlinearity
     if nl is not None:
+        assert system.Bh is not None and disc.H0 is not None
         nh = system.Bh.shape[1]
         H0 = disc.H0
         hbuf = np.empty((N, n_paths))
@@ -525,20 +674,29 @@ def integrate_blocks(
         b = min(block, n_steps - n0)
         t = (n0 + np.arange(b + 1)) * dt
         g = evaluate(system.inputs, t)
-        W[:b, :, N + nw] = g[:-1] @ G0T + g[1:] @ G1T
+        # first-order hold between the one-sided limits g(t_n+) and g(t_n+1-)
+        g_start = evaluate_limit(system.inputs, t[:-1], "right")
+        g_end = evaluate_limit(system.inputs, t[1:], "left")
+        W[:b, :, N + nw] = g_start @ G0T + g_end @ G1T
+        split = start_step is not None and n0 <= start_step < n0 + b
+        if split:
+            s_split = start_step - n0
+            W[s_split, :, N + nw + 1 :] = start_hold
         if delay is not None:
             delay.fill(n0, b, Z[:b, N + nw + 1 :])
         if nw:
-            noise.take(dW[:b])
+            noise.take(eta[:b])
         for s in range(b):
             z = Z[s]
             if nw:
-                np.multiply(z[cols], dW[s], out=z[N : N + nw])
+                np.multiply(z[None, cols], eta[s, :, None], out=z[N : N + nw].reshape(rank, nc, -1))
             _gemm(z.T, W[s].T, 0.0, Z[s + 1, :N].T)
             if nl is not None:
                 h = _check_nonlinearity_output(nl(t[s], z[:nh].T), (n_paths, nh))
                 np.matmul(H0, h.T, out=hbuf)
                 Z[s + 1, :N] += hbuf
+        if split:
+            W[s_split, :, N + nw + 1 :] = np.hstack([disc.D0, disc.D1])
         yield n0, Z[: b + 1, :N], g
         if delay is not None:
             delay.write(n0 + 1, Z[1 : b + 1, :N], g[1:])

@@ -28,6 +28,7 @@ __all__ = [
     "Zero",
     "as_signal",
     "evaluate",
+    "evaluate_limit",
 ]
 
 
@@ -43,6 +44,12 @@ class Signal:
 
     def _evaluate(self, t: np.ndarray) -> np.ndarray:  # (N,) -> (N, dim)
         raise NotImplementedError
+
+    def _evaluate_left(self, t: np.ndarray) -> np.ndarray:  # g(t-); continuous by default
+        return self._evaluate(t)
+
+    def _evaluate_right(self, t: np.ndarray) -> np.ndarray:  # g(t+)
+        return self._evaluate(t)
 
 
 def _times(t) -> np.ndarray:
@@ -163,7 +170,11 @@ class Ramp(Signal):
         object.__setattr__(self, "dim", _scalar_dim(self.dim))
 
     def _evaluate(self, t):
-        on = (t > self.start) & (t <= self.stop)
+        on = (t > self.start) & (t <= self.stop)  # also the left limit
+        return np.where(on, self.slope * t + self.offset, 0.0)[:, None]
+
+    def _evaluate_right(self, t):
+        on = (t >= self.start) & (t < self.stop)
         return np.where(on, self.slope * t + self.offset, 0.0)[:, None]
 
 
@@ -189,6 +200,12 @@ class Stack(Signal):
 
     def _evaluate(self, t):
         return np.hstack([c._evaluate(t) for c in self.channels])
+
+    def _evaluate_left(self, t):
+        return np.hstack([c._evaluate_left(t) for c in self.channels])
+
+    def _evaluate_right(self, t):
+        return np.hstack([c._evaluate_right(t) for c in self.channels])
 
 
 @dataclass(frozen=True, eq=False)
@@ -309,3 +326,34 @@ def evaluate(signal: Signal, timepts) -> np.ndarray:
     """
     t = _times(timepts).reshape(-1)
     return signal._evaluate(t)
+
+
+def evaluate_limit(signal: Signal, timepts, side: str) -> np.ndarray:
+    """One-sided limits ``g(t-)`` (``side="left"``) or ``g(t+)`` (``"right"``) on ``timepts``.
+
+    They differ from :func:`evaluate` only where a signal jumps (the ends of a
+    :class:`Ramp`); signals given as plain callables are taken as continuous.
+
+    Parameters
+    ----------
+    signal : Signal
+        The signal to evaluate.
+    timepts : array_like
+        Times (s), flattened to (N,).
+    side : {"left", "right"}
+        Which limit.
+
+    Returns
+    -------
+    numpy.ndarray
+        Values of shape (N, dim).
+
+    Raises
+    ------
+    InputError
+        ``side`` is not ``"left"`` or ``"right"``, or ``timepts`` is not finite.
+    """
+    if side not in ("left", "right"):
+        raise InputError(f"side must be 'left' or 'right'; got {side!r}", argument="side")
+    t = _times(timepts).reshape(-1)
+    return signal._evaluate_left(t) if side == "left" else signal._evaluate_right(t)

@@ -150,7 +150,7 @@ def psi_method_of_steps(cl, psi0, n_periods):
 
 
 # ---------------------------------------------------------- closed forms --
-@pytest.mark.parametrize("method", ["exponential", "euler"])
+@pytest.mark.parametrize("method", ["exponential", "exponential-euler", "euler"])
 def test_scalar_linear_sde_moments(method):
     """dx = a x dt + s x dw: E x = x0 e^{at}, E x^2 = x0^2 e^{(2a + s^2) t}."""
     a, s, x0, dt, n_paths = -1.0, 0.8, 1.0, 1e-3, 20000
@@ -162,7 +162,11 @@ def test_scalar_linear_sde_moments(method):
         if t == 0:
             continue
         steps = round(t / dt)
-        if method == "exponential":  # the scheme's own moments (weak order 1)
+        if method == "exponential":  # frozen s x over a step: weak order 1
+            m1_scheme = x0 * math.exp(a * t)
+            growth = math.exp(2 * a * dt) + s**2 * math.expm1(2 * a * dt) / (2 * a)
+            m2_scheme = x0**2 * growth**steps
+        elif method == "exponential-euler":
             m1_scheme = x0 * math.exp(a * t)
             m2_scheme = x0**2 * (math.exp(2 * a * dt) * (1 + s**2 * dt)) ** steps
         else:
@@ -253,15 +257,15 @@ def test_methods_converge_with_their_orders(nonlinearity, expected_order):
 
 def test_non_integer_delay_steps_interpolate_the_delay_line():
     """P / dt = 333.3: xm(t - P) interpolated between samples; the jump of the delayed
-    xm at t = P (empty pre-history) then falls inside a step: first order, still small."""
+    xm at t = P (empty pre-history) falls inside a step, which is split there: second order."""
     sc, gains = three_state_case()
     x_ref = signal_equation_solution(sc, gains, 3)
     errors = []
     for dt in (3e-3, 1.5e-3):
         res = simulate(sc, gains, dt=dt, noise=False, record_every=10)
         errors.append(np.abs(res.x[:, 0] - np.array([x_ref(t) for t in res.t])).max())
-    assert errors[0] < 3e-5
-    assert 1.7 < errors[0] / errors[1] < 2.4
+    assert errors[0] < 1e-5
+    assert 3.5 < errors[0] / errors[1] < 4.5
     # P / dt = 3000 up to rounding counts as an integer delay (second order, no smearing)
     res = simulate(sc, gains, dt=1.0 / 3000, noise=False, record_every=300)
     assert np.abs(res.x[:, 0] - np.array([x_ref(t) for t in res.t])).max() < 1e-7
