@@ -17,6 +17,7 @@ import numpy as np
 from .config import ConfigError, ScenarioConfig, load_config, scenario_to_toml
 from .errors import EidMrcError, InfeasibleDesignError, InputError, VerificationError
 from .gains import Gains
+from .integrators import METHODS
 
 __all__ = ["build_parser", "main"]
 
@@ -63,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--paths", type=int, default=1)
     sim.add_argument("--seed", type=int, default=None)
     sim.add_argument("--t-final", type=float, default=None)
-    sim.add_argument("--method", choices=["exponential", "euler"], default="exponential")
+    sim.add_argument("--method", choices=list(METHODS), default="exponential")
 
     chk = sub.add_parser("check", help="frequency-domain checks (and stability, given gains)")
     _scenario_arg(chk)

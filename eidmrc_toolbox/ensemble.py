@@ -148,7 +148,7 @@ def run_options(
     t_final : float
         Horizon (s), positive. The run has ``ceil(t_final / dt)`` steps
         (``t_final / dt`` rounded when it is an integer up to rounding).
-    method : {"exponential", "euler"}
+    method : {"exponential", "exponential-euler", "euler"}
         Integration method (:mod:`eidmrc_toolbox.integrators`).
     n_paths : int
         Number of Monte Carlo paths, at least 1.

@@ -310,7 +310,7 @@ def convolution_covariance(M: np.ndarray, columns, dt: float) -> np.ndarray:
 
 
 def _convolution_factor(M: np.ndarray, S: np.ndarray, cols: slice, dt: float):
-    """``Psi = [Psi_1 .. Psi_r]`` with ``J S z = Σ_j Psi_j z[cols] η_j``, and ``f`` (``ΔW = f'η``)."""
+    """``Psi = [Psi_1 .. Psi_r]`` with ``J S z = Σ_j Psi_j z[cols] η_j``; ``f`` with ``ΔW = f'η``."""
     N = M.shape[0]
     R = np.flatnonzero(np.any(S != 0, axis=1))
     Q = convolution_covariance(M, R, dt)

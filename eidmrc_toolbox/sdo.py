@@ -269,8 +269,11 @@ def simulate_sdo(
         Monte Carlo paths, integrated together (vectorised).
     seed : int, numpy.random.SeedSequence or None
         Root seed; path ``i`` uses ``SeedSequence(entropy, spawn_key=(i,))``.
-    method : {"exponential", "euler"}
-        See :mod:`eidmrc_toolbox.integrators`.
+    method : {"exponential", "exponential-euler", "euler"}
+        See :mod:`eidmrc_toolbox.integrators`: the default samples the
+        stochastic convolution exactly (right noise statistics at any step);
+        ``"exponential-euler"`` is faster but loses the variance of stiff
+        modes; ``"euler"`` is Euler-Maruyama.
     record_every : int, optional
         Keep every ``record_every``-th step (default: about 6000 samples).
     noise : bool

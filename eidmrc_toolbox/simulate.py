@@ -197,14 +197,17 @@ def simulate(
         Horizon; defaults to ``scenario.t_final``. The grid is ``j dt``,
         ``j = 0 .. ceil(t_final / dt)``.
     dt : float
-        Integration step. ``"exponential"`` has no stiffness limit but needs
-        ``P / dt >= 2``; ``"euler"`` refuses steps beyond its stability limit.
+        Integration step. The exponential methods have no stiffness limit but
+        need ``P / dt >= 2``; ``"euler"`` refuses steps beyond its stability limit.
     n_paths : int
         Monte Carlo paths, integrated together (vectorised).
     seed : int, numpy.random.SeedSequence or None
         Root seed; path ``i`` uses ``SeedSequence(entropy, spawn_key=(i,))``.
-    method : {"exponential", "euler"}
-        See :mod:`eidmrc_toolbox.integrators`.
+    method : {"exponential", "exponential-euler", "euler"}
+        See :mod:`eidmrc_toolbox.integrators`: the default samples the
+        stochastic convolution exactly (right noise statistics at any step);
+        ``"exponential-euler"`` is faster but loses the variance of stiff
+        modes; ``"euler"`` is Euler-Maruyama.
     record_every : int, optional
         Keep every ``record_every``-th step (default: about 6000 samples).
     noise : bool

@@ -1,5 +1,8 @@
 """Shared fixtures. Plots are tested headless."""
 
+import importlib.util
+from pathlib import Path
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -20,3 +23,14 @@ def f18_example():
 def rng():
     """A fixed-seed generator."""
     return np.random.default_rng(20261212)
+
+
+@pytest.fixture(scope="session")
+def moments():
+    """tests/moment_reference.py, exact moments of a linear SDE (importlib import mode)."""
+    spec = importlib.util.spec_from_file_location(
+        "moment_reference", Path(__file__).with_name("moment_reference.py")
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

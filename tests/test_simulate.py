@@ -2,6 +2,7 @@
 
 import dataclasses
 import io
+import itertools
 import math
 import pickle
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
@@ -26,7 +27,7 @@ from eidmrc_toolbox import (
 from eidmrc_toolbox.ensemble import StderrProgress
 from eidmrc_toolbox.examples import f18
 from eidmrc_toolbox.integrators import euler_stable_step
-from eidmrc_toolbox.signals import Sinusoid, Stack
+from eidmrc_toolbox.signals import Ramp, Sinusoid, Stack
 from eidmrc_toolbox.simulate import eid_mrc_system, simulate, simulate_ensemble
 
 F18_WINDOWS = [(10.0, 15.0), (35.0, 45.0), (55.0, 60.0)]
@@ -76,7 +77,7 @@ def three_state_case(nonlinearity=None, tracking="output"):
     return sc, gains
 
 
-def signal_equation_solution(sc, gains, n_periods):
+def signal_equation_solution(sc, gains, n_periods, breaks=()):
     """Method of steps on the loop written signal by signal, (7)-(11), with DOP853.
 
     Independent of the simulator's state-space assembly. Returns x(t) as a callable.
@@ -105,23 +106,27 @@ def signal_equation_solution(sc, gains, n_periods):
     y0 = np.concatenate([sc.x0, sc.xo0, np.zeros(ne + k)])
     sols, prev = [], None
     for j in range(n_periods):
-        sol = solve_ivp(
-            rhs(prev),
-            (j * P, (j + 1) * P),
-            y0,
-            method="DOP853",
-            rtol=1e-11,
-            atol=1e-13,
-            dense_output=True,
-        )
-        assert sol.success
-        sols.append(sol)
-        y0 = sol.y[:, -1]
+        # restart at the input jumps inside the period (``breaks``): no step across a jump
+        edges = sorted({j * P, (j + 1) * P, *(b for b in breaks if j * P < b < (j + 1) * P)})
+        pieces = []
+        for lo, hi in itertools.pairwise(edges):
+            piece = solve_ivp(
+                rhs(prev), (lo, hi), y0, method="DOP853", rtol=1e-11, atol=1e-13, dense_output=True
+            )
+            assert piece.success
+            pieces.append(piece)
+            y0 = piece.y[:, -1]
 
-        def prev(s, sol=sol):  # xm on the last interval
-            return sc.reference(s) - T @ sol.sol(s)[:n] + sol.sol(s)[-k:]
+        def dense(t, pieces=pieces, edges=edges):
+            i = int(np.searchsorted(edges, t, side="right")) - 1
+            return pieces[min(max(i, 0), len(pieces) - 1)].sol(t)
 
-    return lambda t: sols[min(int(t // P + 1e-9), n_periods - 1)].sol(t)[:n]
+        sols.append(dense)
+
+        def prev(s, dense=dense):  # xm on the last interval
+            return sc.reference(s) - T @ dense(s)[:n] + dense(s)[-k:]
+
+    return lambda t: sols[min(int(t // P + 1e-9), n_periods - 1)](t)[:n]
 
 
 def psi_method_of_steps(cl, psi0, n_periods):
@@ -253,6 +258,87 @@ def test_methods_converge_with_their_orders(nonlinearity, expected_order):
     np.testing.assert_allclose(ratio_exp, 2**expected_order, rtol=0.08)
     np.testing.assert_allclose(ratio_em, 2.0, rtol=0.08)
     assert errors["exponential"][-1] < errors["euler"][-1] / 10
+
+
+def test_on_grid_input_jumps_converge_at_second_order():
+    """Ramps switching on and off on the grid (as F-18's at t = 15, 45): one-sided holds.
+
+    Against DOP853 restarted at the jumps; a hold through g(t_n) instead of
+    g(t_n+) would make the error first order.
+    """
+    sc, gains = three_state_case()
+    ramp = Stack((Ramp(0.8, 0.5, 1.5, offset=0.3),))
+    sc = dataclasses.replace(sc, disturbance=ramp)
+    x_ref = signal_equation_solution(sc, gains, 3, breaks=(0.5, 1.5))
+    errors = []
+    for dt in (2e-3, 1e-3, 5e-4):
+        res = simulate(sc, gains, dt=dt, noise=False, record_every=round(0.05 / dt))
+        errors.append(np.abs(res.x[:, 0] - np.array([x_ref(t) for t in res.t])).max())
+    np.testing.assert_allclose(np.array(errors[:-1]) / errors[1:], 4.0, rtol=0.1)
+
+
+@pytest.mark.parametrize("t_jump, exact_on_grid", [(0.3, True), (0.30025, False)])
+def test_step_input_against_the_analytic_solution(t_jump, exact_on_grid):
+    """dx = a x dt + wd(t) dt with a unit step at t_jump: x = x0 e^{at} + (e^{a(t-t_jump)} - 1)/a.
+
+    On the grid the hold is exact; between grid points the jump is smeared over
+    its step: an error of at most dt, halving with dt.
+    """
+    a, x0 = -4.0, 0.5
+    sc, gains = scalar_sde_scenario(a, 0.0, x0, t_final=1.0)
+    sc = dataclasses.replace(sc, disturbance=Ramp(0.0, t_jump, 10.0, offset=1.0))
+    errors = []
+    for dt in (1e-3, 5e-4):
+        res = simulate(sc, gains, dt=dt, record_every=1)
+        t = res.t
+        exact = x0 * np.exp(a * t) + np.where(t > t_jump, np.expm1(a * (t - t_jump)) / a, 0.0)
+        errors.append(np.abs(res.x[:, 0, 0] - exact).max())
+    if exact_on_grid:
+        assert max(errors) < 1e-12
+    else:
+        assert errors[0] < 1e-3 and 1.6 < errors[0] / errors[1] < 2.4
+
+
+@pytest.mark.parametrize("dt, times", [(1e-4, (0.5, 1.0)), (5e-4, (0.5, 1.0, 1.98))])
+def test_f18_moments_before_the_delay_line_fills_match_the_moment_ode(dt, times, moments):
+    """Mean and covariance of x on [0, P) with the paper's gains, 6000 paths, |z| < 4.5.
+
+    Before t = P the loop is a finite linear SDE: its moments solve linear ODEs
+    exactly. The stiff mode (λ ≈ -5.5e4, |λ| dt = 5.5 and 27) must get its
+    variance: injecting the noise at the start of the step was 23 % / 32 % low.
+    """
+    ex = f18()
+    mean, cov = moments.exact_moments(eid_mrc_system(ex, ex.paper_gains), times)
+    res = simulate(
+        ex,
+        ex.paper_gains,
+        dt=dt,
+        t_final=max(times),
+        n_paths=6000,
+        seed=8,
+        record_every=round(0.02 / dt),
+    )
+    n = ex.plant.n
+    for t, m, C in zip(times, mean, cov, strict=True):
+        j = int(np.argmin(np.abs(res.t - t)))
+        z_mean, z_cov = moments.moment_z_scores(res.x[j], m[:n], C[:n, :n])
+        assert np.abs(z_mean).max() < 4.5 and np.abs(z_cov).max() < 4.5, (t, z_mean, z_cov)
+
+
+@pytest.mark.parametrize("dt", [1e-3, 1e-2])
+def test_large_noise_nonsquare_loop_moments_match_the_moment_ode(dt, moments):
+    """AS = 1.5 I on the n = 3, m = 1, q = 2 loop, before t = P = 1: all of x's moments."""
+    sc, gains = three_state_case()
+    sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, AS=1.5 * np.eye(3)))
+    times = (0.3, 0.6, 0.98)
+    mean, cov = moments.exact_moments(eid_mrc_system(sc, gains), times)
+    res = simulate(
+        sc, gains, dt=dt, t_final=0.98, n_paths=6000, seed=9, record_every=round(0.02 / dt)
+    )
+    for t, m, C in zip(times, mean, cov, strict=True):
+        j = int(np.argmin(np.abs(res.t - t)))
+        z_mean, z_cov = moments.moment_z_scores(res.x[j], m[:3], C[:3, :3])
+        assert np.abs(z_mean).max() < 4.5 and np.abs(z_cov).max() < 4.5, (t, z_mean, z_cov)
 
 
 def test_non_integer_delay_steps_interpolate_the_delay_line():
