@@ -25,6 +25,15 @@ def rng():
     return np.random.default_rng(20261212)
 
 
+@pytest.fixture(autouse=True)
+def _close_figures():
+    """Plots are pyplot figures (inline in Jupyter): close them after each test."""
+    yield
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+
+
 @pytest.fixture(scope="session")
 def moments():
     """tests/moment_reference.py, exact moments of a linear SDE (importlib import mode)."""
