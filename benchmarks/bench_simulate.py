@@ -5,7 +5,8 @@ Usage::
     python benchmarks/bench_simulate.py            # full (several minutes)
     python benchmarks/bench_simulate.py --quick    # a short smoke run
 
-1. Path-steps per second of ``simulate`` (default exponential method) with
+1. Path-steps per second of ``simulate`` (default exponential method, and the
+   one-normal ``"exponential-euler"`` for comparison) with
    1, 100 and 1000 paths against a plain NumPy Euler-Maruyama loop written
    below (the same loop, signal by signal, one Python iteration per step,
    vectorised over paths), both at the same dt. The F-18 loop with the paper's
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import statistics
 import subprocess
@@ -95,19 +97,22 @@ def throughput(quick: bool) -> list[dict]:
     gains = ex.paper_gains
     rows = []
     for n_paths in (1, 100, 1000):
-        ours = _median_time(
-            lambda n=n_paths: simulate(
+
+        def run(method, n=n_paths):
+            simulate(
                 ex,
                 gains,
                 dt=dt,
                 t_final=n_steps * dt,
                 n_paths=n,
                 seed=1,
+                method=method,
                 record_every=n_steps // 10,
                 chunk_size=1000,
-            ),
-            repeats,
-        )
+            )
+
+        ours = _median_time(lambda: run("exponential"), repeats)
+        one_normal = _median_time(lambda: run("exponential-euler"), repeats)
         base = _median_time(
             lambda n=n_paths: baseline_euler_maruyama(ex, gains, n, n_steps, dt, 1), repeats
         )
@@ -117,6 +122,7 @@ def throughput(quick: bool) -> list[dict]:
                 "n_paths": n_paths,
                 "steps": n_steps,
                 "ours_path_steps_per_s": ours_rate,
+                "exponential_euler_path_steps_per_s": n_paths * n_steps / one_normal,
                 "baseline_path_steps_per_s": base_rate,
                 "ratio": ours_rate / base_rate,
             }
@@ -222,12 +228,18 @@ def main() -> None:
         n, t, dt, traced = args.memory_child
         memory_child(int(n), float(t), float(dt), traced == "1")
         return
+    print(f"load average {os.getloadavg()[0]:.1f} (2 cores shared: compare ratios, not rates)")
     print("1. throughput at dt = 2e-5 (medians), ours vs plain NumPy Euler-Maruyama")
-    print(f"{'paths':>6} {'ours path-steps/s':>18} {'baseline':>12} {'ratio':>7}")
+    print(
+        f"{'paths':>6} {'exponential':>12} {'exp-euler':>10} {'baseline':>10} {'ratio':>6} "
+        f"{'exp-euler ratio':>16}"
+    )
     for row in throughput(args.quick):
         print(
-            f"{row['n_paths']:>6} {row['ours_path_steps_per_s']:>18.3e} "
-            f"{row['baseline_path_steps_per_s']:>12.3e} {row['ratio']:>7.1f}"
+            f"{row['n_paths']:>6} {row['ours_path_steps_per_s']:>12.3e} "
+            f"{row['exponential_euler_path_steps_per_s']:>10.3e} "
+            f"{row['baseline_path_steps_per_s']:>10.3e} {row['ratio']:>6.1f} "
+            f"{row['exponential_euler_path_steps_per_s'] / row['baseline_path_steps_per_s']:>16.1f}"
         )
     w = wall_per_simulated_second(args.quick)
     print("2. one path, wall seconds per simulated second at each method's usable dt")

@@ -22,6 +22,7 @@ import sys
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -73,7 +74,9 @@ class RunOptions:
     @property
     def seed_entropy(self) -> int | Sequence[int]:
         """Entropy of the root seed: ``SeedSequence(seed_entropy)`` reproduces the run."""
-        return self.seed.entropy
+        entropy = self.seed.entropy
+        assert entropy is not None  # a SeedSequence draws fresh entropy when given None
+        return entropy
 
     @property
     def n_recorded(self) -> int:
@@ -250,7 +253,7 @@ class _Job:
     disc: Discretisation
     n_steps: int
     record_every: int
-    entropy: object
+    entropy: int | Sequence[int]
     spawn_key: tuple
     pool_size: int
     record: tuple  # fields kept per path at recorded times
@@ -384,7 +387,7 @@ def make_job(
         disc=disc,
         n_steps=opts.n_steps,
         record_every=opts.record_every,
-        entropy=opts.seed.entropy,
+        entropy=opts.seed_entropy,
         spawn_key=tuple(opts.seed.spawn_key),
         pool_size=opts.seed.pool_size,
         record=tuple(record),
@@ -394,7 +397,7 @@ def make_job(
     )
 
 
-def concatenate_records(chunks: list[dict], names) -> dict[str, np.ndarray]:
+def concatenate_records(chunks: list[dict], names) -> dict[str, Any]:
     """Recorded per-path arrays of all chunks, joined along the path axis."""
     return {k: np.concatenate([c["record"][k] for c in chunks], axis=1) for k in names}
 
@@ -555,10 +558,10 @@ def merge_statistics(
     """Combine the chunks' partial statistics (Chan's pairwise mean / M2 merge)."""
     mean, std = {}, {}
     for k in moments:
-        n, mu, M2 = 0, None, None
+        n, mu, M2 = 0, np.empty(0), np.empty(0)
         for c in chunks:
             nb, mb, M2b = c["n"], c["mean"][k], c["m2"][k]
-            if mu is None:
+            if n == 0:
                 n, mu, M2 = nb, mb.copy(), M2b.copy()
                 continue
             delta = mb - mu

@@ -310,7 +310,7 @@ def convolution_covariance(M: np.ndarray, columns, dt: float) -> np.ndarray:
 
 
 def _convolution_factor(M: np.ndarray, S: np.ndarray, cols: slice, dt: float):
-    """``Psi = [Psi_1 .. Psi_r]`` with ``J S z = Σ_j Psi_j z[cols] η_j``; ``f`` with ``ΔW = f'η``."""
+    """``Psi = [Psi_1 .. Psi_r]``, ``J S z = Σ_j Psi_j z[cols] η_j``; ``f`` with ``ΔW = f'η``."""
     N = M.shape[0]
     R = np.flatnonzero(np.any(S != 0, axis=1))
     Q = convolution_covariance(M, R, dt)
@@ -416,8 +416,8 @@ def discretise(
     first, second = Gam0 - Gam1 / dt, Gam1 / dt  # FOH weights of the values at t_n, t_n+1
     D0 = D1 = D0_start = D1_start = None
     if system.delay is not None:
+        assert delay_steps is not None and system.Bd is not None
         D0, D1 = first @ system.Bd, second @ system.Bd
-        assert delay_steps is not None
         if method != "euler" and abs(delay_steps - round(delay_steps)) > _INTEGER_TOL * delay_steps:
             # the step containing t = P: no delayed input before P, a hold of
             # y from y(0) to y(t_n+1 - P) over the remaining h = t_n+1 - P
@@ -425,7 +425,10 @@ def discretise(
             _, Gam0h, Gam1h = _phi_integrals(M, h)
             D0_start = frozen_array((Gam0h - Gam1h / h) @ system.Bd)
             D1_start = frozen_array(Gam1h / h @ system.Bd)
-    H0 = None if system.nonlinearity is None else Gam0 @ system.Bh
+    H0 = None
+    if system.nonlinearity is not None:
+        assert system.Bh is not None
+        H0 = Gam0 @ system.Bh
     return Discretisation(
         dt=float(dt),
         method=method,
@@ -456,7 +459,8 @@ class _DelayLine:
 
     def __init__(self, system: LinearDelaySDE, disc: Discretisation, n_paths: int, n_steps: int):
         D = disc.delay_steps
-        self.D = D
+        assert D is not None and system.Cy is not None and system.Dy is not None
+        self.D: float = D
         self.integer = abs(D - round(D)) <= _INTEGER_TOL * D
         self.Dc = round(D) if self.integer else math.ceil(D)
         self.frac = 0.0 if self.integer else self.Dc - D
@@ -469,7 +473,7 @@ class _DelayLine:
         # Until step D the delayed output is the empty pre-history: no buffer needed.
         self.active = n_steps >= D - _INTEGER_TOL
         self.L = self.Dc + 1
-        self.ring = np.zeros((self.L, self.kd, n_paths)) if self.active else None
+        self.ring = np.zeros((self.L if self.active else 0, self.kd, n_paths))
 
     @property
     def rows(self) -> int:
@@ -652,14 +656,17 @@ def integrate_blocks(
     W = np.empty((block, N, K))
     W[:, :, :N] = disc.Phi
     W[:, :, N : N + nw] = disc.Psi
-    start_step, start_hold = None, None
+    start_step: int | None = None
+    start_hold = delay_hold = np.empty((N, 0))
     if delay is not None:
         assert disc.D0 is not None and disc.D1 is not None
-        W[:, :, N + nw + 1 :] = np.hstack([disc.D0, disc.D1] if delay.use_end else [disc.D0])
+        delay_hold = np.hstack([disc.D0, disc.D1] if delay.use_end else [disc.D0])
+        W[:, :, N + nw + 1 :] = delay_hold
         delay.write(0, Z[:1, :N], evaluate(system.inputs, [0.0]))
         if delay.start_step is not None:
             assert disc.D0_start is not None and disc.D1_start is not None
-            start_step, start_hold = delay.start_step, np.hstack([disc.D0_start, disc.D1_start])
+            start_step = delay.start_step
+            start_hold = np.hstack([disc.D0_start, disc.D1_start])
     if nw:
         noise = _Noise(seeds, rank)
         eta = np.empty((block, rank, n_paths))
@@ -678,9 +685,8 @@ def integrate_blocks(
         g_start = evaluate_limit(system.inputs, t[:-1], "right")
         g_end = evaluate_limit(system.inputs, t[1:], "left")
         W[:b, :, N + nw] = g_start @ G0T + g_end @ G1T
-        split = start_step is not None and n0 <= start_step < n0 + b
-        if split:
-            s_split = start_step - n0
+        s_split = -1 if start_step is None else start_step - n0
+        if 0 <= s_split < b:
             W[s_split, :, N + nw + 1 :] = start_hold
         if delay is not None:
             delay.fill(n0, b, Z[:b, N + nw + 1 :])
@@ -695,8 +701,8 @@ def integrate_blocks(
                 h = _check_nonlinearity_output(nl(t[s], z[:nh].T), (n_paths, nh))
                 np.matmul(H0, h.T, out=hbuf)
                 Z[s + 1, :N] += hbuf
-        if split:
-            W[s_split, :, N + nw + 1 :] = np.hstack([disc.D0, disc.D1])
+        if 0 <= s_split < b:
+            W[s_split, :, N + nw + 1 :] = delay_hold
         yield n0, Z[: b + 1, :N], g
         if delay is not None:
             delay.write(n0 + 1, Z[1 : b + 1, :N], g[1:])

@@ -149,7 +149,7 @@ def eid_mrc_system(scenario: Scenario, gains: Gains, *, eid: bool = True) -> Lin
 def deterministic_signals(scenario: Scenario, t: np.ndarray, n_paths: int) -> dict:
     """``r``, ``wd`` and ``d_eq = B1+ B2 wd`` at times ``t`` as read-only (T, paths, dim) views."""
     g = evaluate(input_signal(scenario), t)
-    k = scenario.reference.dim
+    k = scenario.T.shape[0]  # the reference has one channel per tracked signal
     r, wd = g[:, :k], g[:, k:]
     d_eq = wd @ (scenario.plant.B1_pinv @ scenario.plant.B2).T
     return {

@@ -277,26 +277,27 @@ def test_on_grid_input_jumps_converge_at_second_order():
     np.testing.assert_allclose(np.array(errors[:-1]) / errors[1:], 4.0, rtol=0.1)
 
 
-@pytest.mark.parametrize("t_jump, exact_on_grid", [(0.3, True), (0.30025, False)])
-def test_step_input_against_the_analytic_solution(t_jump, exact_on_grid):
+@pytest.mark.parametrize("t_jump", [0.3, 0.3001])
+def test_step_input_against_the_analytic_solution(t_jump):
     """dx = a x dt + wd(t) dt with a unit step at t_jump: x = x0 e^{at} + (e^{a(t-t_jump)} - 1)/a.
 
-    On the grid the hold is exact; between grid points the jump is smeared over
-    its step: an error of at most dt, halving with dt.
+    On the grid the one-sided hold is exact. A jump at the fraction θ of a step
+    is held as a ramp across the step: the input integral is off by
+    (θ - 1/2) dt, the error of x right after the step (first order).
     """
     a, x0 = -4.0, 0.5
     sc, gains = scalar_sde_scenario(a, 0.0, x0, t_final=1.0)
     sc = dataclasses.replace(sc, disturbance=Ramp(0.0, t_jump, 10.0, offset=1.0))
-    errors = []
     for dt in (1e-3, 5e-4):
         res = simulate(sc, gains, dt=dt, record_every=1)
         t = res.t
         exact = x0 * np.exp(a * t) + np.where(t > t_jump, np.expm1(a * (t - t_jump)) / a, 0.0)
-        errors.append(np.abs(res.x[:, 0, 0] - exact).max())
-    if exact_on_grid:
-        assert max(errors) < 1e-12
-    else:
-        assert errors[0] < 1e-3 and 1.6 < errors[0] / errors[1] < 2.4
+        error = np.abs(res.x[:, 0, 0] - exact).max()
+        theta = t_jump / dt - math.floor(t_jump / dt + 1e-9)
+        if theta < 1e-6:
+            assert error < 1e-12
+        else:
+            assert error == pytest.approx(abs(theta - 0.5) * dt, rel=0.02)
 
 
 @pytest.mark.parametrize("dt, times", [(1e-4, (0.5, 1.0)), (5e-4, (0.5, 1.0, 1.98))])
