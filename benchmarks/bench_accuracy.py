@@ -20,10 +20,12 @@ import argparse
 import importlib.util
 import os
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from eidmrc_toolbox import StepSizeWarning
 from eidmrc_toolbox.examples import f18
 from eidmrc_toolbox.simulate import eid_mrc_system, simulate
 
@@ -37,7 +39,7 @@ TIMES = (0.5, 1.0)
 STEPS = {
     "exponential": (1e-4, 5e-4, 1e-3, 5e-3),
     "exponential-euler": (1e-4, 5e-4, 1e-3, 5e-3),
-    "euler": (1e-5, 2e-5),
+    "euler": (5e-6, 1e-5, 2e-5),
 }
 
 
@@ -50,16 +52,18 @@ def rows(n_paths: int, quick: bool) -> list[dict]:
     for method, dts in STEPS.items():
         for dt in dts[1:] if quick else dts:
             t0 = time.perf_counter()
-            res = simulate(
-                ex,
-                ex.paper_gains,
-                dt=dt,
-                t_final=max(TIMES),
-                n_paths=n_paths,
-                seed=11,
-                method=method,
-                record_every=round(0.05 / dt),
-            )
+            with warnings.catch_warnings():  # Euler-Maruyama past half its limit, on purpose
+                warnings.simplefilter("ignore", StepSizeWarning)
+                res = simulate(
+                    ex,
+                    ex.paper_gains,
+                    dt=dt,
+                    t_final=max(TIMES),
+                    n_paths=n_paths,
+                    seed=11,
+                    method=method,
+                    record_every=round(0.05 / dt),
+                )
             wall = time.perf_counter() - t0
             idx = [int(np.argmin(np.abs(res.t - t))) for t in TIMES]
             var = res.x[idx].var(axis=1, ddof=1)
