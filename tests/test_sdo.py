@@ -145,3 +145,25 @@ def test_simulate_sdo_validation(f18_example):
     with pytest.raises(InputError) as err:  # SDO loop eigenvalue -1.2e5: EM needs dt < 1.6e-5
         simulate_sdo(ex, ex.sdo, dt=2e-5, t_final=0.01, method="euler")
     assert err.value.argument == "dt"
+
+
+@pytest.mark.parametrize("dt", [1e-5, 2e-5])
+def test_sdo_loop_moments_match_the_moment_ode(dt, moments, f18_example):
+    """The SDO loop (no delay: a linear SDE throughout), mean and covariance of x, 3000 paths.
+
+    At t = 3, 10 and 20 ms (x decays at -488 1/s, a millionfold by t = 30 ms)
+    against the moment ODE. Its -1.2e5 mode has |λ| dt = 1.2 and 2.5 (Euler-Maruyama
+    is unstable beyond 1.6e-5); the noise coefficient S x frozen over a step
+    overestimates the injected variance by e^{2 488 dt} - 1 = 1 % and 2 % here
+    (10 % at dt = 1e-4: the transient of x must be resolved, weak order 1).
+    """
+    ex, times = f18_example, (0.003, 0.01, 0.02)
+    mean, cov = moments.exact_moments(sdo_system(ex, ex.sdo), times)
+    res = simulate_sdo(
+        ex, ex.sdo, dt=dt, t_final=0.02, n_paths=3000, seed=12, record_every=round(1e-3 / dt)
+    )
+    n = ex.plant.n
+    for t, m, C in zip(times, mean, cov, strict=True):
+        j = int(np.argmin(np.abs(res.t - t)))
+        z_mean, z_cov = moments.moment_z_scores(res.x[j], m[:n], C[:n, :n])
+        assert np.abs(z_mean).max() < 4.5 and np.abs(z_cov).max() < 4.5, (t, z_mean, z_cov)
