@@ -192,7 +192,7 @@ def simulation_workload(
     delay_steps = 0.0 if disc.delay_steps is None else float(disc.delay_steps)
     ring = 8.0 * (delay_steps + 2) * delay_rows * chunk
     order = system.order
-    slot = order + order + 1 + 2 * delay_rows  # state, noise products, ones, delayed values
+    slot = order + disc.noise_rows + 1 + 2 * delay_rows  # state, noise products, ones, delayed
     per_step = _STEP_OVERHEAD + 2.0 * order * slot * chunk / _FLOPS
     return Workload(
         n_steps=n_steps,
