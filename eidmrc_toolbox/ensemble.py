@@ -542,6 +542,9 @@ class EnsembleStatistics:
     window_samples : ndarray (n_windows,)
         Integration steps inside each window.
     dt, method, record_every, seed_entropy, eid : run metadata.
+    names, units : dict or None
+        Channel names and units per signal, as on
+        :class:`~eidmrc_toolbox.results.SimulationResult`.
     """
 
     t: np.ndarray
