@@ -142,7 +142,11 @@ def eid_mrc_system(scenario: Scenario, gains: Gains, *, eid: bool = True) -> Lin
         Bd=Bd,
         Cy=Cy,
         Dy=Dy,
-        nonlinearity=CheckedNonlinearity(plant.nonlinearity) if nonlinear else None,
+        nonlinearity=(
+            CheckedNonlinearity(plant.nonlinearity)
+            if nonlinear and plant.nonlinearity is not None
+            else None
+        ),
         Bh=np.vstack([I_n, Z((N - n, n))]) if nonlinear else None,
     )
 
