@@ -31,6 +31,7 @@ import numpy as np
 from .config import ConfigError, ScenarioConfig, load_config, load_gains, scenario_to_toml
 from .errors import EidMrcError, InfeasibleDesignError, InputError, VerificationError
 from .gains import Gains
+from .integrators import METHODS
 
 __all__ = ["build_parser", "main"]
 
@@ -190,9 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument(
         "--method",
-        choices=["exponential", "euler"],
+        choices=list(METHODS),
         default="exponential",
-        help="integration method (default: exponential)",
+        help="integration method (default: exponential, exact noise statistics at any step)",
     )
     _common(sim)
 

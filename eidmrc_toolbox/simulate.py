@@ -150,7 +150,7 @@ def eid_mrc_system(scenario: Scenario, gains: Gains, *, eid: bool = True) -> Lin
 def deterministic_signals(scenario: Scenario, t: np.ndarray, n_paths: int) -> dict:
     """``r``, ``wd`` and ``d_eq = B1+ B2 wd`` at times ``t`` as read-only (T, paths, dim) views."""
     g = evaluate(input_signal(scenario), t)
-    k = scenario.reference.dim
+    k = scenario.T.shape[0]  # the reference has one channel per tracked signal
     r, wd = g[:, :k], g[:, k:]
     d_eq = wd @ (scenario.plant.B1_pinv @ scenario.plant.B2).T
     return {
@@ -198,14 +198,17 @@ def simulate(
         Horizon; defaults to ``scenario.t_final``. The grid is ``j dt``,
         ``j = 0 .. ceil(t_final / dt)``.
     dt : float
-        Integration step. ``"exponential"`` has no stiffness limit but needs
-        ``P / dt >= 2``; ``"euler"`` refuses steps beyond its stability limit.
+        Integration step. The exponential methods have no stiffness limit but
+        need ``P / dt >= 2``; ``"euler"`` refuses steps beyond its stability limit.
     n_paths : int
         Monte Carlo paths, integrated together (vectorised).
     seed : int, numpy.random.SeedSequence or None
         Root seed; path ``i`` uses ``SeedSequence(entropy, spawn_key=(i,))``.
-    method : {"exponential", "euler"}
-        See :mod:`eidmrc_toolbox.integrators`.
+    method : {"exponential", "exponential-euler", "euler"}
+        See :mod:`eidmrc_toolbox.integrators`: the default samples the
+        stochastic convolution exactly (right noise statistics at any step);
+        ``"exponential-euler"`` is faster but loses the variance of stiff
+        modes; ``"euler"`` is Euler-Maruyama.
     record_every : int, optional
         Keep every ``record_every``-th step (default: about 6000 samples).
     noise : bool
