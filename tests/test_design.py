@@ -501,6 +501,7 @@ def test_bad_clarabel_option_value_is_an_input_error_not_infeasible(f18_example)
 # the design layer, bottom to top: a module imports and calls only modules before it
 LAYERS = [
     "options",
+    "riccati",
     "certificate",
     "structure",
     "affine",
@@ -568,3 +569,48 @@ def test_a_design_call_goes_down_the_layers(f18_example, formulation):
     assert calls == sorted(calls, key=LAYERS.index), calls
     assert calls[0] == "options" and calls[-1] == "verification"
     assert ("mean_square" in calls) == (formulation == "paper")
+
+
+def test_a_riccati_design_goes_down_the_layers(f18_example):
+    """synthesis="riccati": options, the Riccati gains, the mean-square analysis, then
+    verification (no structure check or LMI problem: they belong to the LMI synthesis)."""
+    ex = f18_example
+    calls = []
+
+    def profile(frame, event, arg):
+        if event != "call" or frame.f_back is None:
+            return
+        caller = frame.f_back.f_globals.get("__name__", "")
+        callee = frame.f_globals.get("__name__", "")
+        if caller == "eidmrc_toolbox.design.designer" and callee.startswith(
+            "eidmrc_toolbox.design."
+        ):
+            module = callee.rsplit(".", 1)[-1]
+            if module != "designer" and (not calls or calls[-1] != module):
+                calls.append(module)
+
+    sys.setprofile(profile)
+    try:
+        design_eid_mrc(ex.plant, ex.mrc, ex.eid, synthesis="riccati", report_margins=False)
+    finally:
+        sys.setprofile(None)
+    assert calls == ["options", "riccati", "mean_square", "verification"], calls
+
+
+def test_design_result_margins_agree_with_a_wide_grid(f18_example):
+    """The disk margin in the verification report (loop-derived grid) matches loop_shape on
+    a dense grid from 1e-2 to 1e10 rad/s to 5 %, for the LMI and the Riccati syntheses."""
+    from eidmrc_toolbox.loop_response import loop_shape
+
+    ex = f18_example
+    wide = np.unique(np.r_[np.geomspace(1e-2, 1e10, 24001), ex.mrc.frequency_grid()])
+    for synthesis in ("lmi", "riccati"):
+        res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, synthesis=synthesis)
+        mg = res.margins
+        ref = loop_shape(ex.plant, ex.mrc, ex.eid, res.gains, omega=wide)
+        assert mg["disk_margin"] == pytest.approx(ref.disk_margin, rel=0.05), synthesis
+        assert len(mg["channels"]) == ex.plant.m
+        summary = res.summary()
+        assert summary["verification"]["margins"]["disk_margin"] == mg["disk_margin"]
+        assert "disk_margin=" in repr(res) and len(repr(res)) < 1000
+        assert "input disk margin" in res._repr_html_()

@@ -418,7 +418,7 @@ def wide_grid(mrc):
 @pytest.fixture(scope="module")
 def f18_designs(f18_example):
     from eidmrc_toolbox.design import design_eid_mrc
-    from eidmrc_toolbox.riccati import riccati_gains
+    from eidmrc_toolbox.design.riccati import riccati_gains
 
     ex = f18_example
 

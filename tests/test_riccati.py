@@ -6,8 +6,8 @@ import pytest
 import scipy.linalg as sla
 
 from eidmrc_toolbox import MRC, EIDFilter, InputError, StochasticPlant
+from eidmrc_toolbox.design.riccati import riccati_gains
 from eidmrc_toolbox.loop_response import input_gain_loop, loop_shape
-from eidmrc_toolbox.riccati import riccati_gains
 from eidmrc_toolbox.spectrum import delay_independent_check_matrices, delay_spectrum_matrices
 
 
@@ -102,3 +102,136 @@ def test_f18_default_design_tracks_better_than_the_lmi_design(f18_example, f18_m
         for g in (lmi, f18_margin_aware)
     ]
     assert np.all(rms[1] <= rms[0])
+
+
+# ---------------------------------------------------------------------------
+# the Riccati synthesis as a designer option, verified like the LMI path
+
+
+def _scaled_max_eig(M):
+    d = 1.0 / np.sqrt(np.abs(np.diag(M)))
+    return np.linalg.eigvalsh(d[:, None] * M * d[None, :])[-1]
+
+
+def _ms_matrix(cl, P, Q):
+    """The mean-square LMI (19) written out here from the loop matrices (not the toolbox's)."""
+    xm = cl.partition["xm"]
+    N, k = cl.order, xm.stop - xm.start
+    E = np.zeros((N, k))
+    E[xm] = np.eye(k)
+    top = P @ cl.A + cl.A.T @ P + E @ Q @ E.T + cl.As.T @ P @ cl.As
+    off = P @ cl.Ad[:, xm]
+    return np.block([[top, off], [off.T, -Q]])
+
+
+def test_high_gain_riccati_design_is_certified_through_balancing(f18_example):
+    """wc = 2000, wo = 1e6: Clarabel fails on the raw mean-square LMI; the balanced one gives
+    a certificate that holds in the original coordinates, and SCS agrees on feasibility."""
+    import cvxpy as cp
+
+    from eidmrc_toolbox.design import design_eid_mrc
+    from eidmrc_toolbox.design.mean_square import balancing_scaling, mean_square_lmi
+
+    ex = f18_example
+    res = design_eid_mrc(
+        ex.plant, ex.mrc, ex.eid, synthesis="riccati", bandwidth=2000.0, observer_speed=1e6
+    )
+    assert res.success and res.verification.mean_square_certified
+    assert res.certificate.status.endswith("(balanced)")
+    cl = res.closed_loop
+    raw, _, _ = mean_square_lmi(cl)
+    try:
+        raw.solve(solver="CLARABEL")
+        raw_status = raw.status
+    except cp.error.SolverError:
+        raw_status = "solver_error"
+    assert raw_status not in ("optimal",)  # why the balancing is needed
+    P, Q = res.certificate.P_bar, res.certificate.Q_m
+    assert _scaled_max_eig(_ms_matrix(cl, P, Q)) < 0
+    assert np.linalg.eigvalsh(P)[0] > 0 and np.linalg.eigvalsh(Q)[0] > 0
+    assert delay_independent_check_matrices(cl.A, cl.Ad).stable_for_all_delays
+    t = balancing_scaling(cl)
+    assert t.max() / t.min() > 100  # the balancing does rescale this loop
+
+
+def test_a_second_solver_certifies_the_default_riccati_design(f18_example):
+    """SCS on the balanced mean-square LMI of the default design: its certificate, mapped
+    back with T^-1 P T^-1, holds in the original coordinates (checked here in numpy)."""
+    from eidmrc_toolbox.design import design_riccati
+    from eidmrc_toolbox.design.mean_square import balancing_scaling, mean_square_lmi
+
+    ex = f18_example
+    res = design_riccati(ex.plant, ex.mrc, ex.eid, report_margins=False)
+    cl = res.closed_loop
+    t = balancing_scaling(cl)
+    prob, Pz, Qz = mean_square_lmi(cl, scaling=t)
+    prob.solve(solver="SCS", max_iters=50000, eps=1e-9)
+    assert prob.status == "optimal"
+    tm = t[cl.partition["xm"]]
+    P = Pz.value / np.outer(t, t)
+    Q = Qz.value / np.outer(tm, tm)
+    assert _scaled_max_eig(_ms_matrix(cl, 0.5 * (P + P.T), 0.5 * (Q + Q.T))) < 0
+
+
+def test_designer_riccati_option_matches_riccati_gains_and_keeps_lqr_margins(f18_example):
+    """Same gains as riccati_gains; |S| of the state loop K (sI - A)^-1 B1 is <= 1 (the LQR
+    return difference), and the full loop's reported peak |S| stays within 1 % of it."""
+    from eidmrc_toolbox.design import DesignResult, design_riccati
+
+    ex = f18_example
+    res = design_riccati(ex.plant, ex.mrc, ex.eid)
+    des = riccati_gains(ex.plant, ex.mrc, ex.eid)
+    for k in ("Ko", "Km", "L"):
+        np.testing.assert_allclose(getattr(res, k), getattr(des.gains, k))
+    A, B1 = np.asarray(ex.plant.A), np.asarray(ex.plant.B1)
+    for w in np.geomspace(1e-2, 1e8, 400):
+        Ls = des.K @ np.linalg.solve(1j * w * np.eye(2) - A, B1)
+        assert np.linalg.svd(np.linalg.inv(np.eye(2) + Ls), compute_uv=False)[0] <= 1 + 1e-9
+    mg = res.margins
+    assert mg["disk_margin"] >= 1.0 and mg["peak_S"] <= 1.01
+    assert [c["channel"] for c in mg["channels"]] == [0, 1]
+    assert res.verification.formulation == "riccati" and res.verification.delay_independent
+    assert len(repr(res)) < 1000 and "disk_margin=1.3" in repr(res)
+    back = DesignResult.from_json(res.to_json(), ex.plant, ex.mrc, ex.eid)
+    assert back.status == "verified" and back.options.synthesis == "riccati"
+    assert back.margins["disk_margin"] == pytest.approx(mg["disk_margin"])
+    np.testing.assert_allclose(back.certificate.P_bar, res.certificate.P_bar)
+
+
+def test_riccati_synthesis_on_a_non_square_plant_with_output_tracking():
+    """3 states, 2 inputs, 1 output (q < m < n), Kalman observer."""
+    from eidmrc_toolbox.design import design_eid_mrc
+
+    A = np.array([[-1.0, 2.0, 0.0], [0.0, -2.0, 1.0], [0.5, 0.0, 0.3]])
+    B1 = np.array([[1.0, 0.0], [0.2, 1.0], [0.5, -0.7]])
+    C = np.array([[1.0, 0.0, 1.0]])
+    plant = StochasticPlant(A, B1, C)
+    mrc, eid = MRC(1.0, 20.0), EIDFilter.first_order([30.0, 30.0])
+    res = design_eid_mrc(plant, mrc, eid, synthesis="riccati", tracking="output", observer="kalman")
+    assert res.success and res.verification.mean_square_certified
+    assert res.L.shape == (3, 1) and res.Km.shape == (2, 1)
+    assert len(res.margins["channels"]) == 2 and res.margins["disk_margin"] > 0
+    # independent: every root of the delay loop is in the left half plane
+    cl = res.closed_loop
+    assert delay_spectrum_matrices(cl.A, cl.Ad, mrc.period, count=2).abscissa < 0
+
+
+def test_riccati_options_are_validated(f18_example):
+    from eidmrc_toolbox.design import Designer, DesignOptions, design_eid_mrc
+
+    ex = f18_example
+    for key, value in (
+        ("synthesis", "hinf"),
+        ("observer", "luenberger"),
+        ("bandwidth", -1.0),
+        ("observer_speed", 0.0),
+        ("report_margins", "yes"),
+    ):
+        with pytest.raises(InputError) as err:
+            DesignOptions(**{key: value})
+        assert err.value.argument == key
+    with pytest.raises(InputError) as err:
+        Designer(ex.plant, ex.mrc, ex.eid, DesignOptions(synthesis="riccati"))
+    assert err.value.argument == "options"
+    res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, synthesis="riccati", report_margins=False)
+    assert res.margins is None and res.success

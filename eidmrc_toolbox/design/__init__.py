@@ -3,6 +3,7 @@
 One job per module, data flowing one way (options -> problem -> certificate -> verify):
 
 * :mod:`.options`: :class:`DesignOptions`, the one validated list of options;
+* :mod:`.riccati`: :func:`riccati_gains`, LQR state gain and a fast or Kalman observer;
 * :mod:`.structure`: :func:`check_structure`, problems no gains can solve;
 * :mod:`.affine`: matrices affine in the decision vector, for cvxpy;
 * :mod:`.problem`: the Theorem 3.1 LMIs as a cvxpy problem (derivation there);
@@ -40,6 +41,11 @@ _LAZY = {
     "VerificationReport": "verification",
     "check_structure": "structure",
     "design_eid_mrc": "designer",
+    "design_riccati": "designer",
+    "input_margins": "verification",
+    "riccati_gains": "riccati",
+    "RiccatiDesign": "riccati",
+    "verify_gains": "verification",
     "mean_square_lmi": "mean_square",
     "sdp_solvers": "problem",
     "select_cutoff": "cutoff",

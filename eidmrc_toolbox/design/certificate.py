@@ -263,3 +263,44 @@ class AnalysisCertificate:
     status: str
     P_bar: np.ndarray | None = None
     Q_m: np.ndarray | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (matrices as nested lists, ``None`` kept).
+
+        Returns
+        -------
+        dict
+        """
+        return {
+            "kind": "analysis",
+            "status": self.status,
+            "P_bar": None if self.P_bar is None else np.asarray(self.P_bar).tolist(),
+            "Q_m": None if self.Q_m is None else np.asarray(self.Q_m).tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> AnalysisCertificate:
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        data : mapping
+            As written by :meth:`to_dict`.
+
+        Returns
+        -------
+        AnalysisCertificate
+
+        Raises
+        ------
+        InputError
+            Not an analysis certificate.
+        """
+        if not isinstance(data, Mapping) or data.get("kind") != "analysis":
+            raise InputError("not an analysis certificate", argument="data")
+        P, Q = data.get("P_bar"), data.get("Q_m")
+        return cls(
+            status=str(data.get("status", "")),
+            P_bar=None if P is None else _array("P_bar", P),
+            Q_m=None if Q is None else _array("Q_m", Q),
+        )

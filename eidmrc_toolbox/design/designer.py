@@ -57,7 +57,7 @@ from ..errors import InputError, VerificationError
 from ..gains import Gains
 from ..mrc import MRC
 from ..plant import StochasticPlant, as_plant
-from .certificate import Certificate
+from .certificate import AnalysisCertificate, Certificate
 from .mean_square import mean_square_analysis
 from .options import DesignOptions
 from .problem import (
@@ -69,8 +69,16 @@ from .problem import (
     raise_unless_accepted,
     solve,
 )
+from .riccati import riccati_gains
 from .structure import check_structure
-from .verification import LoopStability, VerificationReport, reduced_lmi_max_eig, verify
+from .verification import (
+    LoopStability,
+    VerificationReport,
+    input_margins,
+    reduced_lmi_max_eig,
+    verify,
+    verify_gains,
+)
 
 __all__ = [
     "OBJECTIVES",
@@ -79,6 +87,7 @@ __all__ = [
     "SolverInfo",
     "Timings",
     "design_eid_mrc",
+    "design_riccati",
 ]
 
 from .options import OBJECTIVES
@@ -152,7 +161,9 @@ class DesignResult:
     gains : Gains
     closed_loop : ClosedLoop
         Rebuilt from ``gains``.
-    certificate : Certificate
+    certificate : Certificate or AnalysisCertificate
+        The design LMI's certificate (``synthesis="lmi"``) or the mean-square
+        analysis certificate of the fixed gains (``synthesis="riccati"``).
     verification : VerificationReport or None
         ``None`` when ``verify=False``.
     solver : SolverInfo
@@ -165,7 +176,7 @@ class DesignResult:
 
     gains: Gains
     closed_loop: ClosedLoop
-    certificate: Certificate
+    certificate: Certificate | AnalysisCertificate
     verification: VerificationReport | None
     solver: SolverInfo
     timings: Timings
@@ -201,6 +212,11 @@ class DesignResult:
         """
         return {k: float(np.linalg.norm(getattr(self, k), 2)) for k in ("Ko", "Km", "L")}
 
+    @property
+    def margins(self) -> dict[str, Any] | None:
+        """The verification report's margins at the plant input (``None`` if not computed)."""
+        return None if self.verification is None else self.verification.margins
+
     def summary(self) -> dict[str, Any]:
         """JSON-ready digest: status, gains, gain norms, options, solver, timings, verification.
 
@@ -229,14 +245,21 @@ class DesignResult:
     def __repr__(self) -> str:
         norms = ", ".join(f"||{k}||={v:.4g}" for k, v in self.gain_norms().items())
         ver = self.verification
-        checks = (
-            "not run"
-            if ver is None
-            else f"lmi_max_eig={ver.lmi_max_eig:.3g}, reasons={len(ver.reasons)}"
+        if ver is None:
+            checks = "not run"
+        elif self.options.synthesis == "lmi":
+            checks = f"lmi_max_eig={ver.lmi_max_eig:.3g}, reasons={len(ver.reasons)}"
+        else:
+            checks = f"mean_square={ver.mean_square_certified}, reasons={len(ver.reasons)}"
+        if ver is not None and ver.margins is not None:
+            checks += f", disk_margin={ver.margins['disk_margin']:.3g}"
+        how = (
+            f"formulation={self.options.formulation!r}, objective={self.options.objective!r}"
+            if self.options.synthesis == "lmi"
+            else f"synthesis='riccati', observer={self.options.observer!r}"
         )
         return (
-            f"DesignResult(status={self.status!r}, {norms}, formulation="
-            f"{self.options.formulation!r}, objective={self.options.objective!r}, "
+            f"DesignResult(status={self.status!r}, {norms}, {how}, "
             f"solver={self.solver.solver!r} ({self.solver.status}), verification: {checks})"
         )
 
@@ -244,7 +267,10 @@ class DesignResult:
         rows = [("status", self.status)]
         rows += [(f"||{k}||<sub>2</sub>", f"{v:.6g}") for k, v in self.gain_norms().items()]
         rows += [
-            ("formulation / structure", f"{self.options.formulation} / {self.options.structure}"),
+            (
+                "synthesis / formulation",
+                f"{self.options.synthesis} / {self.options.formulation}",
+            ),
             ("objective", self.options.objective),
             (
                 "solver",
@@ -268,6 +294,16 @@ class DesignResult:
                 ("delay independent", str(ver.delay_independent)),
                 ("mean-square", f"{ver.mean_square_certified} ({ver.mean_square_source})"),
             ]
+            if ver.margins is not None:
+                mg = ver.margins
+                rows += [
+                    (
+                        "input disk margin",
+                        f"{mg['disk_margin']:.4g} at {mg['disk_margin_frequency']:.4g} rad/s",
+                    ),
+                    ("input delay margin (s)", f"{mg['input_delay_margin_s']:.4g}"),
+                    ("bandwidth of T (rad/s)", f"{mg['bandwidth_T']:.4g}"),
+                ]
             rows += [("reason", html.escape(r)) for r in ver.reasons]
         body = "".join(
             f"<tr><th style='text-align:left'>{k}</th><td style='text-align:left'>{v}</td></tr>"
@@ -325,6 +361,12 @@ class DesignResult:
         options = DesignOptions.from_mapping(
             {k: tuple(v) if isinstance(v, list) else v for k, v in data["options"].items()}
         )
+        raw_cert = data["certificate"]
+        cert: Certificate | AnalysisCertificate = (
+            AnalysisCertificate.from_dict(raw_cert)
+            if isinstance(raw_cert, Mapping) and raw_cert.get("kind") == "analysis"
+            else Certificate.from_dict(raw_cert)
+        )
         cl = closed_loop(plant, mrc, eid, gains, tracking=options.tracking)
         ver = data.get("verification")
         report = None
@@ -339,7 +381,7 @@ class DesignResult:
         return cls(
             gains=gains,
             closed_loop=cl,
-            certificate=Certificate.from_dict(data["certificate"]),
+            certificate=cert,
             verification=report,
             solver=SolverInfo(**data["solver"]),
             timings=Timings(**timings),
@@ -431,6 +473,12 @@ class Designer:
                 raise InputError(
                     f"{key} must be a {kind.__name__}; got {type(obj).__name__}", argument=key
                 )
+        if options.synthesis != "lmi":
+            raise InputError(
+                f"Designer compiles the LMI problem; for synthesis={options.synthesis!r} "
+                "call design_eid_mrc or design_riccati",
+                argument="options",
+            )
         check_structure(
             plant,
             mrc,
@@ -545,7 +593,20 @@ class Designer:
                 )
             general = plant.nonlinearity is not None and hf_loop is None
             analysis = mean_square_analysis(cl, opts) if opts.formulation == "paper" else None
-            report = verify(cl, cert, opts, hf_loop=hf_loop, general_hf=general, analysis=analysis)
+            margins = (
+                input_margins(plant, mrc, self.eid, gains, tracking=opts.tracking)
+                if opts.report_margins
+                else None
+            )
+            report = verify(
+                cl,
+                cert,
+                opts,
+                hf_loop=hf_loop,
+                general_hf=general,
+                analysis=analysis,
+                margins=margins,
+            )
         t3 = time.perf_counter()
         status = "unverified" if report is None else ("verified" if report.passed else "failed")
         result = DesignResult(
@@ -688,6 +749,22 @@ def design_eid_mrc(
         when it does not converge the delay-independent check decides).
     min_gain_rtol : float
         Relative width of the final ``kappa`` bracket of ``min_gain``.
+    synthesis : {"lmi", "riccati"}
+        ``lmi`` (default): the LMIs above. ``riccati``: :func:`design_riccati`
+        (LQR state gain, fast or Kalman observer), verified by a mean-square
+        analysis certificate; it reaches input disk margins near 1 where LMI
+        designs land near 0.002.
+    bandwidth : float, optional
+        ``riccati``: ``wc`` (rad/s) of the default input weight
+        ``R = (sigma_min(B1) / wc)^2 I`` (default four times the largest MRC cutoff).
+    observer : {"fast", "kalman"}
+        ``riccati``: ``A - L C = -wo I`` (square invertible ``C``) or a Kalman filter.
+    observer_speed : float, optional
+        ``riccati``: ``wo`` (default ``1000 wc``) or the Kalman weight (default ``wc^2``).
+    report_margins : bool
+        Put the margins at the plant input (disk, per channel, input delay,
+        bandwidth of ``T``; ``loop_shape(...).margins()``) into the
+        verification report (default; about a second for F-18).
 
     Returns
     -------
@@ -739,4 +816,131 @@ def design_eid_mrc(
     """
     plant = as_plant(plant)  # a control.StateSpace is converted here
     opts = _options(options, kwargs)
+    if opts.synthesis == "riccati":
+        return _design_riccati(plant, mrc, eid, opts)
     return Designer(plant, mrc, eid, opts).design()
+
+
+def design_riccati(
+    plant: StochasticPlant,
+    mrc: MRC,
+    eid: EIDFilter,
+    options: DesignOptions | None = None,
+    **kwargs: Any,
+) -> DesignResult:
+    """Riccati gains (LQR state gain, fast or Kalman observer), verified like an LMI design.
+
+    ``design_eid_mrc(..., synthesis="riccati")``. The gains come from
+    :func:`~eidmrc_toolbox.design.riccati.riccati_gains` (``bandwidth``,
+    ``observer``, ``observer_speed``, ``decay_rate`` of the options; weights
+    derived from the plant, documented there). The Riccati equations give no
+    Lyapunov-Krasovskii certificate, so verification
+    (:func:`~eidmrc_toolbox.design.verification.verify_gains`) asks the
+    mean-square analysis LMI for one (posed in balanced coordinates when the
+    raw loop is too badly scaled for the solver) and checks it in numpy, next
+    to the delay-independent check and the delay spectrum.
+
+    Parameters
+    ----------
+    plant : StochasticPlant
+        The plant.
+    mrc : MRC
+        The MRC.
+    eid : EIDFilter
+        The EID filter.
+    options : DesignOptions, optional
+        All options at once; ``synthesis`` is set to ``"riccati"``.
+    **kwargs
+        Fields of :class:`~eidmrc_toolbox.design.options.DesignOptions`.
+
+    Returns
+    -------
+    DesignResult
+        ``certificate`` is the
+        :class:`~eidmrc_toolbox.design.certificate.AnalysisCertificate`.
+
+    Raises
+    ------
+    InputError
+        Bad options or specifications, or a Riccati equation without a
+        stabilising solution.
+    VerificationError
+        Verification fails and ``raise_on_failure`` is true.
+
+    Examples
+    --------
+    >>> from eidmrc_toolbox.examples import f18
+    >>> ex = f18()
+    >>> res = design_riccati(ex.plant, ex.mrc, ex.eid)
+    >>> res.success, res.verification.mean_square_certified
+    (True, True)
+    >>> bool(res.margins["disk_margin"] >= 1.0)
+    True
+    """
+    plant = as_plant(plant)
+    opts = _options(options, {**kwargs, "synthesis": "riccati"})
+    return _design_riccati(plant, mrc, eid, opts)
+
+
+def _design_riccati(
+    plant: StochasticPlant, mrc: MRC, eid: EIDFilter, opts: DesignOptions
+) -> DesignResult:
+    t0 = time.perf_counter()
+    des = riccati_gains(
+        plant,
+        mrc,
+        eid,
+        tracking=opts.tracking,
+        bandwidth=opts.bandwidth,
+        observer=opts.observer,
+        observer_speed=opts.observer_speed,
+        decay_rate=opts.decay_rate,
+    )
+    gains = des.gains
+    cl = closed_loop(plant, mrc, eid, gains, tracking=opts.tracking)
+    t1 = time.perf_counter()
+    analysis = mean_square_analysis(cl, opts)
+    t2 = time.perf_counter()
+    report = None
+    if opts.verify:
+        hf_loop = None
+        if plant.linear_nonlinearity is not None:
+            hf_loop = closed_loop(plant, mrc, eid, gains, tracking=opts.tracking, hf="linear")
+        general = plant.nonlinearity is not None and hf_loop is None
+        margins = (
+            input_margins(plant, mrc, eid, gains, tracking=opts.tracking)
+            if opts.report_margins
+            else None
+        )
+        report = verify_gains(
+            cl, analysis, opts, hf_loop=hf_loop, general_hf=general, margins=margins
+        )
+    t3 = time.perf_counter()
+    N = cl.order
+    k = cl.partition["xm"].stop - cl.partition["xm"].start
+    status = "unverified" if report is None else ("verified" if report.passed else "failed")
+    result = DesignResult(
+        gains=gains,
+        closed_loop=cl,
+        certificate=analysis,
+        verification=report,
+        solver=SolverInfo(
+            solver=opts.solver,
+            status=analysis.status,
+            solve_time=t2 - t1,
+            num_iters=None,
+            lmi_dimension=N + k,
+            num_variables=N * (N + 1) // 2 + k * (k + 1) // 2,
+        ),
+        timings=Timings(build=t1 - t0, solve=t2 - t1, verify=t3 - t2),
+        status=status,
+        options=opts,
+    )
+    if status == "failed" and opts.raise_on_failure:
+        assert report is not None
+        raise VerificationError(
+            "the Riccati gains failed verification: "
+            + "; ".join(report.reasons)
+            + ". (raise_on_failure=False returns the failed result for inspection.)"
+        )
+    return result

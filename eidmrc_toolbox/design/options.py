@@ -26,8 +26,10 @@ __all__ = [
     "FORMULATIONS",
     "MAX_SPECTRUM_NODES",
     "OBJECTIVES",
+    "OBSERVERS",
     "RELATIVE_TOLERANCE_FLOOR",
     "STRUCTURES",
+    "SYNTHESES",
     "DesignOptions",
     "relative_tolerance",
 ]
@@ -35,6 +37,8 @@ __all__ = [
 FORMULATIONS = ("exact", "paper")
 STRUCTURES = ("svd", "relaxed")
 OBJECTIVES = ("feasibility", "min_gain")
+SYNTHESES = ("lmi", "riccati")
+OBSERVERS = ("fast", "kalman")
 #: Smallest relative bracket width a bisection may ask for: the solvers decide feasibility
 #: to about 1e-8, and below ~1e-15 the ratio ``1 + tol`` rounds to 1 and a search never ends.
 RELATIVE_TOLERANCE_FLOOR = 1e-9
@@ -167,6 +171,21 @@ class DesignOptions:
     min_gain_rtol : float
         Relative width of the final ``kappa`` bracket of ``min_gain``
         (at least :data:`RELATIVE_TOLERANCE_FLOOR`).
+    synthesis : {"lmi", "riccati"}
+        ``lmi``: the Theorem 3.1 LMIs; ``riccati``: LQR state gain and a fast
+        or Kalman observer (:mod:`eidmrc_toolbox.design.riccati`), verified by a
+        mean-square analysis certificate.
+    bandwidth : float or None
+        ``riccati``: ``wc`` (rad/s) of the default input weight (``None``:
+        four times the largest MRC cutoff).
+    observer : {"fast", "kalman"}
+        ``riccati``: the observer design.
+    observer_speed : float or None
+        ``riccati``: ``wo`` of ``"fast"`` or the Kalman weight ``q`` (``None``:
+        the plant-derived default).
+    report_margins : bool
+        Compute the margins at the plant input (:func:`loop_shape`) into the
+        verification report.
 
     Examples
     --------
@@ -200,6 +219,11 @@ class DesignOptions:
     spectrum: bool | str = "auto"
     spectrum_max_nodes: int = 48
     min_gain_rtol: float = 0.05
+    synthesis: str = "lmi"
+    bandwidth: float | None = None
+    observer: str = "fast"
+    observer_speed: float | None = None
+    report_margins: bool = True
 
     def __post_init__(self) -> None:
         def put(name: str, value: Any) -> None:
@@ -228,7 +252,12 @@ class DesignOptions:
         put("gain_weights", _positive_triple("gain_weights", self.gain_weights, sizes=(3,)))
         if self.gain_bound is not None:
             put("gain_bound", _positive_triple("gain_bound", self.gain_bound, sizes=(1, 3)))
-        for key in ("verify", "raise_on_failure", "accept_inaccurate"):
+        _choice("synthesis", self.synthesis, SYNTHESES)
+        _choice("observer", self.observer, OBSERVERS)
+        for key in ("bandwidth", "observer_speed"):
+            if getattr(self, key) is not None:
+                put(key, as_positive_scalar(key, getattr(self, key)))
+        for key in ("verify", "raise_on_failure", "accept_inaccurate", "report_margins"):
             put(key, _flag(key, getattr(self, key)))
         if not (isinstance(self.spectrum, str) and self.spectrum == "auto"):
             try:

@@ -7,16 +7,27 @@ the closed-loop matrices alone and checks them, then checks deterministic
 stability with the delay spectrum and the delay-independent test. It never
 imports cvxpy: a certificate loaded from a JSON file can be checked on a
 machine without a solver.
+
+:func:`verify_gains` checks gains that come without a design certificate (the
+Riccati synthesis): delay-independent stability, the delay spectrum and a
+mean-square analysis certificate, all in numpy. :func:`input_margins` adds the
+margins at the plant input (:func:`~eidmrc_toolbox.loop_response.loop_shape`,
+python-control, on a grid chosen from the loop) to either report.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..closed_loop import ClosedLoop
+from ..eid import EIDFilter
 from ..errors import ConvergenceError, InputError
+from ..gains import Gains
+from ..mrc import MRC
+from ..plant import StochasticPlant
 from ..spectrum import delay_independent_check_matrices, delay_spectrum
 from .certificate import AnalysisCertificate, Certificate
 from .matrices import decoupled_residual, lmi_matrix, mean_square_matrix, reduced_indices
@@ -26,8 +37,10 @@ __all__ = [
     "LoopStability",
     "VerificationReport",
     "full_lmi_max_eig",
+    "input_margins",
     "reduced_lmi_max_eig",
     "verify",
+    "verify_gains",
 ]
 
 _AUTO_SPECTRUM = 400  # largest generator size N + k M that spectrum="auto" computes
@@ -123,6 +136,10 @@ class VerificationReport:
     hf_loop : LoopStability or None
         Stability of the loop as simulated with the linear ``Hf``
         (``closed_loop(..., hf="linear")``); ``None`` unless ``hf_model="linear"``.
+    margins : dict or None
+        Margins at the plant input (:func:`input_margins`: disk margin and its
+        frequency, per-channel gain / phase / delay margins, the common input
+        delay margin, the bandwidth of ``T``); ``None`` when not computed.
     """
 
     passed: bool
@@ -147,6 +164,7 @@ class VerificationReport:
     decay_rate: float
     hf_model: str = "none"
     hf_loop: LoopStability | None = None
+    margins: dict[str, Any] | None = None
 
 
 # ---------------------------------------------------------------------------
@@ -332,6 +350,7 @@ def verify(
     hf_loop: ClosedLoop | None = None,
     general_hf: bool = False,
     analysis: AnalysisCertificate | None = None,
+    margins: dict[str, Any] | None = None,
 ) -> VerificationReport:
     """Check gains (through their closed loop) and a certificate without any solver.
 
@@ -369,6 +388,8 @@ def verify(
         The plant has a general (non-linear) ``Hf``: only noted.
     analysis : AnalysisCertificate, optional
         A mean-square certificate for the fixed gains (needed by ``paper``).
+    margins : dict, optional
+        :func:`input_margins` of the gains, stored in the report as is.
 
     Returns
     -------
@@ -517,7 +538,181 @@ def verify(
         decay_rate=alpha,
         hf_model=hf_model,
         hf_loop=hf_ev,
+        margins=None if margins is None else dict(margins),
     )
+
+
+def _hf_part(
+    hf_loop: ClosedLoop | None, general_hf: bool, alpha: float, opts: DesignOptions
+) -> tuple[str, LoopStability | None, list[str], list[str]]:
+    if hf_loop is not None:
+        ev, reasons, notes = _hf_checks(hf_loop, alpha, opts)
+        return "linear", ev, reasons, notes
+    if general_hf:
+        return (
+            "general",
+            None,
+            [],
+            [
+                "the plant's Hf is a general callable: every check here assumes Hf = 0; "
+                "simulate to see its effect"
+            ],
+        )
+    return "none", None, [], []
+
+
+def verify_gains(
+    closed_loop: ClosedLoop,
+    analysis: AnalysisCertificate | None,
+    options: DesignOptions | None = None,
+    *,
+    hf_loop: ClosedLoop | None = None,
+    general_hf: bool = False,
+    margins: dict[str, Any] | None = None,
+    synthesis: str = "riccati",
+) -> VerificationReport:
+    """Check gains that have no design certificate (e.g. the Riccati synthesis), in numpy.
+
+    1. Delay-independent check of the loop shifted by ``decay_rate`` (must
+       pass: a mean-square certificate of (19) implies it) and, by
+       ``options.spectrum``, the rightmost roots at the actual period (below
+       ``-decay_rate`` when converged).
+    2. Mean-square stability: the ``analysis`` certificate
+       (:func:`~eidmrc_toolbox.design.mean_square.mean_square_analysis`)
+       rebuilt in numpy (:func:`mean_square_matrix`, diagonally scaled) must
+       be negative definite with ``Pb``, ``Qm`` positive definite.
+    3. With ``hf_loop``: the loop with the linear ``Hf`` must be stable.
+
+    The design-LMI fields of the report (``lmi_max_eig``, ``full_lmi_max_eig``,
+    ``exact_lmi_max_eig``, residuals) are NaN; ``certificate_min_eig`` is the
+    smallest eigenvalue of ``Pb`` and ``Qm``.
+
+    Parameters
+    ----------
+    closed_loop : ClosedLoop
+        The loop (14) (``Hf = 0``) of the gains.
+    analysis : AnalysisCertificate or None
+        The mean-square certificate for the fixed gains.
+    options : DesignOptions, optional
+        ``decay_rate``, ``margin``, ``spectrum``, ``spectrum_max_nodes``.
+    hf_loop : ClosedLoop, optional
+        ``closed_loop(..., hf="linear")`` of the same gains.
+    general_hf : bool
+        The plant has a general ``Hf``: only noted.
+    margins : dict, optional
+        :func:`input_margins` of the gains, stored as is.
+    synthesis : str
+        Recorded as the report's ``formulation``.
+
+    Returns
+    -------
+    VerificationReport
+
+    Examples
+    --------
+    >>> from eidmrc_toolbox import closed_loop
+    >>> from eidmrc_toolbox.design.mean_square import mean_square_analysis
+    >>> from eidmrc_toolbox.examples import f18
+    >>> ex = f18()
+    >>> cl = closed_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains)
+    >>> verify_gains(cl, mean_square_analysis(cl, DesignOptions())).mean_square_certified
+    True
+    """
+    opts = DesignOptions() if options is None else options
+    if not isinstance(opts, DesignOptions):
+        raise InputError(
+            f"options must be a DesignOptions; got {type(opts).__name__}", argument="options"
+        )
+    cl, alpha = closed_loop, opts.decay_rate
+    reasons: list[str] = []
+    notes: list[str] = []
+    ev, note = _loop_stability(cl, alpha, opts)
+    if not ev.delay_independent:
+        reasons.append(
+            f"the delay-independent check fails (peak {ev.delay_independent_peak:.6g}), "
+            "so no mean-square certificate of (19) can exist"
+        )
+    if ev.spectrum_converged:
+        assert ev.spectral_abscissa is not None
+        if not ev.spectral_abscissa < -alpha:
+            reasons.append(
+                f"spectral abscissa {ev.spectral_abscissa:.4g} is not below "
+                f"-decay_rate = {-alpha:.4g}"
+            )
+    else:
+        notes.append(f"{note}; the delay-independent check decides")
+    ms_ok, msg = _check_analysis(cl, analysis, alpha)
+    notes.append(msg)
+    if not ms_ok:
+        reasons.append("mean-square stability not certified by the analysis LMI")
+    cmin = float("nan")
+    if analysis is not None and analysis.P_bar is not None and analysis.Q_m is not None:
+        cmin = float(
+            min(np.linalg.eigvalsh(analysis.P_bar)[0], np.linalg.eigvalsh(analysis.Q_m)[0])
+        )
+    hf_model, hf_ev, hf_reasons, hf_notes = _hf_part(hf_loop, general_hf, alpha, opts)
+    reasons += hf_reasons
+    notes += hf_notes
+    nan = float("nan")
+    return VerificationReport(
+        passed=not reasons,
+        reasons=tuple(reasons),
+        notes=tuple(notes),
+        formulation=str(synthesis),
+        lmi_max_eig=nan,
+        exact_lmi_max_eig=nan,
+        full_lmi_max_eig=nan,
+        margin=opts.margin,
+        certificate_min_eig=cmin,
+        derivation_residual=nan,
+        structure_residual=nan,
+        decoupled_residual=nan,
+        spectral_abscissa=ev.spectral_abscissa,
+        spectral_abscissa_estimate=ev.spectral_abscissa_estimate,
+        spectrum_converged=ev.spectrum_converged,
+        delay_independent=ev.delay_independent,
+        delay_independent_peak=ev.delay_independent_peak,
+        mean_square_certified=bool(ms_ok),
+        mean_square_source="analysis LMI" if ms_ok else "none",
+        decay_rate=alpha,
+        hf_model=hf_model,
+        hf_loop=hf_ev,
+        margins=None if margins is None else dict(margins),
+    )
+
+
+def input_margins(
+    plant: StochasticPlant, mrc: MRC, eid: EIDFilter, gains: Gains, *, tracking: str = "state"
+) -> dict[str, Any]:
+    """Margins at the plant input, the loop broken there with the exact delay.
+
+    :meth:`~eidmrc_toolbox.loop_response.LoopShape.margins` of
+    :func:`~eidmrc_toolbox.loop_response.loop_shape` on its default grid,
+    which reaches past the fastest closed-loop mode.
+
+    Parameters
+    ----------
+    plant : StochasticPlant
+        The plant.
+    mrc : MRC
+        The MRC.
+    eid : EIDFilter
+        The EID filter.
+    gains : Gains
+        The gains.
+    tracking : {"state", "output"}
+        Tracking mode.
+
+    Returns
+    -------
+    dict
+        ``disk_margin``, ``disk_margin_frequency``, ``disk_gain_margin``,
+        ``disk_phase_margin_deg``, ``input_delay_margin_s``, ``bandwidth_T``,
+        ``peak_S``, ``peak_T`` and ``channels`` (gain, phase and delay margin each).
+    """
+    from ..loop_response import loop_shape  # python-control, not needed by verify()
+
+    return loop_shape(plant, mrc, eid, gains, tracking=tracking).margins()
 
 
 def _check_analysis(
@@ -530,6 +725,13 @@ def _check_analysis(
         return False, f"analysis LMI for the fixed gains: {analysis.status}"
     Pv = 0.5 * (analysis.P_bar + analysis.P_bar.T)
     Qv = 0.5 * (analysis.Q_m + analysis.Q_m.T)
-    lam = np.linalg.eigvalsh(mean_square_matrix(cl, Pv, Qv, decay_rate=alpha))[-1]
+    M = mean_square_matrix(cl, Pv, Qv, decay_rate=alpha)
+    # diagonally scaled congruence: same inertia (Sylvester), eigenvalues of order one
+    d = np.abs(np.diag(M))
+    s = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
+    lam = float(np.linalg.eigvalsh(s[:, None] * M * s[None, :])[-1])
     ok = lam < 0 and np.linalg.eigvalsh(Pv)[0] > 0 and np.linalg.eigvalsh(Qv)[0] > 0
-    return bool(ok), f"analysis LMI (gains fixed, full Pb, Qb): max eigenvalue {lam:.3g}"
+    return bool(ok), (
+        f"analysis LMI (gains fixed, full Pb, Qb; {analysis.status}): "
+        f"scaled max eigenvalue {lam:.3g}"
+    )

@@ -39,17 +39,16 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from ._validation import as_matrix, as_positive_scalar
-from .eid import EIDFilter
-from .errors import InputError
-from .gains import Gains
-from .mrc import MRC
-from .plant import StochasticPlant
-from .scenario import check_loop_dimensions, tracking_matrix
+from .._validation import as_matrix, as_positive_scalar
+from ..eid import EIDFilter
+from ..errors import InputError
+from ..gains import Gains
+from ..mrc import MRC
+from ..plant import StochasticPlant
+from ..scenario import check_loop_dimensions, tracking_matrix
+from .options import OBSERVERS
 
 __all__ = ["RiccatiDesign", "riccati_gains"]
-
-OBSERVERS = ("fast", "kalman")
 
 
 @dataclass(frozen=True, eq=False)
