@@ -511,6 +511,7 @@ LAYERS = [
     "verification",
     "designer",
     "cutoff",
+    "tuning",
 ]
 
 

@@ -235,3 +235,49 @@ def test_riccati_options_are_validated(f18_example):
     assert err.value.argument == "options"
     res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, synthesis="riccati", report_margins=False)
     assert res.margins is None and res.success
+
+
+# ---------------------------------------------------------------------------
+# tuning: the largest verified disk margin under a bandwidth cap
+
+
+def test_tune_margins_respects_the_cap_and_returns_the_table(f18_example):
+    from eidmrc_toolbox.design import tune_margins
+
+    ex = f18_example
+    grid = [250.0, 1000.0]
+    free = tune_margins(ex.plant, ex.mrc, ex.eid, bandwidths=grid)
+    assert [p.bandwidth for p in free.points] == grid
+    assert all(p.status == "verified" and p.within_cap for p in free.points)
+    disks = [p.disk_margin for p in free.points]
+    assert free.best is not None and free.best.options.bandwidth == grid[int(np.argmax(disks))]
+    # the chosen design's margin, recomputed here on a wide grid
+    wide = np.unique(np.r_[np.geomspace(1e-2, 1e10, 12001), ex.mrc.frequency_grid()])
+    ref = loop_shape(ex.plant, ex.mrc, ex.eid, free.best.gains, omega=wide)
+    assert ref.disk_margin == pytest.approx(max(disks), rel=0.05) and ref.disk_margin >= 1.0
+    # a cap between the two bandwidths of T picks the slower design; a tight one, none
+    bws = sorted(p.bandwidth_T for p in free.points)
+    cap = float(np.sqrt(bws[0] * bws[1]))
+    capped = tune_margins(ex.plant, ex.mrc, ex.eid, bandwidths=grid, bandwidth_cap=cap)
+    assert capped.best is not None and capped.best.margins["bandwidth_T"] <= cap
+    assert [p.within_cap for p in capped.points] == [p.bandwidth_T <= cap for p in free.points]
+    none = tune_margins(ex.plant, ex.mrc, ex.eid, bandwidths=grid[:1], bandwidth_cap=1e3)
+    assert none.best is None and "none within the cap" in repr(none)
+    assert len(none.table()) == 1 and none.table()[0]["within_cap"] is False
+
+
+def test_tune_margins_bad_arguments(f18_example):
+    from eidmrc_toolbox.design import tune_margins
+
+    ex = f18_example
+    for kwargs, arg in (
+        ({"bandwidth_cap": -1.0}, "bandwidth_cap"),
+        ({"bandwidths": []}, "bandwidths"),
+        ({"bandwidths": [0.0]}, "bandwidths"),
+        ({"observer_speeds": ["fast"]}, "observer_speeds"),
+        ({"decay_rates": [-1.0]}, "decay_rates"),
+        ({"options": {"synthesis": "lmi"}}, "options"),
+    ):
+        with pytest.raises(InputError) as err:
+            tune_margins(ex.plant, ex.mrc, ex.eid, **kwargs)
+        assert err.value.argument == arg

@@ -12,7 +12,9 @@ One job per module, data flowing one way (options -> problem -> certificate -> v
 * :mod:`.verification`: :func:`verify` in numpy only (no cvxpy), usable on a saved certificate;
 * :mod:`.mean_square`: the mean-square analysis LMI for fixed gains;
 * :mod:`.designer`: :func:`design_eid_mrc`, :class:`Designer`, :class:`DesignResult`;
-* :mod:`.cutoff`: :func:`select_cutoff`, :func:`sweep_cutoff` on the designer's public API.
+* :mod:`.cutoff`: :func:`select_cutoff`, :func:`sweep_cutoff` on the designer's public API;
+* :mod:`.tuning`: :func:`tune_margins`, the verified Riccati design with the largest disk
+  margin under a bandwidth cap, and the trade-off table it explored.
 
 Names are imported on first use, so ``from eidmrc_toolbox.design import verify``
 does not import cvxpy.
@@ -40,6 +42,9 @@ _LAZY = {
     "Timings": "designer",
     "VerificationReport": "verification",
     "check_structure": "structure",
+    "TuningPoint": "tuning",
+    "TuningResult": "tuning",
+    "tune_margins": "tuning",
     "design_eid_mrc": "designer",
     "design_riccati": "designer",
     "input_margins": "verification",
