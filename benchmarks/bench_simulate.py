@@ -162,6 +162,49 @@ def wall_per_simulated_second(quick: bool) -> dict:
     }
 
 
+def ensemble_per_simulated_second(quick: bool) -> list[dict]:
+    """1000 paths on [0, 0.2) s: the default at dt = 1e-4 against the plain loop.
+
+    The plain Euler-Maruyama loop runs at its largest stable step, 2e-5 (whose
+    variance error is +19 %, see bench_accuracy.py), and at 5e-6, where its
+    variance error (+2.8 %) matches the default's at 1e-4 (-2.7 %).
+    """
+    ex = f18()
+    gains = ex.paper_gains
+    n_paths, horizon = (200, 0.05) if quick else (1000, 0.2)
+    repeats = 1 if quick else 3
+    ours = _median_time(
+        lambda: simulate(
+            ex,
+            gains,
+            dt=1e-4,
+            t_final=horizon,
+            n_paths=n_paths,
+            seed=1,
+            record_every=100,
+            chunk_size=n_paths,
+        ),
+        repeats,
+    )
+    rows = []
+    for base_dt in (2e-5, 5e-6):
+        steps = round(horizon / base_dt)
+        base = _median_time(
+            lambda s=steps, d=base_dt: baseline_euler_maruyama(ex, gains, n_paths, s, d, 1),
+            repeats,
+        )
+        rows.append(
+            {
+                "n_paths": n_paths,
+                "baseline_dt": base_dt,
+                "ours_s": ours,
+                "base_s": base,
+                "ratio": base / ours,
+            }
+        )
+    return rows
+
+
 def memory_child(n_paths: int, t_final: float, dt: float, traced: bool) -> None:
     """One ensemble run in this (fresh) process; prints JSON with time and memory."""
     ex = f18()
@@ -247,6 +290,13 @@ def main() -> None:
         f"   exponential dt=1e-4: {w['exponential_s_per_sim_s']:.3f}   "
         f"euler dt=2e-5: {w['euler_s_per_sim_s']:.3f}   ratio {w['ratio']:.1f}"
     )
+    print("2b. ensembles, wall time per simulated second: exponential dt=1e-4 vs plain loop")
+    for row in ensemble_per_simulated_second(args.quick):
+        print(
+            f"   {row['n_paths']} paths: exponential {row['ours_s']:.3f} s, plain "
+            f"Euler-Maruyama dt={row['baseline_dt']:g} {row['base_s']:.3f} s, "
+            f"ratio {row['ratio']:.1f}"
+        )
     m, traced = memory(args.quick)
     print(
         f"3. simulate_ensemble {m['n_paths']} paths x {m['t_final']:g} s at dt = {m['dt']:g}: "
