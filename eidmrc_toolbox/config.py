@@ -116,7 +116,18 @@ class ConfigError(InputError):
 
 @dataclass(frozen=True, eq=False)
 class ScenarioConfig:
-    """A parsed scenario file: the :class:`Scenario` and the design keyword arguments."""
+    """A parsed scenario file: the :class:`Scenario` and the design keyword arguments.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Plant, MRC, EID filter, signals, initial states, horizon and tracking
+        mode from the ``[plant]``, ``[mrc]``, ``[eid]``, ``[signals]`` and
+        ``[scenario]`` tables.
+    design : dict of str to Any, optional
+        Keyword arguments of :func:`~eidmrc_toolbox.design_eid_mrc` from the
+        ``[design]`` table (empty when the file has none).
+    """
 
     scenario: Scenario
     design: dict[str, Any] = field(default_factory=dict)
@@ -190,6 +201,17 @@ def _signal(where: str, spec: Any, dim: int) -> Signal:
 def parse_config(data: dict[str, Any]) -> ScenarioConfig:
     """Build a :class:`ScenarioConfig` from an already-parsed TOML mapping.
 
+    Parameters
+    ----------
+    data : dict of str to Any
+        The mapping ``tomllib.loads`` returns for a scenario file: the tables
+        ``plant``, ``mrc``, ``eid`` and optionally ``scenario``, ``signals``,
+        ``design`` (see the module docstring).
+
+    Returns
+    -------
+    ScenarioConfig
+
     Raises
     ------
     ConfigError
@@ -248,6 +270,15 @@ def parse_config(data: dict[str, Any]) -> ScenarioConfig:
 def loads_config(text: str) -> ScenarioConfig:
     """Parse scenario TOML from a string (see :func:`load_config`).
 
+    Parameters
+    ----------
+    text : str
+        The TOML text of a scenario file (see the module docstring for its layout).
+
+    Returns
+    -------
+    ScenarioConfig
+
     Raises
     ------
     ConfigError
@@ -269,6 +300,15 @@ def loads_config(text: str) -> ScenarioConfig:
 
 def load_config(path: str | Path) -> ScenarioConfig:
     """Read a scenario TOML file (see the module docstring for its layout).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The scenario file, UTF-8 encoded TOML.
+
+    Returns
+    -------
+    ScenarioConfig
 
     Raises
     ------

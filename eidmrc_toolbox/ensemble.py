@@ -49,7 +49,36 @@ _DEFAULT_RECORDED = 6000  # recorded samples when record_every is not given
 # ---------------------------------------------------------------- options --
 @dataclass(frozen=True)
 class RunOptions:
-    """Validated run options shared by every simulation entry point."""
+    """Validated run options shared by every simulation entry point.
+
+    Build them with :func:`run_options`, which checks every value; the
+    constructor itself does not validate.
+
+    Parameters
+    ----------
+    dt : float
+        Integration step (s), positive and at most ``t_final``.
+    t_final : float
+        Horizon (s), positive.
+    n_steps : int
+        Number of integration steps, ``ceil(t_final / dt)`` (see :func:`run_options`).
+    method : {"exponential", "exponential-euler", "euler"}
+        Integration method (:mod:`eidmrc_toolbox.integrators`).
+    n_paths : int
+        Number of Monte Carlo paths, at least 1.
+    seed : numpy.random.SeedSequence
+        Root seed; path ``i`` draws from ``SeedSequence(entropy, spawn_key=(i,))``.
+    record_every : int
+        Keep every ``record_every``-th step.
+    chunk_size : int
+        Paths integrated together per chunk, at least 1.
+    noise : bool
+        Keep the diffusion term (``False``: deterministic run).
+    executor : concurrent.futures.Executor, optional
+        Runs the chunks; ``None`` runs them serially. Not compared.
+    progress : callable, optional
+        ``progress(fraction)`` called with the fraction of the run done; ``None`` for none.
+    """
 
     dt: float
     t_final: float

@@ -46,6 +46,15 @@ class DimensionError(InputError):
 class InfeasibleDesignError(EidMrcError):
     """The design LMIs could not be solved to a verified certificate.
 
+    Parameters
+    ----------
+    message : str
+        What failed; ``" Hint: "`` and ``hint`` are appended when a hint is given.
+    status : str, optional
+        Stored as :attr:`status` (default ``"infeasible"``).
+    hint : str, optional
+        Stored as :attr:`hint` (default: none).
+
     Attributes
     ----------
     status : str

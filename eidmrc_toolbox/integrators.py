@@ -201,6 +201,38 @@ class Discretisation:
     the step is ``ΔW = wiener_weights' η``. ``D0_start``, ``D1_start`` replace
     ``D0``, ``D1`` in the step that contains ``t = P`` when ``P / dt`` is not an
     integer (``None`` otherwise).
+
+    Built by :func:`discretise`; the arrays are read-only.
+
+    Parameters
+    ----------
+    dt : float
+        Step size ``Δ``.
+    method : {"exponential", "exponential-euler", "euler"}
+        The method the matrices implement.
+    Phi : ndarray (N, N)
+        State transition of one step (``e^{MΔ}``; ``I + Δ M`` for Euler-Maruyama).
+    Psi : ndarray (N, noise_rank * w)
+        Noise map, ``noise_rank`` column blocks of ``w`` columns each, ``w``
+        the width of ``noise_cols`` (no columns without noise).
+    noise_cols : slice
+        The contiguous range of columns of ``S`` from its first to its last
+        non-zero column (empty without noise).
+    noise_rank : int
+        Number of standard normals drawn per step and path (0 without noise).
+    wiener_weights : ndarray (noise_rank,)
+        ``f`` with ``ΔW = f' η``; ``[sqrt(Δ)]`` for the one-normal methods.
+    G0, G1 : ndarray (N, ng)
+        First-order-hold weights of the known inputs at ``t_n+`` and ``t_{n+1}-``.
+    D0, D1 : ndarray (N, kd) or None
+        Hold weights of the delayed output at ``t_n`` and ``t_{n+1}``; ``None``
+        without a delay line.
+    H0 : ndarray (N, nh) or None
+        Weight of the nonlinearity frozen over the step; ``None`` without one.
+    delay_steps : float or None
+        ``P / Δ``, the delay in steps; ``None`` without a delay line.
+    D0_start, D1_start : ndarray (N, kd) or None
+        ``D0``, ``D1`` of the step split at ``t = P`` (see above).
     """
 
     dt: float
@@ -238,7 +270,18 @@ def euler_stable_step(M: np.ndarray) -> float:
     """Largest ``dt`` with ``|1 + dt λ| < 1`` for every eigenvalue ``λ`` of ``M`` with Re < 0.
 
     Eigenvalues with non-negative real part are ignored (growth there is the
-    system's, not the method's). Returns ``inf`` when there are none.
+    system's, not the method's).
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        Square drift matrix (N, N).
+
+    Returns
+    -------
+    float
+        ``min(-2 Re λ / |λ|^2)`` over the eigenvalues with ``Re λ < 0``; ``inf``
+        when there are none.
     """
     lam = np.linalg.eigvals(M)
     lam = lam[lam.real < 0]

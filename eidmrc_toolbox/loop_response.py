@@ -535,17 +535,37 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 class ChannelMargins:
     """Classical margins of one input channel, the other channels closed.
 
-    Conventions of ``control.stability_margins``: ``gain_margin`` is the
-    ``1/|L_i|`` at a phase crossover closest to 1 (in log), ``phase_margin``
-    (deg) the smallest in magnitude over the gain crossovers,
-    ``stability_margin`` the smallest ``|1 + L_i|``; the frequencies are where
-    they occur (rad/s; ``nan`` and ``inf`` margins when there is no crossing).
-    Crossings are located on the grid and refined on the exact loop (no
-    interpolation), so they are exact for every crossing the grid brackets.
-    ``phase_crossings`` and ``gain_crossings`` count them. ``delay_margin``
-    (s) is the smallest delay in this channel alone that puts a root on the
-    axis: ``min ((angle L_i - 180 deg) mod 360 deg) / w`` over the gain
-    crossovers (``inf`` without one).
+    Conventions of ``control.stability_margins``; the loop ``L_i`` is channel
+    ``i``'s loop gain with the other channels closed. Crossings are located on
+    the grid and refined on the exact loop (no interpolation), so they are
+    exact for every crossing the grid brackets.
+
+    Attributes
+    ----------
+    channel : int
+        Index ``i`` of the input channel.
+    gain_margin : float
+        ``1/|L_i|`` at the phase crossover closest to 1 (in log); ``inf``
+        without a phase crossover.
+    phase_margin : float
+        Phase margin (deg), the smallest in magnitude over the gain
+        crossovers; ``inf`` without a gain crossover.
+    stability_margin : float
+        The smallest ``|1 + L_i|`` on the grid (refined).
+    phase_crossover : float
+        Frequency (rad/s) of ``gain_margin``; ``nan`` without a phase crossover.
+    gain_crossover : float
+        Frequency (rad/s) of ``phase_margin``; ``nan`` without a gain crossover.
+    stability_margin_frequency : float
+        Frequency (rad/s) of ``stability_margin``.
+    phase_crossings : int
+        Number of phase crossovers (``angle L_i = 180 deg``) found.
+    gain_crossings : int
+        Number of gain crossovers (``|L_i| = 1``) found.
+    delay_margin : float, optional
+        The smallest delay (s) in this channel alone that puts a root on the
+        axis: ``min ((angle L_i - 180 deg) mod 360 deg) / w`` over the gain
+        crossovers (``inf`` without one).
     """
 
     channel: int

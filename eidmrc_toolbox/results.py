@@ -275,13 +275,26 @@ class RunInfo:
 
     Attributes
     ----------
-    dt, method, record_every, n_steps : grid and integration method.
-    seed_entropy, spawn_key : ``SeedSequence(seed_entropy, spawn_key=spawn_key)``
+    names : dict of str to tuple of str, optional
+        Channel names per recorded signal (from the plant's signal names,
+        :func:`loop_signal_names`); ``None`` gives indexed names ``e[0]``, ...
+    units : dict of str to str, optional
+        Unit per channel name; ``None`` for none.
+    dt : float
+        Integration step (s).
+    method : str
+        Integration method (:mod:`eidmrc_toolbox.integrators`).
+    record_every : int
+        Every ``record_every``-th step is recorded.
+    n_steps : int
+        Number of integration steps.
+    seed_entropy : int or sequence of int
+        With ``spawn_key``, ``SeedSequence(seed_entropy, spawn_key=spawn_key)``
         reproduces the run.
-    noise : whether the diffusion ``AS x dw`` was simulated.
-    names, units : channel names per recorded signal, and unit per channel name
-        (from the plant's signal names, :func:`loop_signal_names`); ``None``
-        gives indexed names ``e[0]``, ...
+    spawn_key : tuple of int
+        Spawn key of the run's root seed.
+    noise : bool
+        Whether the diffusion ``AS x dw`` was simulated.
     """
 
     names: Mapping[str, tuple[str, ...]] | None = field(default=None, repr=False)
@@ -299,26 +312,60 @@ class RunInfo:
 class SimulationResult(TimeSeriesResult, RunInfo):
     """Recorded EID-MRC loop; arrays are (time, path, channel).
 
+    The recorded arrays are read-only; ``r``, ``wd`` and ``d_eq`` are the
+    same for every path (broadcast views).
+
     Attributes
     ----------
     t : ndarray (T,)
         Recorded times ``j dt``, ``j = 0, record_every, ...``.
-    x : plant state (n).
-    x_hat : observer state ``xo`` (7) (n).
-    xe : EID filter state (10) (ne).
-    xm : MRC output ``xm = e + v`` (k).
-    u : control (11) (m); ``u = ue`` when ``eid=False``.
-    w_hat : EID estimate (9) (m).
-    ye : filtered estimate ``Ce xe`` (m); not fed back when ``eid=False``.
-    e : tracking error ``r - T x`` (k).
-    r : reference (k), wd : disturbance (p), d_eq : ``B1+ B2 wd`` (m), the part of
-        the equivalent input disturbance due to ``wd`` (what ``w_hat`` estimates,
-        apart from ``Hf`` and noise). These three are the same for every path
-        (read-only broadcast views).
-    dt, method, record_every, n_steps : grid and method.
-    seed_entropy, spawn_key : ``SeedSequence(seed_entropy, spawn_key=spawn_key)``
+    x : ndarray (T, paths, n)
+        Plant state.
+    x_hat : ndarray (T, paths, n)
+        Observer state ``xo``, eq. (7).
+    xe : ndarray (T, paths, ne)
+        EID filter state, eq. (10).
+    xm : ndarray (T, paths, k)
+        MRC output ``xm = e + v``.
+    u : ndarray (T, paths, m)
+        Control, eq. (11); ``u = ue`` when ``eid=False``.
+    w_hat : ndarray (T, paths, m)
+        EID estimate, eq. (9).
+    ye : ndarray (T, paths, m)
+        Filtered estimate ``Ce xe``; not fed back when ``eid=False``.
+    e : ndarray (T, paths, k)
+        Tracking error ``r - T x``.
+    r : ndarray (T, paths, k)
+        Reference.
+    wd : ndarray (T, paths, p)
+        Disturbance.
+    d_eq : ndarray (T, paths, m)
+        ``B1+ B2 wd``, the part of the equivalent input disturbance due to
+        ``wd`` (what ``w_hat`` estimates, apart from ``Hf`` and noise).
+    eid : bool
+        Whether the EID estimate was fed back.
+    tracking : {"state", "output"}
+        Tracked signal, ``e = r - x`` or ``e = r - y``.
+    names : dict of str to tuple of str, optional
+        Channel names per recorded signal (from the plant's signal names,
+        :func:`loop_signal_names`); ``None`` gives indexed names ``e[0]``, ...
+    units : dict of str to str, optional
+        Unit per channel name; ``None`` for none.
+    dt : float
+        Integration step (s).
+    method : str
+        Integration method (:mod:`eidmrc_toolbox.integrators`).
+    record_every : int
+        Every ``record_every``-th step is recorded.
+    n_steps : int
+        Number of integration steps.
+    seed_entropy : int or sequence of int
+        With ``spawn_key``, ``SeedSequence(seed_entropy, spawn_key=spawn_key)``
         reproduces the run.
-    eid, tracking, noise : loop options.
+    spawn_key : tuple of int
+        Spawn key of the run's root seed.
+    noise : bool
+        Whether the diffusion ``AS x dw`` was simulated.
     """
 
     fields: ClassVar[tuple[str, ...]] = (

@@ -141,12 +141,23 @@ class SDOResult(TimeSeriesResult, RunInfo):
 
     Attributes
     ----------
-    t, x, u : times, plant state, control.
-    xi_hat : disturbance-model state estimate (r).
-    d_hat : disturbance estimate ``V xi_hat`` (m), comparable with EID's ``w_hat``/``ye``.
-    e : ``r - T x`` (the SDO does not track; for comparison only).
-    r, wd, d_eq : as in :class:`~eidmrc_toolbox.results.SimulationResult`.
-    dt, method, record_every, n_steps, seed_entropy, spawn_key, noise : metadata.
+    t : ndarray (T,)
+        Recorded times ``j dt``, ``j = 0, record_every, ...``.
+    x : ndarray (T, paths, n)
+        Plant state.
+    u : ndarray (T, paths, m)
+        Control.
+    xi_hat : ndarray (T, paths, r)
+        Disturbance-model state estimate.
+    d_hat : ndarray (T, paths, m)
+        Disturbance estimate ``V xi_hat``, comparable with EID's ``w_hat``/``ye``.
+    e : ndarray (T, paths, k)
+        ``r - T x`` (the SDO does not track; for comparison only).
+    r, wd, d_eq : ndarray
+        Reference, disturbance and ``B1+ B2 wd``, as in
+        :class:`~eidmrc_toolbox.results.SimulationResult`.
+    names, units, dt, method, record_every, n_steps, seed_entropy, spawn_key, noise
+        Run metadata, as in :class:`~eidmrc_toolbox.results.RunInfo`.
     """
 
     fields: ClassVar[tuple[str, ...]] = ("x", "u", "xi_hat", "d_hat", "e", "r", "wd", "d_eq")

@@ -78,7 +78,13 @@ def _finite(name, value) -> float:
 
 @dataclass(frozen=True)
 class Zero(Signal):
-    """The zero signal of dimension ``dim``."""
+    """The zero signal of dimension ``dim``.
+
+    Parameters
+    ----------
+    dim : int, optional
+        Number of channels, a positive integer (default 1).
+    """
 
     dim: int = 1
 
@@ -93,7 +99,15 @@ class Zero(Signal):
 
 @dataclass(frozen=True)
 class Constant(Signal):
-    """A scalar constant ``value`` (dimension 1)."""
+    """A scalar constant ``value`` (dimension 1).
+
+    Parameters
+    ----------
+    value : float, optional
+        The constant, a finite real number (default 0).
+    dim : int, optional
+        Must be 1 (the default); stack scalar channels with :class:`Stack`.
+    """
 
     value: float = 0.0
     dim: int = 1
@@ -112,6 +126,21 @@ class Sinusoid(Signal):
 
     ``0.5 sin(pi t)`` is ``Sinusoid(0.5, np.pi)``; ``2 cos(pi t)`` is
     ``Sinusoid(2, np.pi, phase=np.pi / 2)``.
+
+    Parameters
+    ----------
+    amplitude : float
+        Amplitude of the sine.
+    omega : float
+        Angular frequency in rad/s (0 gives the constant ``amplitude sin(phase) + offset``).
+    phase : float, optional
+        Phase in rad at ``t = 0`` (default 0).
+    offset : float, optional
+        Constant added to the sine (default 0).
+    dim : int, optional
+        Must be 1 (the default); stack scalar channels with :class:`Stack`.
+
+    All numbers must be finite reals.
     """
 
     amplitude: float
@@ -140,6 +169,20 @@ class Ramp(Signal):
 
     The paper's ``d1(t) = 2.9 t`` for ``15 < t <= 45`` is ``Ramp(2.9, 15, 45)``.
     ``start=-inf`` / ``stop=inf`` give an unbounded ramp; ``slope=0`` a pulse.
+
+    Parameters
+    ----------
+    slope : float
+        Rate of change per second, finite.
+    start : float, optional
+        Open left end of the window (default ``-inf``); at ``t = start`` the
+        value is still 0.
+    stop : float, optional
+        Closed right end of the window (default ``inf``); must exceed ``start``.
+    offset : float, optional
+        Value of the line at ``t = 0`` (default 0), finite.
+    dim : int, optional
+        Must be 1 (the default); stack scalar channels with :class:`Stack`.
     """
 
     slope: float
@@ -170,7 +213,15 @@ class Ramp(Signal):
 
 @dataclass(frozen=True)
 class Stack(Signal):
-    """Channels stacked into one vector signal: ``Stack([s1, s2])(t) = [s1(t), s2(t)]``."""
+    """Channels stacked into one vector signal: ``Stack([s1, s2])(t) = [s1(t), s2(t)]``.
+
+    Parameters
+    ----------
+    channels : sequence of Signal
+        The signals to stack, in order; at least one. Stored as a tuple.
+    dim : int, optional
+        Ignored on input and set to the sum of the channels' dimensions.
+    """
 
     channels: tuple
     dim: int = 0

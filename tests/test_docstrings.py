@@ -12,29 +12,6 @@ import eidmrc_toolbox
 
 SECTIONS = ("Parameters", "Other Parameters", "Attributes")
 
-# Missing parameter docs in modules other engineers own, recorded when this test was added;
-# remove an entry once its docstring is complete (the test then passes instead of xfailing).
-KNOWN_GAPS = {
-    "eidmrc_toolbox.signals.Constant",
-    "eidmrc_toolbox.signals.Ramp",
-    "eidmrc_toolbox.signals.Sinusoid",
-    "eidmrc_toolbox.signals.Stack",
-    "eidmrc_toolbox.signals.Zero",
-    "eidmrc_toolbox.errors.InfeasibleDesignError",
-    "eidmrc_toolbox.sdo.SDOResult",
-    "eidmrc_toolbox.results.SimulationResult",
-    "eidmrc_toolbox.config.ScenarioConfig",
-    "eidmrc_toolbox.config.load_config",
-    "eidmrc_toolbox.config.loads_config",
-    "eidmrc_toolbox.config.parse_config",
-    "eidmrc_toolbox.ensemble.EnsembleStatistics",
-    "eidmrc_toolbox.ensemble.RunOptions",
-    "eidmrc_toolbox.examples.f18.F18Scenario",
-    "eidmrc_toolbox.integrators.Discretisation",
-    "eidmrc_toolbox.integrators.euler_stable_step",
-    "eidmrc_toolbox.loop_response.ChannelMargins",
-}
-
 
 def public_modules():
     names = ["eidmrc_toolbox"]
@@ -57,9 +34,7 @@ def public_objects():
             key = (obj.__module__, obj.__qualname__)
             if key not in seen:
                 seen.add(key)
-                ident = f"{obj.__module__}.{obj.__qualname__}"
-                marks = [pytest.mark.xfail(reason="known gap")] if ident in KNOWN_GAPS else []
-                out.append(pytest.param(obj, id=ident, marks=marks))
+                out.append(pytest.param(obj, id=f"{obj.__module__}.{obj.__qualname__}"))
     return out
 
 

@@ -64,6 +64,31 @@ PAPER_SDO: dict[str, Any] = dict(
 class F18Scenario(Scenario):
     """The paper's scenario plus what the paper reports about it.
 
+    The fields of :class:`~eidmrc_toolbox.scenario.Scenario` hold the values
+    :func:`f18` gives them; the last three hold the paper's printed data.
+
+    Parameters
+    ----------
+    plant : StochasticPlant
+        The F-18 model (:data:`A`, :data:`B1`, ``B2 = B1``, :data:`C`,
+        :data:`AS`) with ``Hf = hf_gain * x1 * hf_direction``.
+    mrc : MRC
+        Period 2 s, cutoffs ``[250, 100]`` rad/s.
+    eid : EIDFilter
+        ``Ae = diag(-101, -51)``, ``Be = diag(100, 50)``, ``Ce = I``.
+    reference : Signal
+        ``[0.5 sin(pi t), 2 cos(pi t)]``.
+    disturbance : Signal
+        ``[2.9 t, 0.6 t]`` for ``15 < t <= 45`` s, zero elsewhere.
+    x0, xo0 : ndarray (2,)
+        Plant and observer initial states, both ``[0.1, 0.2]``.
+    t_final : float
+        Horizon (s), 60 by default.
+    tracking : {"state", "output"}
+        ``"state"``, as in the paper.
+    name : str
+        ``"F-18 (paper, Section IV)"``.
+
     Attributes
     ----------
     paper_gains : Gains
