@@ -27,6 +27,7 @@ exactly in the modal coordinates ``V^{-1} xm`` (the delay is a scalar times
 
 from __future__ import annotations
 
+import html
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,6 +100,18 @@ class HarmonicPrecision:
 
     def __str__(self) -> str:
         return self.to_text()
+
+    def __repr__(self) -> str:
+        worst = f"; max |1 - Mrc| {self.attenuation.max():.4g}" if self.attenuation.size else ""
+        more = "..." if self.cutoffs.size > _REPR_ITEMS else ""
+        return (
+            f"<HarmonicPrecision P = {self.period:g} s, {'modes' if self.modal else 'cutoffs'} "
+            f"{_fmt_cutoffs(self.cutoffs[:_REPR_ITEMS])}{more}, "
+            f"{_fmt_harmonics(self.harmonics)}{worst}>"
+        )
+
+    def _repr_html_(self) -> str:
+        return "<pre>" + html.escape(self.to_text()) + "</pre>"
 
     def as_dict(self) -> dict:
         """JSON-serialisable nested lists (phase lag in rad)."""
@@ -177,6 +190,16 @@ class CutoffTradeoff:
 
     def __str__(self) -> str:
         return self.to_text()
+
+    def __repr__(self) -> str:
+        cut = f"{self.cutoffs.min():.4g} .. {self.cutoffs.max():.4g}" if self.cutoffs.size else "-"
+        return (
+            f"<CutoffTradeoff P = {self.period:g} s, tol = {self.tol:g}, "
+            f"{self.cutoffs.size} cutoffs {cut} rad/s, {_fmt_harmonics(self.harmonics)}>"
+        )
+
+    def _repr_html_(self) -> str:
+        return "<pre>" + html.escape(self.to_text()) + "</pre>"
 
     def as_dict(self) -> dict:
         """JSON-serialisable nested lists (phase lag in rad)."""
@@ -329,6 +352,14 @@ def _frozen_modes(modes: np.ndarray) -> np.ndarray:
     out = modes.real.copy() if np.all(modes.imag == 0) else modes.copy()
     out.setflags(write=False)
     return out
+
+
+_REPR_ITEMS = 6  # cutoffs spelled out in a repr
+
+
+def _fmt_harmonics(h: np.ndarray) -> str:
+    """``"5 harmonics 1 .. 5"`` for reprs."""
+    return f"{h.size} harmonics {h.min()} .. {h.max()}" if h.size else "no harmonics"
 
 
 def _fmt_cutoffs(c: np.ndarray) -> str:

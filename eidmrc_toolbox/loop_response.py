@@ -23,6 +23,7 @@ estimator, MRC, gains) still sees its own ``u``.
 
 from __future__ import annotations
 
+import html
 from dataclasses import dataclass
 
 import control
@@ -297,6 +298,18 @@ class LoopResponse:
     tracking: str
     with_eid: bool
 
+    def __repr__(self) -> str:
+        peaks = ", ".join(
+            f"{name} {_sigma_max(getattr(self, name)).max():.4g}"
+            for name in ("r_to_e", "r_to_u", "wd_to_e", "wd_to_u")
+        )
+        mode = "with EID" if self.with_eid else "without EID"
+        return (
+            f"<LoopResponse {self.omega.size} frequencies {_range(self.omega)} rad/s, "
+            f"P = {self.period:g} s, {self.tracking} tracking, {mode}; "
+            f"peak sigma_max: {peaks}>"
+        )
+
     @property
     def frd(self) -> control.FrequencyResponseData:
         """All four as one FRD: inputs ``r[i]``, ``wd[i]``; outputs ``e[i]``, ``u[i]``."""
@@ -309,6 +322,19 @@ class LoopResponse:
             outputs=self.r_to_e.output_labels + self.r_to_u.output_labels,
             name="eidmrc_loop",
         )
+
+
+_REPR_CHANNELS = 4  # channels spelled out in a repr
+
+
+def _sigma_max(frd: control.FrequencyResponseData) -> np.ndarray:
+    """Largest singular value of an FRD at each of its frequencies."""
+    return np.linalg.norm(np.moveaxis(frd.frdata, -1, 0), 2, axis=(1, 2))
+
+
+def _range(w: np.ndarray) -> str:
+    """``"lo .. hi"`` of a frequency grid, for reprs."""
+    return f"{w[0]:.4g} .. {w[-1]:.4g}" if w.size else "empty"
 
 
 def _frd(data: np.ndarray, omega, inputs, outputs, name):
@@ -464,6 +490,23 @@ class HarmonicTracking:
 
     def __str__(self) -> str:
         return self.to_text()
+
+    def __repr__(self) -> str:
+        mode = "with EID" if self.with_eid else "without EID"
+        worst = int(np.argmax(self.error_norm)) if self.harmonics.size else None
+        err = (
+            f"max ||S_re|| {self.error_norm[worst]:.4g} at h = {self.harmonics[worst]}, "
+            f"max ||S_wde|| {self.disturbance_norm.max():.4g}; "
+            if worst is not None
+            else ""
+        )
+        return (
+            f"<HarmonicTracking {self.harmonics.size} harmonics, {self.tracking} tracking, "
+            f"{mode}; {err}max |ramp gain| {np.abs(self.ramp_gain).max():.4g}>"
+        )
+
+    def _repr_html_(self) -> str:
+        return "<pre>" + html.escape(self.to_text()) + "</pre>"
 
 
 def harmonic_tracking(
@@ -639,6 +682,90 @@ class LoopShape:
     input_delay_margin: float = np.inf
     input_delay_frequency: float = np.nan
     bandwidth_T: float = 0.0
+
+    # readable summaries -----------------------------------------------------
+    def _overview(self) -> list[tuple[str, str]]:
+        lo, hi = self.disk_gain_margin
+        return [
+            ("grid", f"{self.omega.size} frequencies, {_range(self.omega)} rad/s"),
+            (
+                "disk margin",
+                f"{self.disk_margin:.4g} at {self.disk_margin_frequency:.4g} rad/s "
+                f"(gain {lo:.4g} .. {hi:.4g}, phase +-{self.disk_phase_margin:.4g} deg)",
+            ),
+            ("peak |S|", f"{self.peak_S:.4g} at {self.peak_S_frequency:.4g} rad/s"),
+            ("peak |T|", f"{self.peak_T:.4g} at {self.peak_T_frequency:.4g} rad/s"),
+            (
+                "input delay margin",
+                f"{self.input_delay_margin:.4g} s at {self.input_delay_frequency:.4g} rad/s",
+            ),
+            ("T bandwidth", f"{self.bandwidth_T:.4g} rad/s"),
+        ]
+
+    def _channel_rows(self) -> list[tuple[str, ...]]:
+        return [
+            (
+                str(c.channel),
+                f"{c.gain_margin:.4g}",
+                f"{c.phase_crossover:.4g}",
+                f"{c.phase_margin:.4g}",
+                f"{c.gain_crossover:.4g}",
+                f"{c.delay_margin:.4g}",
+            )
+            for c in self.channels
+        ]
+
+    _CHANNEL_HEAD = (
+        "channel",
+        "gain margin",
+        "at (rad/s)",
+        "phase margin (deg)",
+        "at (rad/s)",
+        "delay margin (s)",
+    )
+
+    def summary(self) -> str:
+        """A printable table: grid, disk margin, peaks, delay margin, then per-channel margins.
+
+        Returns
+        -------
+        str
+        """
+        lines = ["LoopShape"] + [f"  {k:<18} {v}" for k, v in self._overview()]
+        rows = [self._CHANNEL_HEAD, *self._channel_rows()]
+        widths = [max(len(r[j]) for r in rows) for j in range(len(self._CHANNEL_HEAD))]
+        lines += [
+            "  " + "  ".join(f"{v:>{w}}" for v, w in zip(r, widths, strict=True)) for r in rows
+        ]
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        chans = "; ".join(
+            f"{c.channel}: GM {c.gain_margin:.4g}, PM {c.phase_margin:.4g} deg, "
+            f"DM {c.delay_margin:.4g} s"
+            for c in self.channels[:_REPR_CHANNELS]
+        )
+        more = ", ..." if len(self.channels) > _REPR_CHANNELS else ""
+        return (
+            f"<LoopShape {len(self.channels)} inputs, {self.omega.size} frequencies "
+            f"{_range(self.omega)} rad/s; disk margin {self.disk_margin:.4g} at "
+            f"{self.disk_margin_frequency:.4g} rad/s; peak |S| {self.peak_S:.4g} at "
+            f"{self.peak_S_frequency:.4g} rad/s; input delay margin "
+            f"{self.input_delay_margin:.4g} s; T bandwidth {self.bandwidth_T:.4g} rad/s; "
+            f"channels {chans}{more}>"
+        )
+
+    def _repr_html_(self) -> str:
+        meta = "".join(
+            f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>"
+            for k, v in self._overview()
+        )
+        head = "".join(f"<th>{html.escape(h)}</th>" for h in self._CHANNEL_HEAD)
+        chans = "".join(
+            "<tr>" + "".join(f"<td>{html.escape(v)}</td>" for v in r) + "</tr>"
+            for r in self._channel_rows()
+        )
+        return f"<b>LoopShape</b><table>{meta}</table><table><tr>{head}</tr>{chans}</table>"
 
     def margins(self) -> dict:
         """The margins as one flat, JSON-ready mapping (for reports and summaries).

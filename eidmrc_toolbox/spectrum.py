@@ -101,6 +101,9 @@ class _Estimate(NamedTuple):
     problems: list[str]
 
 
+_REPR_ROOTS = 4  # roots spelled out in a repr
+
+
 @dataclass(frozen=True, eq=False)
 class DelaySpectrum:
     """Rightmost characteristic roots of a linear system with one state delay.
@@ -159,6 +162,18 @@ class DelaySpectrum:
         """``abscissa < 0``."""
         return bool(self.abscissa < 0)
 
+    def __repr__(self) -> str:
+        shown = ", ".join(f"{z:.4g}" for z in self.roots[:_REPR_ROOTS])
+        more = ", ..." if self.roots.size > _REPR_ROOTS else ""
+        state = "stable" if self.is_stable else "not stable"
+        return (
+            f"<DelaySpectrum abscissa {self.abscissa:.6g} ({state}), converged={self.converged}, "
+            f"delay {self.delay:g} s, rank {self.rank}, nodes {self.nodes}, "
+            f"max change {self.max_change:.3g}, max backward error "
+            f"{(self.backward_errors.max() if self.backward_errors.size else 0.0):.3g}; "
+            f"{self.roots.size} roots: {shown}{more}>"
+        )
+
 
 @dataclass(frozen=True, eq=False)
 class DelayIndependentResult:
@@ -193,6 +208,15 @@ class DelayIndependentResult:
     stable_for_all_delays: bool
     omega: np.ndarray
     rho: np.ndarray
+
+    def __repr__(self) -> str:
+        grid = f"{self.omega[0]:.4g} .. {self.omega[-1]:.4g}" if self.omega.size else "empty"
+        return (
+            f"<DelayIndependentResult stable_for_all_delays={self.stable_for_all_delays}, "
+            f"A_hurwitz={self.A_hurwitz}, A_plus_Ad_hurwitz={self.A_plus_Ad_hurwitz}, "
+            f"peak {self.peak:.4g} at {self.peak_frequency:.4g} rad/s, "
+            f"rho_at_zero {self.rho_at_zero:.4g}; {self.omega.size} frequencies {grid} rad/s>"
+        )
 
 
 # ---------------------------------------------------------------------------

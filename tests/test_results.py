@@ -93,3 +93,92 @@ def test_a_design_saved_by_the_cli_loads_with_the_same_gains(tmp_path):
     direct = design_eid_mrc(ex.plant, ex.mrc, ex.eid, **ex.paper_parameters.as_kwargs()).gains
     for key in ("Ko", "Km", "L"):
         np.testing.assert_allclose(getattr(loaded, key), getattr(direct, key), rtol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def f18_analyses():
+    """Every analysis result type of the toolbox on the paper's F-18 loop."""
+    from eidmrc_toolbox.closed_loop import closed_loop
+    from eidmrc_toolbox.delay_margin import delay_margins, period_margin
+    from eidmrc_toolbox.frequency import cutoff_tradeoff, harmonic_precision
+    from eidmrc_toolbox.loop_response import harmonic_tracking, loop_response, loop_shape
+    from eidmrc_toolbox.spectrum import delay_independent_check, delay_spectrum
+
+    ex = f18()
+    loop = (ex.plant, ex.mrc, ex.eid, ex.paper_gains)
+    cl = closed_loop(*loop)
+    shape = loop_shape(*loop)
+    return {
+        "LoopShape": shape,
+        "ChannelMargins": shape.channels[0],
+        "LoopResponse": loop_response(*loop),
+        "HarmonicTracking": harmonic_tracking(*loop, harmonics=20),
+        "DelaySpectrum": delay_spectrum(cl, count=40),
+        "DelayIndependentResult": delay_independent_check(cl),
+        "DelayMargins": delay_margins(cl),
+        "PeriodMargin": period_margin(cl),
+        "HarmonicPrecision": harmonic_precision(ex.mrc, harmonics=20),
+        "CutoffTradeoff": cutoff_tradeoff(ex.mrc.period, [250.0, 100.0], harmonics=20),
+    }
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "LoopShape",
+        "ChannelMargins",
+        "LoopResponse",
+        "HarmonicTracking",
+        "DelaySpectrum",
+        "DelayIndependentResult",
+        "DelayMargins",
+        "PeriodMargin",
+        "HarmonicPrecision",
+        "CutoffTradeoff",
+    ],
+)
+def test_analysis_reprs_are_short(f18_analyses, name):
+    obj = f18_analyses[name]
+    assert type(obj).__name__ == name
+    assert len(repr(obj)) < 1000
+    html = getattr(obj, "_repr_html_", lambda: "")()
+    assert len(html) < 20_000
+
+
+def _cell(html: str, header: str) -> str:
+    """The table cell right after the row header ``header``."""
+    return html.split(f"<th>{header}</th><td>", 1)[1].split("</td>", 1)[0]
+
+
+def test_loop_shape_html_and_summary_show_the_margins(f18_analyses):
+    shape = f18_analyses["LoopShape"]
+    html = shape._repr_html_()
+    # independent of the margin code: sigma_max of S and of S - T = 2S - I on the grid
+    S = np.moveaxis(shape.S.frdata, -1, 0)
+    sigma_S = np.linalg.norm(S, 2, axis=(1, 2))
+    sigma_ST = np.linalg.norm(2 * S - np.eye(2), 2, axis=(1, 2))
+    disk = _cell(html, "disk margin").split()
+    assert float(disk[0]) == pytest.approx(2 / sigma_ST.max(), rel=1e-3)
+    assert float(disk[2]) == pytest.approx(shape.omega[np.argmax(sigma_ST)], rel=1e-3)
+    peak = _cell(html, "peak |S|").split()
+    assert float(peak[0]) == pytest.approx(sigma_S.max(), rel=1e-3)
+    assert float(peak[2]) == pytest.approx(shape.omega[np.argmax(sigma_S)], rel=1e-3)
+    assert float(_cell(html, "input delay margin").split()[0]) == pytest.approx(
+        shape.input_delay_margin, rel=1e-3
+    )
+    assert float(_cell(html, "T bandwidth").split()[0]) == pytest.approx(
+        shape.bandwidth_T, rel=1e-3
+    )
+    assert f"{shape.omega.size} frequencies" in html
+    # one row per channel: gain margin, where, phase margin, where, delay margin
+    rows = html.split("</th></tr>")[-1].split("</table>")[0].split("</tr>")[:-1]
+    assert len(rows) == len(shape.channels) == 2
+    for row, c in zip(rows, shape.channels, strict=True):
+        cells = [float(v.split("</td>")[0]) for v in row.split("<td>")[1:]]
+        expected = [c.channel, c.gain_margin, c.phase_crossover, c.phase_margin]
+        expected += [c.gain_crossover, c.delay_margin]
+        np.testing.assert_allclose(cells, expected, rtol=1e-3)
+    text = shape.summary()
+    assert text.splitlines()[0] == "LoopShape"
+    assert _cell(html, "disk margin") in text and "delay margin (s)" in text
+    assert f"{shape.disk_margin:.4g}" in repr(shape) and f"{shape.peak_S:.4g}" in repr(shape)
