@@ -35,7 +35,7 @@ from .errors import InputError
 from .frequency import _harmonic_numbers
 from .gains import Gains
 from .mrc import MRC, as_omega
-from .plant import StochasticPlant, signal_names
+from .plant import StochasticPlant, as_plant, signal_names
 from .scenario import check_loop_dimensions, tracking_matrix
 
 __all__ = [
@@ -342,7 +342,7 @@ def _frd(data: np.ndarray, omega, inputs, outputs, name):
 
 
 def loop_response(
-    plant: StochasticPlant,
+    plant: StochasticPlant | control.StateSpace,
     mrc: MRC,
     eid: EIDFilter,
     gains: Gains,
@@ -356,7 +356,8 @@ def loop_response(
     Parameters
     ----------
     plant, mrc, eid, gains
-        The loop.
+        The loop. ``plant`` may also be a ``control.StateSpace``, converted by
+        :func:`~eidmrc_toolbox.plant.as_plant` (no noise, ``B2 = B1``, ``Hf = 0``).
     omega : array_like, optional
         Positive increasing frequencies (rad/s); default :meth:`MRC.frequency_grid`
         (log-spaced plus every harmonic).
@@ -385,6 +386,7 @@ def loop_response(
     >>> bool(np.abs(resp.r_to_e.frdata).max() < 2e-3)
     True
     """
+    plant = as_plant(plant)  # a control.StateSpace is converted here
     k = _check(plant, mrc, eid, gains, tracking)
     w = mrc.frequency_grid() if omega is None else as_omega(omega)
     sys = cut_loop(plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid)
@@ -510,7 +512,7 @@ class HarmonicTracking:
 
 
 def harmonic_tracking(
-    plant: StochasticPlant,
+    plant: StochasticPlant | control.StateSpace,
     mrc: MRC,
     eid: EIDFilter,
     gains: Gains,
@@ -543,6 +545,7 @@ def harmonic_tracking(
     >>> ht.channel_error.shape
     (2, 2)
     """
+    plant = as_plant(plant)  # a control.StateSpace is converted here
     k = _check(plant, mrc, eid, gains, tracking)
     h = _harmonic_numbers(harmonics)
     eps = 1e-6 * mrc.fundamental if epsilon is None else float(epsilon)
@@ -1077,7 +1080,7 @@ def _bandwidth(f, w: np.ndarray, sT: np.ndarray) -> float:
 
 
 def loop_shape(
-    plant: StochasticPlant,
+    plant: StochasticPlant | control.StateSpace,
     mrc: MRC,
     eid: EIDFilter,
     gains: Gains,
@@ -1121,6 +1124,7 @@ def loop_shape(
     >>> ls.L.input_labels, len(ls.channels)
     (['up[0]', 'up[1]'], 2)
     """
+    plant = as_plant(plant)  # a control.StateSpace is converted here
     k = _check(plant, mrc, eid, gains, tracking)
     m, p = plant.m, plant.p
     sys = cut_loop(

@@ -311,6 +311,27 @@ def test_bad_arguments(f18_example):
         harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, epsilon=-1.0)
 
 
+def test_a_state_space_plant_gives_the_same_results(f18_example):
+    ex = f18_example
+    sys = control.ss(ex.plant.A, ex.plant.B1, ex.plant.C, np.zeros((2, 2)))
+    built = StochasticPlant.from_ss(sys)
+    loop = (ex.mrc, ex.eid, ex.paper_gains)
+    a = loop_response(sys, *loop, omega=OMEGA)
+    b = loop_response(built, *loop, omega=OMEGA)
+    np.testing.assert_array_equal(as_stack(a), as_stack(b))
+    # the responses leave out noise and Hf, so the paper's plant (B2 = B1) agrees too
+    np.testing.assert_allclose(as_stack(a), as_stack(loop_response(ex.plant, *loop, omega=OMEGA)))
+    ha, hb = harmonic_tracking(sys, *loop), harmonic_tracking(built, *loop)
+    np.testing.assert_array_equal(ha.S_re, hb.S_re)
+    np.testing.assert_array_equal(ha.ramp_gain, hb.ramp_gain)
+    sa, sb = loop_shape(sys, *loop, omega=OMEGA), loop_shape(built, *loop, omega=OMEGA)
+    np.testing.assert_array_equal(sa.L.frdata, sb.L.frdata)
+    assert sa.margins() == sb.margins()
+    with pytest.raises(InputError) as err:
+        loop_shape(control.tf([1.0], [1.0, 1.0]), *loop)
+    assert err.value.argument == "plant"
+
+
 @pytest.mark.parametrize("flag", [2, "no", None, 0])
 @pytest.mark.parametrize("func", [loop_response, harmonic_tracking, loop_shape, cut_loop])
 def test_with_eid_must_be_a_bool(func, flag):
