@@ -247,7 +247,8 @@ def test_sensitivities_are_consistent(paper_shape):
     eye = np.eye(2)
     np.testing.assert_allclose(S + T, np.broadcast_to(eye, S.shape), atol=1e-9)
     np.testing.assert_allclose(S @ (eye + L), np.broadcast_to(eye, S.shape), atol=1e-6)
-    assert ls.peak_S >= ls.sigma_S[:, 0].max() and ls.peak_S == pytest.approx(494.88, rel=1e-3)
+    # 495: measured independently (loop broken at the plant input, grid to 1e10 rad/s, issue 9)
+    assert ls.peak_S >= ls.sigma_S[:, 0].max() and ls.peak_S == pytest.approx(495, rel=2e-3)
     assert ls.disk_margin <= 2 / np.linalg.norm(S - T, ord=2, axis=(1, 2)).max()
     lo, hi = ls.disk_gain_margin
     assert lo * hi == pytest.approx(1.0) and hi > 1

@@ -379,7 +379,11 @@ def test_euler_agrees_with_exponential_on_the_stiff_f18_loop():
     """At a stable Euler step (dt |lambda| = 0.55) both methods give the same trajectory."""
     ex = f18(t_final=1.5)
     limit = euler_stable_step(eid_mrc_system(ex, ex.paper_gains).M)
-    assert limit == pytest.approx(2 / 5.49e4, rel=0.01)
+    # second construction of the same loop: (14) with the linear Hf, its delay-free part
+    lam = np.linalg.eigvals(closed_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains, hf="linear").A)
+    lam = lam[lam.real < 0]
+    assert limit == pytest.approx(np.min(-2 * lam.real / np.abs(lam) ** 2), rel=1e-9)
+    assert limit == pytest.approx(2 / 5.5e4, rel=0.01)  # NOTES.md: eigenvalues near -5.5e4
     exp = simulate(ex, ex.paper_gains, dt=1e-4, noise=False, record_every=100)
     em = simulate(ex, ex.paper_gains, dt=1e-5, noise=False, method="euler", record_every=1000)
     np.testing.assert_allclose(em.x, exp.x, atol=2e-3)
