@@ -23,6 +23,7 @@ estimator, MRC, gains) still sees its own ``u``.
 
 from __future__ import annotations
 
+import html
 from dataclasses import dataclass
 
 import control
@@ -34,7 +35,7 @@ from .errors import InputError
 from .frequency import _harmonic_numbers
 from .gains import Gains
 from .mrc import MRC, as_omega
-from .plant import StochasticPlant, signal_names
+from .plant import StochasticPlant, as_plant, signal_names
 from .scenario import check_loop_dimensions, tracking_matrix
 
 __all__ = [
@@ -297,6 +298,18 @@ class LoopResponse:
     tracking: str
     with_eid: bool
 
+    def __repr__(self) -> str:
+        peaks = ", ".join(
+            f"{name} {_sigma_max(getattr(self, name)).max():.4g}"
+            for name in ("r_to_e", "r_to_u", "wd_to_e", "wd_to_u")
+        )
+        mode = "with EID" if self.with_eid else "without EID"
+        return (
+            f"<LoopResponse {self.omega.size} frequencies {_range(self.omega)} rad/s, "
+            f"P = {self.period:g} s, {self.tracking} tracking, {mode}; "
+            f"peak sigma_max: {peaks}>"
+        )
+
     @property
     def frd(self) -> control.FrequencyResponseData:
         """All four as one FRD: inputs ``r[i]``, ``wd[i]``; outputs ``e[i]``, ``u[i]``."""
@@ -311,12 +324,25 @@ class LoopResponse:
         )
 
 
+_REPR_CHANNELS = 4  # channels spelled out in a repr
+
+
+def _sigma_max(frd: control.FrequencyResponseData) -> np.ndarray:
+    """Largest singular value of an FRD at each of its frequencies."""
+    return np.linalg.norm(np.moveaxis(frd.frdata, -1, 0), 2, axis=(1, 2))
+
+
+def _range(w: np.ndarray) -> str:
+    """``"lo .. hi"`` of a frequency grid, for reprs."""
+    return f"{w[0]:.4g} .. {w[-1]:.4g}" if w.size else "empty"
+
+
 def _frd(data: np.ndarray, omega, inputs, outputs, name):
     return control.frd(np.moveaxis(data, 0, -1), omega, inputs=inputs, outputs=outputs, name=name)
 
 
 def loop_response(
-    plant: StochasticPlant,
+    plant: StochasticPlant | control.StateSpace,
     mrc: MRC,
     eid: EIDFilter,
     gains: Gains,
@@ -330,7 +356,8 @@ def loop_response(
     Parameters
     ----------
     plant, mrc, eid, gains
-        The loop.
+        The loop. ``plant`` may also be a ``control.StateSpace``, converted by
+        :func:`~eidmrc_toolbox.plant.as_plant` (no noise, ``B2 = B1``, ``Hf = 0``).
     omega : array_like, optional
         Positive increasing frequencies (rad/s); default :meth:`MRC.frequency_grid`
         (log-spaced plus every harmonic).
@@ -359,6 +386,7 @@ def loop_response(
     >>> bool(np.abs(resp.r_to_e.frdata).max() < 2e-3)
     True
     """
+    plant = as_plant(plant)  # a control.StateSpace is converted here
     k = _check(plant, mrc, eid, gains, tracking)
     w = mrc.frequency_grid() if omega is None else as_omega(omega)
     sys = cut_loop(plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid)
@@ -465,9 +493,26 @@ class HarmonicTracking:
     def __str__(self) -> str:
         return self.to_text()
 
+    def __repr__(self) -> str:
+        mode = "with EID" if self.with_eid else "without EID"
+        worst = int(np.argmax(self.error_norm)) if self.harmonics.size else None
+        err = (
+            f"max ||S_re|| {self.error_norm[worst]:.4g} at h = {self.harmonics[worst]}, "
+            f"max ||S_wde|| {self.disturbance_norm.max():.4g}; "
+            if worst is not None
+            else ""
+        )
+        return (
+            f"<HarmonicTracking {self.harmonics.size} harmonics, {self.tracking} tracking, "
+            f"{mode}; {err}max |ramp gain| {np.abs(self.ramp_gain).max():.4g}>"
+        )
+
+    def _repr_html_(self) -> str:
+        return "<pre>" + html.escape(self.to_text()) + "</pre>"
+
 
 def harmonic_tracking(
-    plant: StochasticPlant,
+    plant: StochasticPlant | control.StateSpace,
     mrc: MRC,
     eid: EIDFilter,
     gains: Gains,
@@ -500,6 +545,7 @@ def harmonic_tracking(
     >>> ht.channel_error.shape
     (2, 2)
     """
+    plant = as_plant(plant)  # a control.StateSpace is converted here
     k = _check(plant, mrc, eid, gains, tracking)
     h = _harmonic_numbers(harmonics)
     eps = 1e-6 * mrc.fundamental if epsilon is None else float(epsilon)
@@ -535,17 +581,37 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 class ChannelMargins:
     """Classical margins of one input channel, the other channels closed.
 
-    Conventions of ``control.stability_margins``: ``gain_margin`` is the
-    ``1/|L_i|`` at a phase crossover closest to 1 (in log), ``phase_margin``
-    (deg) the smallest in magnitude over the gain crossovers,
-    ``stability_margin`` the smallest ``|1 + L_i|``; the frequencies are where
-    they occur (rad/s; ``nan`` and ``inf`` margins when there is no crossing).
-    Crossings are located on the grid and refined on the exact loop (no
-    interpolation), so they are exact for every crossing the grid brackets.
-    ``phase_crossings`` and ``gain_crossings`` count them. ``delay_margin``
-    (s) is the smallest delay in this channel alone that puts a root on the
-    axis: ``min ((angle L_i - 180 deg) mod 360 deg) / w`` over the gain
-    crossovers (``inf`` without one).
+    Conventions of ``control.stability_margins``; the loop ``L_i`` is channel
+    ``i``'s loop gain with the other channels closed. Crossings are located on
+    the grid and refined on the exact loop (no interpolation), so they are
+    exact for every crossing the grid brackets.
+
+    Attributes
+    ----------
+    channel : int
+        Index ``i`` of the input channel.
+    gain_margin : float
+        ``1/|L_i|`` at the phase crossover closest to 1 (in log); ``inf``
+        without a phase crossover.
+    phase_margin : float
+        Phase margin (deg), the smallest in magnitude over the gain
+        crossovers; ``inf`` without a gain crossover.
+    stability_margin : float
+        The smallest ``|1 + L_i|`` on the grid (refined).
+    phase_crossover : float
+        Frequency (rad/s) of ``gain_margin``; ``nan`` without a phase crossover.
+    gain_crossover : float
+        Frequency (rad/s) of ``phase_margin``; ``nan`` without a gain crossover.
+    stability_margin_frequency : float
+        Frequency (rad/s) of ``stability_margin``.
+    phase_crossings : int
+        Number of phase crossovers (``angle L_i = 180 deg``) found.
+    gain_crossings : int
+        Number of gain crossovers (``|L_i| = 1``) found.
+    delay_margin : float, optional
+        The smallest delay (s) in this channel alone that puts a root on the
+        axis: ``min ((angle L_i - 180 deg) mod 360 deg) / w`` over the gain
+        crossovers (``inf`` without one).
     """
 
     channel: int
@@ -619,6 +685,90 @@ class LoopShape:
     input_delay_margin: float = np.inf
     input_delay_frequency: float = np.nan
     bandwidth_T: float = 0.0
+
+    # readable summaries -----------------------------------------------------
+    def _overview(self) -> list[tuple[str, str]]:
+        lo, hi = self.disk_gain_margin
+        return [
+            ("grid", f"{self.omega.size} frequencies, {_range(self.omega)} rad/s"),
+            (
+                "disk margin",
+                f"{self.disk_margin:.4g} at {self.disk_margin_frequency:.4g} rad/s "
+                f"(gain {lo:.4g} .. {hi:.4g}, phase +-{self.disk_phase_margin:.4g} deg)",
+            ),
+            ("peak |S|", f"{self.peak_S:.4g} at {self.peak_S_frequency:.4g} rad/s"),
+            ("peak |T|", f"{self.peak_T:.4g} at {self.peak_T_frequency:.4g} rad/s"),
+            (
+                "input delay margin",
+                f"{self.input_delay_margin:.4g} s at {self.input_delay_frequency:.4g} rad/s",
+            ),
+            ("T bandwidth", f"{self.bandwidth_T:.4g} rad/s"),
+        ]
+
+    def _channel_rows(self) -> list[tuple[str, ...]]:
+        return [
+            (
+                str(c.channel),
+                f"{c.gain_margin:.4g}",
+                f"{c.phase_crossover:.4g}",
+                f"{c.phase_margin:.4g}",
+                f"{c.gain_crossover:.4g}",
+                f"{c.delay_margin:.4g}",
+            )
+            for c in self.channels
+        ]
+
+    _CHANNEL_HEAD = (
+        "channel",
+        "gain margin",
+        "at (rad/s)",
+        "phase margin (deg)",
+        "at (rad/s)",
+        "delay margin (s)",
+    )
+
+    def summary(self) -> str:
+        """A printable table: grid, disk margin, peaks, delay margin, then per-channel margins.
+
+        Returns
+        -------
+        str
+        """
+        lines = ["LoopShape"] + [f"  {k:<18} {v}" for k, v in self._overview()]
+        rows = [self._CHANNEL_HEAD, *self._channel_rows()]
+        widths = [max(len(r[j]) for r in rows) for j in range(len(self._CHANNEL_HEAD))]
+        lines += [
+            "  " + "  ".join(f"{v:>{w}}" for v, w in zip(r, widths, strict=True)) for r in rows
+        ]
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        chans = "; ".join(
+            f"{c.channel}: GM {c.gain_margin:.4g}, PM {c.phase_margin:.4g} deg, "
+            f"DM {c.delay_margin:.4g} s"
+            for c in self.channels[:_REPR_CHANNELS]
+        )
+        more = ", ..." if len(self.channels) > _REPR_CHANNELS else ""
+        return (
+            f"<LoopShape {len(self.channels)} inputs, {self.omega.size} frequencies "
+            f"{_range(self.omega)} rad/s; disk margin {self.disk_margin:.4g} at "
+            f"{self.disk_margin_frequency:.4g} rad/s; peak |S| {self.peak_S:.4g} at "
+            f"{self.peak_S_frequency:.4g} rad/s; input delay margin "
+            f"{self.input_delay_margin:.4g} s; T bandwidth {self.bandwidth_T:.4g} rad/s; "
+            f"channels {chans}{more}>"
+        )
+
+    def _repr_html_(self) -> str:
+        meta = "".join(
+            f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>"
+            for k, v in self._overview()
+        )
+        head = "".join(f"<th>{html.escape(h)}</th>" for h in self._CHANNEL_HEAD)
+        chans = "".join(
+            "<tr>" + "".join(f"<td>{html.escape(v)}</td>" for v in r) + "</tr>"
+            for r in self._channel_rows()
+        )
+        return f"<b>LoopShape</b><table>{meta}</table><table><tr>{head}</tr>{chans}</table>"
 
     def margins(self) -> dict:
         """The margins as one flat, JSON-ready mapping (for reports and summaries).
@@ -930,7 +1080,7 @@ def _bandwidth(f, w: np.ndarray, sT: np.ndarray) -> float:
 
 
 def loop_shape(
-    plant: StochasticPlant,
+    plant: StochasticPlant | control.StateSpace,
     mrc: MRC,
     eid: EIDFilter,
     gains: Gains,
@@ -974,6 +1124,7 @@ def loop_shape(
     >>> ls.L.input_labels, len(ls.channels)
     (['up[0]', 'up[1]'], 2)
     """
+    plant = as_plant(plant)  # a control.StateSpace is converted here
     k = _check(plant, mrc, eid, gains, tracking)
     m, p = plant.m, plant.p
     sys = cut_loop(
