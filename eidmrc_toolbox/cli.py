@@ -37,6 +37,9 @@ __all__ = ["build_parser", "main"]
 
 EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_DESIGN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
+# reproduce.GAIN_SETS, repeated so that the CLI does not import the reproduction to parse
+REPRODUCE_GAIN_SETS = ["all", "both", "paper", "design", "margin"]
+
 
 def _version() -> str:
     try:
@@ -135,9 +138,10 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", required=True, type=Path, help="output folder (required)")
     rep.add_argument(
         "--gains",
-        choices=["both", "paper", "design"],
-        default="both",
-        help="gain sets to simulate (default: both)",
+        choices=REPRODUCE_GAIN_SETS,
+        default="all",
+        help="gain sets to run: paper, design (LMI), margin (Riccati), both (paper and design) "
+        "or all three (default: all)",
     )
     rep.add_argument(
         "--quick", action="store_true", help="20 s horizon, dt = 1e-3 (default: the paper's 60 s)"

@@ -22,6 +22,7 @@ from .closed_loop import closed_loop
 from .errors import InputError
 from .examples import f18
 from .gains import Gains
+from .loop_response import loop_shape
 from .plots.time import (
     plot_control,
     plot_disturbance_estimates,
@@ -38,7 +39,15 @@ __all__ = ["GAIN_SETS", "WINDOWS", "reproduce_f18", "window_summary"]
 
 #: Windows of the summary: before the disturbance, late in it, after it.
 WINDOWS = ((10.0, 15.0), (35.0, 45.0), (55.0, 60.0))
-GAIN_SETS = ("paper", "design", "both")
+GAIN_SETS = ("all", "both", "paper", "design", "margin")
+# which gain sets each choice of ``gains`` runs
+_SELECTED = {
+    "all": ("paper", "design", "margin"),
+    "both": ("paper", "design"),
+    "paper": ("paper",),
+    "design": ("design",),
+    "margin": ("margin",),
+}
 #: The estimation-error window: while the ramp disturbances act (15 < t <= 45).
 ESTIMATION_WINDOW = (16.0, 45.0)
 
@@ -113,10 +122,20 @@ def _stability(ex, gains: Gains, max_nodes: int) -> dict[str, Any]:
     }
 
 
-def _design(ex, design_kwargs: dict[str, Any]) -> tuple[Gains, dict[str, Any]]:
+def _margins(ex, gains: Gains) -> dict[str, Any]:
+    # at the plant input, exact delay, on the loop's own grid (loop_shape)
+    return loop_shape(ex.plant, ex.mrc, ex.eid, gains, tracking=ex.tracking).margins()
+
+
+def _design(
+    ex, design_kwargs: dict[str, Any], synthesis: str = "lmi"
+) -> tuple[Gains, dict[str, Any]]:
     from .design.designer import design_eid_mrc  # the designer pulls in cvxpy: import on use
 
-    kwargs = {**ex.paper_parameters.as_kwargs(), **design_kwargs}
+    if synthesis == "lmi":
+        kwargs = {**ex.paper_parameters.as_kwargs(), **design_kwargs}
+    else:  # the margin-aware synthesis has no LMI parameters
+        kwargs = {"synthesis": synthesis}
     res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, tracking=ex.tracking, **kwargs)
     info = {"parameters": {k: v for k, v in kwargs.items() if _jsonable(v)}}
     info.update(res.summary() if hasattr(res, "summary") else {})
@@ -142,7 +161,7 @@ def _save(cplt, path: Path, title: str) -> str:
 def reproduce_f18(
     out_dir: str | Path,
     *,
-    gains: str = "both",
+    gains: str = "all",
     quick: bool = False,
     dt: float | None = None,
     seed: int = 2019,
@@ -154,10 +173,13 @@ def reproduce_f18(
     Parameters
     ----------
     out_dir : str or Path
-        Created if missing. Per gain set a folder (``paper/``, ``design/``) with
+        Created if missing. Per gain set a folder (``paper/``, ``design/``, ``margin/``) with
         ``fig2_tracking_r1.png`` ... ``fig7_eid_vs_sdo.png``.
-    gains : {"both", "paper", "design"}
-        The paper's printed gains, the toolbox's own design, or both.
+    gains : {"all", "both", "paper", "design", "margin"}
+        Which gain sets to run: the paper's printed gains (``"paper"``), the
+        toolbox's LMI design (``"design"``), the margin-aware Riccati design
+        (``"margin"``, ``synthesis="riccati"``); ``"both"`` is paper and design,
+        ``"all"`` (default) the three side by side.
     quick : bool
         A 20 s horizon with ``dt = 1e-3`` (the disturbance starts at 15 s),
         for smoke tests; the full run is 60 s.
@@ -167,8 +189,8 @@ def reproduce_f18(
     seed : int
         Root seed; every run (with and without EID, SDO) sees the same Wiener path.
     design_kwargs : dict, optional
-        Extra keyword arguments of :func:`design_eid_mrc` (the paper's sigma,
-        rho, gamma, eps, beta are the defaults).
+        Extra keyword arguments of :func:`design_eid_mrc` for the LMI design
+        (the paper's sigma, rho, gamma, eps, beta are the defaults).
     progress : callable(str), optional
         Receives one line per stage.
 
@@ -182,7 +204,8 @@ def reproduce_f18(
     InputError
         Unknown ``gains`` value.
     InfeasibleDesignError, VerificationError
-        When the toolbox's design fails (only if ``gains`` includes ``"design"``).
+        When a toolbox design fails (only if ``gains`` includes ``"design"`` or
+        ``"margin"``).
     """
     if gains not in GAIN_SETS:
         raise InputError(f"gains must be one of {GAIN_SETS}; got {gains!r}", argument="gains")
@@ -193,15 +216,20 @@ def reproduce_f18(
     dt = (1e-3 if quick else 1e-4) if dt is None else dt
     ex = f18(t_final=t_final)
     sets: dict[str, tuple[Gains, dict[str, Any]]] = {}
-    if gains in ("paper", "both"):
+    chosen = _SELECTED[gains]
+    if "paper" in chosen:
         sets["paper"] = (ex.paper_gains, {"source": "printed in Section IV of the paper"})
-    if gains in ("design", "both"):
-        say("designing gains (Theorem 3.1, exact formulation)")
-        t0 = time.perf_counter()
-        g, info = _design(ex, dict(design_kwargs or {}))
-        info["source"] = "design_eid_mrc"
-        info["wall_time_s"] = time.perf_counter() - t0
-        sets["design"] = (g, info)
+    for label, synthesis, what in (
+        ("design", "lmi", "Theorem 3.1, exact formulation"),
+        ("margin", "riccati", "margin-aware Riccati synthesis"),
+    ):
+        if label in chosen:
+            say(f"designing gains ({what})")
+            t0 = time.perf_counter()
+            g, info = _design(ex, dict(design_kwargs or {}), synthesis)
+            info["source"] = f"design_eid_mrc(synthesis={synthesis!r})"
+            info["wall_time_s"] = time.perf_counter() - t0
+            sets[label] = (g, info)
 
     common: dict[str, Any] = {"dt": dt, "seed": seed, "n_paths": 1}
     est_window, B1 = _clip(ESTIMATION_WINDOW, t_final), ex.plant.B1
@@ -254,11 +282,12 @@ def reproduce_f18(
                 "Fig. 7: EID vs SDO disturbance estimates",
             ),
         ]
-        say(f"[{label}] stability analysis")
+        say(f"[{label}] stability analysis and margins")
         summary["gain_sets"][label] = {
             **info,
             "gains": g.as_dict(),
             "stability": _stability(ex, g, max_nodes=200 if quick else 1200),
+            "margins": _margins(ex, g),
             "tracking_error": {
                 "with_eid": window_summary(with_eid, WINDOWS),
                 "without_eid": window_summary(without, WINDOWS),
