@@ -390,6 +390,17 @@ class DesignResult:
         )
 
 
+def _raise_if_failed(result: DesignResult, what: str) -> None:
+    """Raise ``VerificationError`` for a failed result unless ``raise_on_failure=False``."""
+    if result.status == "failed" and result.options.raise_on_failure:
+        assert result.verification is not None
+        raise VerificationError(
+            f"{what} failed verification: "
+            + "; ".join(result.verification.reasons)
+            + ". (raise_on_failure=False returns the failed result for inspection.)"
+        )
+
+
 def _json_ready(value: Any) -> Any:
     """Tuples to lists, non-finite floats to strings, recursively."""
     if isinstance(value, dict):
@@ -619,13 +630,7 @@ class Designer:
             status=status,
             options=opts,
         )
-        if status == "failed" and opts.raise_on_failure:
-            assert report is not None
-            raise VerificationError(
-                "the designed gains failed verification: "
-                + "; ".join(report.reasons)
-                + ". (raise_on_failure=False returns the failed result for inspection.)"
-            )
+        _raise_if_failed(result, "the designed gains")
         return result
 
     def design(self) -> DesignResult:
@@ -936,11 +941,5 @@ def _design_riccati(
         status=status,
         options=opts,
     )
-    if status == "failed" and opts.raise_on_failure:
-        assert report is not None
-        raise VerificationError(
-            "the Riccati gains failed verification: "
-            + "; ".join(report.reasons)
-            + ". (raise_on_failure=False returns the failed result for inspection.)"
-        )
+    _raise_if_failed(result, "the Riccati gains")
     return result
