@@ -30,6 +30,7 @@ import numpy as np
 
 from ._validation import as_positive_scalar
 from .divergence import check_block
+from .engines import check_engine
 from .errors import InputError
 from .integrators import METHODS, Discretisation, LinearDelaySDE, integrate_blocks
 from .workload import check_step_count, check_workload, simulation_workload
@@ -74,6 +75,9 @@ class RunOptions:
         Paths integrated together per chunk, at least 1.
     noise : bool
         Keep the diffusion term (``False``: deterministic run).
+    engine : str
+        Block engine (:data:`~eidmrc_toolbox.engines.ENGINES`); ``"auto"``
+        picks the fastest available. Engines agree to rounding.
     executor : concurrent.futures.Executor, optional
         Runs the chunks; ``None`` runs them serially. Not compared.
     progress : callable, optional
@@ -89,6 +93,7 @@ class RunOptions:
     record_every: int
     chunk_size: int
     noise: bool
+    engine: str = "auto"
     executor: Executor | None = field(default=None, compare=False)
     progress: Callable[[float], None] | None = field(default=None, compare=False)
 
@@ -172,6 +177,7 @@ def run_options(
     record_every=None,
     chunk_size=DEFAULT_CHUNK_SIZE,
     noise: bool = True,
+    engine: str = "auto",
     executor=None,
     progress=None,
 ) -> RunOptions:
@@ -198,6 +204,9 @@ def run_options(
         Paths integrated together per chunk, at least 1.
     noise : bool
         Keep the diffusion term (``False``: deterministic run).
+    engine : str
+        Block engine, one of :data:`~eidmrc_toolbox.engines.ENGINES`
+        (``"auto"``: the fastest available).
     executor : concurrent.futures.Executor, optional
         Runs the chunks; ``None`` runs them serially.
     progress : bool or callable, optional
@@ -214,7 +223,7 @@ def run_options(
     ------
     InputError
         A non-positive or non-finite ``dt``/``t_final``, ``dt > t_final``, an
-        unknown method, non-integer counts, a bad seed, an ``executor`` that
+        unknown method or engine, non-integer counts, a bad seed, an ``executor`` that
         is not a :class:`concurrent.futures.Executor`, a bad ``progress``.
     """
     dt = as_positive_scalar("dt", dt)
@@ -252,6 +261,7 @@ def run_options(
         record_every=record_every,
         chunk_size=_positive_int("chunk_size", chunk_size),
         noise=bool(noise),
+        engine=check_engine(engine),
         executor=executor,
         progress=_progress_callback(progress, n_paths),
     )
@@ -357,6 +367,7 @@ class _Job:
     moments: tuple  # fields whose mean / M2 over the chunk's paths are kept
     windows: tuple  # ((start, stop), ...) for full-resolution window statistics
     window_fields: tuple
+    engine: str = "auto"
 
 
 def _path_seeds(job: _Job, start: int, stop: int) -> list[np.random.SeedSequence]:
@@ -387,7 +398,10 @@ def _run_chunk(job: _Job, start: int, stop: int, on_block=None) -> dict:
     peak = {k: np.zeros((nw, dims[k], n_paths)) for k in job.window_fields}
     count = np.zeros(nw, dtype=np.int64)
     seeds = _path_seeds(job, start, stop)
-    for n0, Z, g in integrate_blocks(job.system, job.disc, job.n_steps, seeds, on_block=on_block):
+    blocks = integrate_blocks(
+        job.system, job.disc, job.n_steps, seeds, engine=job.engine, on_block=on_block
+    )
+    for n0, Z, g in blocks:
         check_block(Z, n0, dt, start)  # once per block: growth and NaN persist
         first = 0 if n0 == 0 else 1  # each step once: Z[0] is the previous block's last
         j = n0 + np.arange(first, Z.shape[0])
@@ -494,6 +508,7 @@ def make_job(
         moments=tuple(moments),
         windows=tuple(windows),
         window_fields=tuple(window_fields),
+        engine=opts.engine,
     )
 
 

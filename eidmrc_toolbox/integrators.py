@@ -91,9 +91,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-from scipy.linalg.blas import dgemm
 
 from ._validation import frozen_array
+from .engines import select_engine
 from .errors import DimensionError, InputError, StepSizeWarning
 from .plant import LinearStateCoupling
 from .signals import Signal, evaluate, evaluate_limit
@@ -565,30 +565,6 @@ class _DelayLine:
                 slots[np.abs(rel[1:]) <= _INTEGER_TOL * self.D, kd:] = 0.0
 
 
-def _make_gemm() -> Callable[[np.ndarray, np.ndarray, float, np.ndarray], None]:
-    """``gemm(a, b, beta, c)``: ``c[:] = a @ b + beta c`` in place, for F-contiguous arrays.
-
-    SciPy's ``dgemm(overwrite_c=1)`` writes into ``c`` without a temporary;
-    should a SciPy build copy ``c`` instead, fall back to numpy.
-    """
-    probe = np.ones((3, 2))
-    dgemm(1.0, np.ones((2, 2), order="F"), np.ones((3, 2)).T, 1.0, probe.T, overwrite_c=1)
-    if np.all(probe == 3.0):
-
-        def gemm(a, b, beta, c):
-            dgemm(1.0, a, b, beta, c, overwrite_c=1)
-    else:  # pragma: no cover - depends on the SciPy build
-
-        def gemm(a, b, beta, c):
-            c *= beta
-            c += a @ b
-
-    return gemm
-
-
-_gemm = _make_gemm()
-
-
 class _Noise:
     """Standard normals, ``rank`` per step, path ``i`` from its own generator, in blocks of steps.
 
@@ -635,6 +611,7 @@ def integrate_blocks(
     n_steps: int,
     seeds: list[np.random.SeedSequence],
     *,
+    engine: str = "auto",
     on_block: Callable[[int], None] | None = None,
 ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
     """Integrate one chunk of paths, yielding blocks of consecutive states.
@@ -649,8 +626,9 @@ def integrate_blocks(
     advances every path, noise, held inputs and delayed outputs included,
     writing the next slot's state in place. What does not depend on the
     current state (inputs, delayed outputs, normals) is filled in
-    for a whole block at once. Two calls per step (a multiply and a
-    ``dgemm``), no allocation.
+    for a whole block at once; the recurrence itself is left to a block
+    engine (:mod:`eidmrc_toolbox.engines`). With an explicit nonlinearity
+    the NumPy loop engine advances one step at a time between its calls.
 
     Parameters
     ----------
@@ -664,6 +642,9 @@ def integrate_blocks(
         One seed per path of the chunk; path ``i`` draws its normals
         from a generator seeded by ``seeds[i]``. ``len(seeds)`` is the number
         of paths.
+    engine : str
+        Block engine (:data:`~eidmrc_toolbox.engines.ENGINES`); ``"auto"``
+        picks the fastest available one.
     on_block : callable, optional
         ``on_block(steps_done)``, called after each block (progress reports).
 
@@ -685,7 +666,7 @@ def integrate_blocks(
     """
     n_paths, N, dt = len(seeds), system.order, disc.dt
     cols = disc.noise_cols
-    nc, rank = cols.stop - cols.start, disc.noise_rank
+    rank = disc.noise_rank
     nw = disc.noise_rows
     delay = _DelayLine(system, disc, n_paths, n_steps) if system.delay is not None else None
     nd = 0 if delay is None else delay.rows
@@ -710,6 +691,7 @@ def integrate_blocks(
             assert disc.D0_start is not None and disc.D1_start is not None
             start_step = delay.start_step
             start_hold = np.hstack([disc.D0_start, disc.D1_start])
+    eta: np.ndarray | None = None
     if nw:
         noise = _Noise(seeds, rank)
         eta = np.empty((block, rank, n_paths))
@@ -720,6 +702,9 @@ def integrate_blocks(
         nh = system.Bh.shape[1]
         H0 = disc.H0
         hbuf = np.empty((N, n_paths))
+        advance = select_engine("loop", n_paths)  # h(t, z) is Python: step by step
+    else:
+        advance = select_engine(engine, n_paths)
     for n0 in range(0, n_steps, block):
         b = min(block, n_steps - n0)
         t = (n0 + np.arange(b + 1)) * dt
@@ -733,15 +718,15 @@ def integrate_blocks(
             W[s_split, :, N + nw + 1 :] = start_hold
         if delay is not None:
             delay.fill(n0, b, Z[:b, N + nw + 1 :])
-        if nw:
+        if eta is not None:
             noise.take(eta[:b])
-        for s in range(b):
-            z = Z[s]
-            if nw:
-                np.multiply(z[None, cols], eta[s, :, None], out=z[N : N + nw].reshape(rank, nc, -1))
-            _gemm(z.T, W[s].T, 0.0, Z[s + 1, :N].T)
-            if nl is not None:
-                h = _check_nonlinearity_output(nl(t[s], z[:nh].T), (n_paths, nh))
+        if nl is None:
+            advance(Z, W, eta, b, N, cols, rank)
+        else:
+            for s in range(b):
+                e_s = None if eta is None else eta[s : s + 1]
+                advance(Z[s : s + 2], W[s : s + 1], e_s, 1, N, cols, rank)
+                h = _check_nonlinearity_output(nl(t[s], Z[s, :nh].T), (n_paths, nh))
                 np.matmul(H0, h.T, out=hbuf)
                 Z[s + 1, :N] += hbuf
         if 0 <= s_split < b:

@@ -256,6 +256,7 @@ def simulate_sdo(
     method: str = "exponential",
     record_every: int | None = None,
     noise: bool = True,
+    engine: str = "auto",
     chunk_size: int = DEFAULT_CHUNK_SIZE,
     executor=None,
     progress=None,
@@ -290,6 +291,9 @@ def simulate_sdo(
         Keep every ``record_every``-th step (default: about 6000 samples).
     noise : bool
         ``False`` drops the diffusion ``AS x dw`` (deterministic run).
+    engine : str
+        Block engine (:data:`~eidmrc_toolbox.engines.ENGINES`): ``"auto"``
+        (default) picks the fastest available; engines agree to rounding.
     chunk_size, executor, progress
         As for :func:`~eidmrc_toolbox.simulate.simulate`.
 
@@ -323,6 +327,7 @@ def simulate_sdo(
         record_every=record_every,
         chunk_size=chunk_size,
         noise=noise,
+        engine=engine,
         executor=executor,
         progress=progress,
     )

@@ -179,6 +179,7 @@ def simulate(
     method: str = "exponential",
     record_every: int | None = None,
     noise: bool = True,
+    engine: str = "auto",
     chunk_size: int = DEFAULT_CHUNK_SIZE,
     executor=None,
     progress=None,
@@ -213,6 +214,9 @@ def simulate(
         Keep every ``record_every``-th step (default: about 6000 samples).
     noise : bool
         ``False`` drops the diffusion ``AS x dw`` (deterministic run).
+    engine : str
+        Block engine (:data:`~eidmrc_toolbox.engines.ENGINES`): ``"auto"``
+        (default) picks the fastest available; engines agree to rounding.
     chunk_size : int
         Paths per chunk (memory: the delay line holds ``P/dt x chunk x k`` floats).
         Results do not depend on it, up to BLAS rounding.
@@ -258,6 +262,7 @@ def simulate(
             record_every=record_every,
             chunk_size=chunk_size,
             noise=noise,
+            engine=engine,
             executor=executor,
             progress=progress,
         ),
@@ -305,6 +310,7 @@ def simulate_ensemble(
     method: str = "exponential",
     record_every: int | None = None,
     noise: bool = True,
+    engine: str = "auto",
     windows=(),
     fields=("x", "e", "u", "w_hat", "ye"),
     quantile_fields=("e",),
@@ -326,7 +332,7 @@ def simulate_ensemble(
 
     Parameters
     ----------
-    scenario, gains, eid, t_final, dt, n_paths, seed, method, record_every, noise,
+    scenario, gains, eid, t_final, dt, n_paths, seed, method, record_every, noise, engine,
     chunk_size, executor, progress
         As for :func:`simulate`.
     windows : sequence of (start, stop)
@@ -389,6 +395,7 @@ def simulate_ensemble(
             record_every=record_every,
             chunk_size=chunk_size,
             noise=noise,
+            engine=engine,
             executor=executor,
             progress=progress,
         ),

@@ -118,6 +118,7 @@ def run_ensemble(
     method: str = "exponential",
     record_every: int | None = None,
     noise: bool = True,
+    engine: str = "auto",
     windows=(),
     fields=("x", "e", "u"),
     window_fields=("e",),
@@ -131,7 +132,7 @@ def run_ensemble(
 
     Parameters
     ----------
-    scenario, gains, eid, t_final, dt, seed, method, record_every, noise, windows
+    scenario, gains, eid, t_final, dt, seed, method, record_every, noise, engine, windows
         As for :func:`~eidmrc_toolbox.simulate.simulate_ensemble`. Path ``i``
         draws its noise from ``SeedSequence(entropy, spawn_key=(i,))`` whatever
         the block size or executor.
@@ -194,6 +195,7 @@ def run_ensemble(
         record_every=record_every,
         chunk_size=block_size,
         noise=noise,
+        engine=engine,
     )
     fields = _names("fields", fields, system.outputs)
     window_fields = _names("window_fields", window_fields, system.outputs)

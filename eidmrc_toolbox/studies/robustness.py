@@ -536,6 +536,7 @@ def robustness_study(
     paths_per_sample: int = 1,
     method: str = "exponential",
     noise: bool = True,
+    engine: str = "auto",
     simulate_stable: bool = True,
     spectrum: str = "uncertified",
     max_nodes: int = 300,
@@ -562,7 +563,7 @@ def robustness_study(
         Loop with or without EID compensation.
     windows : sequence of (start, stop)
         Windows of the RMS/peak tracking error; empty: stability only.
-    t_final, dt, method, noise : as for :func:`~eidmrc_toolbox.simulate.simulate_ensemble`
+    t_final, dt, method, noise, engine : as for :func:`~eidmrc_toolbox.simulate.simulate_ensemble`
         Simulation of each stable sample (``t_final`` defaults to the scenario's).
     paths_per_sample : int
         Noise paths per sample.
@@ -639,6 +640,7 @@ def robustness_study(
         seed=seed,
         chunk_size=block_size,
         noise=noise,
+        engine=engine,
     )
     wins = check_windows(windows, opts)
     job = _StudyJob(
@@ -653,6 +655,7 @@ def robustness_study(
             dt=opts.dt,
             method=method,
             noise=opts.noise,
+            engine=opts.engine,
             n_paths=int(paths_per_sample),
             record_every=opts.n_steps,
             chunk_size=int(paths_per_sample),

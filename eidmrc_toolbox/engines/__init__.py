@@ -1,0 +1,88 @@
+"""Block engines: how a block of steps of a linear delay SDE is advanced.
+
+:func:`~eidmrc_toolbox.integrators.integrate_blocks` prepares, for a block of
+``b`` steps, everything that does not depend on the current state (step
+matrices with the held inputs, delayed outputs, normals) and hands the
+recurrence itself to an engine. Every engine computes the same recurrence::
+
+    Z[s+1, :N] = W[s] @ Z[s]        for s = 0 .. b-1,
+
+where ``Z[s]`` (K, paths) is step ``s``'s slot ``[z; z_w η_1; ..; z_w η_r; 1;
+delayed values]``: the engine writes the noise products
+``Z[s, N:N+nw] = (z[s, cols] η[s, j])_j`` (``nw = rank * width(cols)``,
+block ``j`` of ``width(cols)`` rows multiplies normal ``j``) before the
+product. Engines differ only in how they evaluate it, so their results agree
+to rounding (see each engine's module for its bound).
+
+Engines
+-------
+``"loop"``
+    :mod:`~eidmrc_toolbox.engines.loop`: one BLAS ``dgemm`` per step over all
+    paths (NumPy/SciPy only). Best for many paths.
+``"auto"``
+    The fastest engine available for the run (:func:`select_engine`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["ENGINES", "BlockAdvance", "check_engine", "select_engine"]
+
+#: ``advance(Z, W, eta, b, N, cols, rank)``; ``eta`` is ``None`` without noise.
+BlockAdvance = Callable[[np.ndarray, np.ndarray, "np.ndarray | None", int, int, slice, int], None]
+
+ENGINES = ("auto", "loop")
+
+
+def check_engine(engine: str) -> str:
+    """Validate an engine name.
+
+    Parameters
+    ----------
+    engine : str
+        One of :data:`ENGINES`.
+
+    Returns
+    -------
+    str
+        ``engine``.
+
+    Raises
+    ------
+    InputError
+        ``engine`` is not a known engine name.
+    """
+    if engine not in ENGINES:
+        raise InputError(f"engine must be one of {ENGINES}; got {engine!r}", argument="engine")
+    return engine
+
+
+def select_engine(engine: str, n_paths: int) -> BlockAdvance:
+    """The block-advance function of ``engine`` for a chunk of ``n_paths`` paths.
+
+    Parameters
+    ----------
+    engine : str
+        One of :data:`ENGINES`; ``"auto"`` picks the fastest available.
+    n_paths : int
+        Paths integrated together.
+
+    Returns
+    -------
+    callable
+        ``advance(Z, W, eta, b, N, cols, rank)`` (see the module docstring).
+
+    Raises
+    ------
+    InputError
+        Unknown engine.
+    """
+    check_engine(engine)
+    from .loop import advance_block
+
+    return advance_block
