@@ -15,17 +15,18 @@ systems with aperiodic disturbances" (F-18 example) on python-control and cvxpy:
 * plots in :mod:`eidmrc_toolbox.plots`, the F-18 scenario in
   :mod:`eidmrc_toolbox.examples`, the ``eidmrc`` command line.
 
-The designer needs cvxpy, whose import takes about a second; its names are
-imported on first use.
+Every name but the errors is imported on first use (PEP 562), so that
+``import eidmrc_toolbox`` and the ``eidmrc`` command line start without
+python-control, scipy.signal, cvxpy or matplotlib (about 2 s of imports).
 """
 
 from __future__ import annotations
 
 import importlib
+import sys
+import types
+from typing import TYPE_CHECKING, Any
 
-from .closed_loop import ClosedLoop, augmented_matrices, closed_loop
-from .eid import EIDFilter, eid_estimator
-from .ensemble import EnsembleStatistics
 from .errors import (
     ConvergenceError,
     DimensionError,
@@ -36,36 +37,56 @@ from .errors import (
     StepSizeWarning,
     VerificationError,
 )
-from .frequency import CutoffTradeoff, HarmonicPrecision, cutoff_tradeoff, harmonic_precision
-from .gains import DesignParameters, Gains
-from .loop_response import harmonic_tracking, loop_response, loop_shape
-from .mrc import MRC, pade_order, pade_validity
-from .plant import LinearStateCoupling, StochasticPlant
-from .results import SimulationResult
-from .scenario import Scenario
-from .sdo import SDOParameters, SDOResult, simulate_sdo
-from .signals import Constant, Ramp, Signal, Sinusoid, Stack, Zero
-from .simulate import simulate, simulate_ensemble
-from .spectrum import DelaySpectrum, delay_independent_check, delay_spectrum, spectral_abscissa
+
+if TYPE_CHECKING:  # what the lazy table below resolves to, for mypy and IDEs
+    from .closed_loop import ClosedLoop, augmented_matrices, closed_loop
+    from .design.certificate import Certificate
+    from .design.cutoff import CutoffSelection, select_cutoff, sweep_cutoff
+    from .design.designer import DesignResult, design_eid_mrc
+    from .design.options import DesignOptions
+    from .design.verification import LoopStability, VerificationReport, verify
+    from .eid import EIDFilter, eid_estimator
+    from .ensemble import EnsembleStatistics
+    from .frequency import CutoffTradeoff, HarmonicPrecision, cutoff_tradeoff, harmonic_precision
+    from .gains import DesignParameters, Gains
+    from .loop_response import harmonic_tracking, loop_response, loop_shape
+    from .mrc import MRC, pade_order, pade_validity
+    from .plant import LinearStateCoupling, StochasticPlant
+    from .results import SimulationResult
+    from .scenario import Scenario
+    from .sdo import SDOParameters, SDOResult, simulate_sdo
+    from .signals import Constant, Ramp, Signal, Sinusoid, Stack, Zero
+    from .simulate import simulate, simulate_ensemble
+    from .spectrum import DelaySpectrum, delay_independent_check, delay_spectrum, spectral_abscissa
 
 __version__ = "0.2.0"  # the only place the version is written (pyproject reads it)
 
-# name -> module, imported on first attribute access (PEP 562)
-_LAZY = {
-    "design_eid_mrc": "design.designer",
-    "DesignOptions": "design.options",
-    "DesignResult": "design.designer",
-    "Certificate": "design.certificate",
-    "verify": "design.verification",
-    "VerificationReport": "design.verification",
-    "LoopStability": "design.verification",
-    "select_cutoff": "design.cutoff",
-    "sweep_cutoff": "design.cutoff",
-    "CutoffSelection": "design.cutoff",
+# submodule -> its public names, imported on first attribute access (PEP 562)
+_SUBMODULES = {
+    "closed_loop": ("ClosedLoop", "augmented_matrices", "closed_loop"),
+    "design.certificate": ("Certificate",),
+    "design.cutoff": ("CutoffSelection", "select_cutoff", "sweep_cutoff"),
+    "design.designer": ("DesignResult", "design_eid_mrc"),
+    "design.options": ("DesignOptions",),
+    "design.verification": ("LoopStability", "VerificationReport", "verify"),
+    "eid": ("EIDFilter", "eid_estimator"),
+    "ensemble": ("EnsembleStatistics",),
+    "frequency": ("CutoffTradeoff", "HarmonicPrecision", "cutoff_tradeoff", "harmonic_precision"),
+    "gains": ("DesignParameters", "Gains"),
+    "loop_response": ("harmonic_tracking", "loop_response", "loop_shape"),
+    "mrc": ("MRC", "pade_order", "pade_validity"),
+    "plant": ("LinearStateCoupling", "StochasticPlant"),
+    "results": ("SimulationResult",),
+    "scenario": ("Scenario",),
+    "sdo": ("SDOParameters", "SDOResult", "simulate_sdo"),
+    "signals": ("Constant", "Ramp", "Signal", "Sinusoid", "Stack", "Zero"),
+    "simulate": ("simulate", "simulate_ensemble"),
+    "spectrum": ("DelaySpectrum", "delay_independent_check", "delay_spectrum", "spectral_abscissa"),
 }
+_LAZY = {name: module for module, names in _SUBMODULES.items() for name in names}
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     if name in _LAZY:
         value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
         globals()[name] = value
@@ -73,8 +94,26 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_LAZY))
+
+
+class _Package(types.ModuleType):
+    """The package module, keeping its public functions over same-named submodules.
+
+    Importing a submodule binds it as an attribute of the package, so without
+    this guard ``eidmrc_toolbox.simulate`` would turn from the function into the
+    module ``eidmrc_toolbox.simulate`` once anything imported that module
+    (likewise ``closed_loop`` and ``loop_response``).
+    """
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name in _LAZY and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
 
 
 __all__ = [

@@ -24,21 +24,25 @@ import tempfile
 from collections.abc import Iterator
 from importlib import metadata
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
-from .config import ConfigError, ScenarioConfig, load_config, load_gains, scenario_to_toml
 from .errors import EidMrcError, InfeasibleDesignError, InputError, VerificationError
-from .gains import Gains
-from .integrators import METHODS
+
+if TYPE_CHECKING:
+    from .config import ScenarioConfig
+    from .gains import Gains
 
 __all__ = ["build_parser", "main"]
 
 EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_DESIGN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
-# reproduce.GAIN_SETS, repeated so that the CLI does not import the reproduction to parse
-REPRODUCE_GAIN_SETS = ["all", "both", "paper", "design", "margin"]
+# The parser is built from these copies, and the commands import the toolbox inside, so
+# that `eidmrc --help` loads neither python-control nor cvxpy nor matplotlib
+# (tests/test_cli.py checks that the copies match the originals).
+REPRODUCE_GAIN_SETS = ["all", "both", "paper", "design", "margin"]  # reproduce.GAIN_SETS
+SIMULATION_METHODS = ["exponential", "exponential-euler", "euler"]  # integrators.METHODS
 
 
 def _version() -> str:
@@ -195,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument(
         "--method",
-        choices=list(METHODS),
+        choices=SIMULATION_METHODS,
         default="exponential",
         help="integration method (default: exponential, exact noise statistics at any step)",
     )
@@ -303,6 +307,8 @@ class _Out:
 # ----------------------------------------------------------------- commands --
 def _load(args) -> tuple[ScenarioConfig, Any]:
     """The scenario of a command: a file, or a built-in example (with its extras)."""
+    from .config import ScenarioConfig, load_config
+
     if (args.scenario is None) == (args.example is None):
         raise InputError("give either a scenario file or --example f18", argument="scenario")
     if args.example:
@@ -314,6 +320,8 @@ def _load(args) -> tuple[ScenarioConfig, Any]:
 
 
 def _read_gains(spec: str, example) -> Gains:
+    from .config import load_gains
+
     if spec == "paper":
         if example is None:
             raise InputError("--gains paper needs --example", argument="gains")
@@ -454,6 +462,7 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_example_config(args) -> int:
+    from .config import scenario_to_toml
     from .examples import f18
 
     ex = f18()
@@ -498,7 +507,7 @@ def main(argv: list[str] | None = None) -> int:
     except (InfeasibleDesignError, VerificationError) as exc:
         print(f"eidmrc: design failed: {_one_line(exc)}", file=sys.stderr)
         return EXIT_DESIGN
-    except (InputError, ConfigError) as exc:
+    except InputError as exc:  # config.ConfigError too
         print(f"eidmrc: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_INPUT
     except OSError as exc:  # the file system: permissions, full disk, a vanished folder

@@ -33,13 +33,14 @@ import json
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .config import ConfigError
 from .errors import InputError
-from .scenario import Scenario
+
+if TYPE_CHECKING:
+    from .scenario import Scenario
 
 __all__ = ["add_subcommands"]
 
@@ -224,6 +225,8 @@ def _cmd_ensemble(args) -> int:
 
 
 def _read_study(path: Path) -> dict:
+    from .config import ConfigError
+
     if sys.version_info >= (3, 11):
         import tomllib
     else:  # pragma: no cover
@@ -255,7 +258,7 @@ def _read_study(path: Path) -> dict:
 
 def _cmd_study(args) -> int:
     from .cli import _read_gains
-    from .config import load_config
+    from .config import ConfigError, load_config
 
     data = _read_study(args.file)
     study: dict = dict(data["study"])
@@ -293,6 +296,8 @@ def _cmd_study(args) -> int:
 
 def _robustness(scenario, gains, uncertainty: dict, windows, executor, args, study) -> dict:
     import matplotlib
+
+    from .config import ConfigError
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -155,6 +155,15 @@ def test_infeasible_design_exits_3(tmp_path, capsys):
     assert "design failed" in capsys.readouterr().err
 
 
+def test_parser_copies_match_the_modules_they_stand_for():
+    from eidmrc_toolbox.cli import REPRODUCE_GAIN_SETS, SIMULATION_METHODS
+    from eidmrc_toolbox.integrators import METHODS
+    from eidmrc_toolbox.reproduce import GAIN_SETS
+
+    assert SIMULATION_METHODS == list(METHODS)
+    assert REPRODUCE_GAIN_SETS == list(GAIN_SETS)
+
+
 def test_console_entry_point_runs(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out

@@ -90,3 +90,74 @@ def test_the_checker_sees_an_app_import():
 def test_typed_package_with_one_version():
     assert (PACKAGE / "py.typed").is_file()
     assert importlib.metadata.version("eidmrc-toolbox") == eidmrc_toolbox.__version__
+
+
+HEAVY = ("control", "cvxpy", "matplotlib", "scipy.signal", "dask", "numba")
+
+
+def _heavy_modules_after(code: str) -> list[str]:
+    """The heavy modules a fresh interpreter has loaded after running ``code``."""
+    report = f"import sys; print(','.join(m for m in {HEAVY!r} if m in sys.modules))"
+    done = subprocess.run(
+        [sys.executable, "-c", f"{code}\n{report}"], capture_output=True, text=True, check=True
+    )
+    last_line = done.stdout.rstrip("\n").rsplit("\n", 1)[-1]
+    return [m for m in last_line.split(",") if m]
+
+
+def test_import_loads_no_heavy_module():
+    assert _heavy_modules_after("import eidmrc_toolbox") == []
+    # and the first use of a name does load what it needs (the check can see a module)
+    assert "control" in _heavy_modules_after("import eidmrc_toolbox; eidmrc_toolbox.closed_loop")
+
+
+def test_command_line_help_and_version_load_no_heavy_module():
+    code = (
+        "import contextlib, io\n"
+        "from eidmrc_toolbox.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    codes = [main(['--help']), main(['--version'])]\n"
+        "    codes += [main([c, '--help']) for c in ('reproduce', 'design', 'simulate',\n"
+        "              'check', 'example-config', 'ensemble', 'study')]\n"
+        "assert codes == [0] * 9, codes\n"
+    )
+    assert _heavy_modules_after(code) == []
+
+
+def test_functions_named_like_their_modules_survive_the_module_import():
+    # importing eidmrc_toolbox.simulate binds the module as the package's attribute
+    # `simulate`, which must stay the function (as with the former eager imports)
+    code = (
+        "import types, eidmrc_toolbox as e\n"
+        "import eidmrc_toolbox.simulate, eidmrc_toolbox.closed_loop, eidmrc_toolbox.loop_response\n"
+        "names = ('simulate', 'closed_loop', 'loop_response')\n"
+        "print(all(isinstance(getattr(e, n), types.FunctionType) for n in names))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "True"
+    assert eidmrc_toolbox.simulate is sys.modules["eidmrc_toolbox.simulate"].simulate
+
+
+def test_lazy_table_matches_the_type_checking_imports_and_all():
+    """mypy and IDEs read the ``if TYPE_CHECKING:`` imports, the package ``_SUBMODULES``."""
+    tree = ast.parse((PACKAGE / "__init__.py").read_text(encoding="utf-8"))
+    guarded = next(
+        n
+        for n in tree.body
+        if isinstance(n, ast.If) and getattr(n.test, "id", "") == "TYPE_CHECKING"
+    )
+    typed = {
+        a.name: node.module
+        for node in guarded.body
+        if isinstance(node, ast.ImportFrom)
+        for a in node.names
+    }
+    assert typed == eidmrc_toolbox._LAZY
+    eager = {
+        a.name
+        for node in tree.body
+        if isinstance(node, ast.ImportFrom) and node.module == "errors"
+        for a in node.names
+    }
+    assert set(eidmrc_toolbox.__all__) == set(typed) | eager
+    assert len(eidmrc_toolbox.__all__) == len(set(eidmrc_toolbox.__all__))
