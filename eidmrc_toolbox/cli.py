@@ -421,7 +421,7 @@ def _cmd_simulate(args) -> int:
             ("control", plot_control),
         ):
             fig = fn(res).figure
-            fig.savefig(stage / f"{name}.png", dpi=110, bbox_inches="tight")
+            fig.savefig(stage / f"{name}.png", dpi=110)  # laid out by the figure's engine
             plt.close(fig)
     _Out(args.quiet)(f"wrote simulation.npz, summary.json and plots to {args.out}")
     return EXIT_OK

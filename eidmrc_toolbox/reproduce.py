@@ -4,14 +4,16 @@
 uses the paper's), simulates the loop with and without EID and the SDO
 baseline on the same Wiener paths, writes the figures as PNG and returns (and
 writes) a summary: RMS and peak tracking errors per window, estimation errors
-of EID and SDO, and the stability figures of each gain set.
+of EID and SDO, and the stability figures of each gain set. Each thing is
+computed once: a designed gain set's margins come from its verification.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -129,7 +131,8 @@ def _margins(ex, gains: Gains) -> dict[str, Any]:
 
 def _design(
     ex, design_kwargs: dict[str, Any], synthesis: str = "lmi"
-) -> tuple[Gains, dict[str, Any]]:
+) -> tuple[Gains, dict[str, Any], dict[str, Any] | None]:
+    """The gains, the design's digest and the margins its verification computed (or None)."""
     from .design.designer import design_eid_mrc  # the designer pulls in cvxpy: import on use
 
     if synthesis == "lmi":
@@ -139,7 +142,9 @@ def _design(
     res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, tracking=ex.tracking, **kwargs)
     info = {"parameters": {k: v for k, v in kwargs.items() if _jsonable(v)}}
     info.update(res.summary() if hasattr(res, "summary") else {})
-    return res.gains, info
+    # the verification's margins are input_margins(), i.e. _margins() on the same loop
+    margins = None if res.verification is None else res.verification.margins
+    return res.gains, info, margins
 
 
 def _jsonable(v) -> bool:
@@ -150,12 +155,61 @@ def _jsonable(v) -> bool:
     return True
 
 
+class _PhaseClock:
+    """Wall time per phase of the reproduction, summed over the gain sets."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    @contextlib.contextmanager
+    def __call__(self, phase: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[phase] = self.seconds.get(phase, 0.0) + time.perf_counter() - t0
+
+
 def _save(cplt, path: Path, title: str) -> str:
     fig = cplt.figure
     fig.suptitle(title)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    # the figure's constrained layout already fits labels, legends and the title:
+    # bbox_inches="tight" would lay it out again (twice) for the same picture
+    fig.savefig(path, dpi=110)
     plt.close(fig)  # the plots are pyplot figures (inline in notebooks)
     return path.name
+
+
+def _figures(folder: Path, runs: dict[str, Any], with_eid, sdo) -> list[str]:
+    """The paper's Figs. 2-7 of one gain set, as PNG files in ``folder``."""
+    return [
+        _save(
+            plot_tracking(runs, channels=[0]),
+            folder / "fig2_tracking_r1.png",
+            "Fig. 2: tracking of r1 (angle of attack)",
+        ),
+        _save(
+            plot_tracking(runs, channels=[1]),
+            folder / "fig3_tracking_r2.png",
+            "Fig. 3: tracking of r2 (pitch rate)",
+        ),
+        _save(
+            plot_disturbance_estimates(with_eid),
+            folder / "fig4_disturbance_estimates.png",
+            "Fig. 4: disturbances and EID estimates",
+        ),
+        _save(
+            plot_tracking_error(runs),
+            folder / "fig5_tracking_error.png",
+            "Fig. 5: tracking error",
+        ),
+        _save(plot_control(runs), folder / "fig6_control.png", "Fig. 6: control signals"),
+        _save(
+            plot_estimate_comparison(with_eid, sdo),
+            folder / "fig7_eid_vs_sdo.png",
+            "Fig. 7: EID vs SDO disturbance estimates",
+        ),
+    ]
 
 
 def reproduce_f18(
@@ -197,7 +251,10 @@ def reproduce_f18(
     Returns
     -------
     dict
-        The summary that is also written to ``out_dir/summary.json``.
+        The summary that is also written to ``out_dir/summary.json``; its
+        ``"wall_time_s"`` gives the seconds per phase (``design``, ``sdo``,
+        ``simulations``, ``figures``, ``spectrum``, ``margins``), summed over
+        the gain sets (``benchmarks/bench_reproduce.py`` reads it).
 
     Raises
     ------
@@ -215,7 +272,9 @@ def reproduce_f18(
     t_final = 20.0 if quick else 60.0
     dt = (1e-3 if quick else 1e-4) if dt is None else dt
     ex = f18(t_final=t_final)
+    clock = _PhaseClock()
     sets: dict[str, tuple[Gains, dict[str, Any]]] = {}
+    known_margins: dict[str, dict[str, Any]] = {}
     chosen = _SELECTED[gains]
     if "paper" in chosen:
         sets["paper"] = (ex.paper_gains, {"source": "printed in Section IV of the paper"})
@@ -226,15 +285,19 @@ def reproduce_f18(
         if label in chosen:
             say(f"designing gains ({what})")
             t0 = time.perf_counter()
-            g, info = _design(ex, dict(design_kwargs or {}), synthesis)
+            with clock("design"):
+                g, info, margins = _design(ex, dict(design_kwargs or {}), synthesis)
             info["source"] = f"design_eid_mrc(synthesis={synthesis!r})"
             info["wall_time_s"] = time.perf_counter() - t0
             sets[label] = (g, info)
+            if margins is not None:
+                known_margins[label] = margins
 
     common: dict[str, Any] = {"dt": dt, "seed": seed, "n_paths": 1}
     est_window, B1 = _clip(ESTIMATION_WINDOW, t_final), ex.plant.B1
     say(f"simulating the SDO baseline ({t_final:g} s, dt = {dt:g})")
-    sdo = simulate_sdo(ex, ex.sdo, **common)
+    with clock("sdo"):
+        sdo = simulate_sdo(ex, ex.sdo, **common)
     summary: dict[str, Any] = {
         "scenario": ex.name,
         "t_final": t_final,
@@ -251,43 +314,21 @@ def reproduce_f18(
         folder = out / label
         folder.mkdir(exist_ok=True)
         say(f"[{label}] simulating with and without EID")
-        with_eid = simulate(ex, g, eid=True, **common)
-        without = simulate(ex, g, eid=False, **common)
-        runs = {"With EID": with_eid, "Without EID": without}
-        files = [
-            _save(
-                plot_tracking(runs, channels=[0]),
-                folder / "fig2_tracking_r1.png",
-                "Fig. 2: tracking of r1 (angle of attack)",
-            ),
-            _save(
-                plot_tracking(runs, channels=[1]),
-                folder / "fig3_tracking_r2.png",
-                "Fig. 3: tracking of r2 (pitch rate)",
-            ),
-            _save(
-                plot_disturbance_estimates(with_eid),
-                folder / "fig4_disturbance_estimates.png",
-                "Fig. 4: disturbances and EID estimates",
-            ),
-            _save(
-                plot_tracking_error(runs),
-                folder / "fig5_tracking_error.png",
-                "Fig. 5: tracking error",
-            ),
-            _save(plot_control(runs), folder / "fig6_control.png", "Fig. 6: control signals"),
-            _save(
-                plot_estimate_comparison(with_eid, sdo),
-                folder / "fig7_eid_vs_sdo.png",
-                "Fig. 7: EID vs SDO disturbance estimates",
-            ),
-        ]
+        with clock("simulations"):
+            with_eid = simulate(ex, g, eid=True, **common)
+            without = simulate(ex, g, eid=False, **common)
+        with clock("figures"):
+            files = _figures(folder, {"With EID": with_eid, "Without EID": without}, with_eid, sdo)
         say(f"[{label}] stability analysis and margins")
+        with clock("spectrum"):
+            stability = _stability(ex, g, max_nodes=200 if quick else 1200)
+        with clock("margins"):
+            margins = known_margins.get(label) or _margins(ex, g)
         summary["gain_sets"][label] = {
             **info,
             "gains": g.as_dict(),
-            "stability": _stability(ex, g, max_nodes=200 if quick else 1200),
-            "margins": _margins(ex, g),
+            "stability": stability,
+            "margins": margins,
             "tracking_error": {
                 "with_eid": window_summary(with_eid, WINDOWS),
                 "without_eid": window_summary(without, WINDOWS),
@@ -302,6 +343,7 @@ def reproduce_f18(
             },
             "figures": [f"{label}/{f}" for f in files],
         }
+    summary["wall_time_s"] = dict(clock.seconds)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return summary
 

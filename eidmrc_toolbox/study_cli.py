@@ -321,6 +321,6 @@ def _robustness(scenario, gains, uncertainty: dict, windows, executor, args, stu
         **study,
     )
     cplt = plot_robustness(res)
-    cplt.figure.savefig(args.out / "robustness.png", dpi=110, bbox_inches="tight")
+    cplt.figure.savefig(args.out / "robustness.png", dpi=110)  # fitted by plot_robustness
     plt.close(cplt.figure)
     return {"kind": "robustness", **res.summary()}

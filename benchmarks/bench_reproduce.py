@@ -1,0 +1,99 @@
+"""The main job, ``eidmrc reproduce f18``, timed by phase from one run, medians over repeats.
+
+Usage::
+
+    python benchmarks/bench_reproduce.py               # 3 full runs (60 s horizon, dt = 1e-4)
+    python benchmarks/bench_reproduce.py --quick       # the 20 s, dt = 1e-3 smoke version
+    python benchmarks/bench_reproduce.py --repeats 5 --json out.json
+
+Each repeat is a fresh interpreter (``sys.executable``) that imports the command
+line and the reproduction (phase ``import``: what ``eidmrc reproduce`` pays
+before it starts), then runs ``reproduce_f18`` into a temporary folder, as
+``eidmrc reproduce f18 --force`` does (all three gain sets). The other phases are the
+reproduction's own clock, ``summary["wall_time_s"]``, summed over the gain
+sets: ``design`` (the LMI and Riccati designs with their verification), ``sdo``
+(the SDO baseline simulation), ``simulations`` (with and without EID per gain
+set), ``figures`` (drawing and saving the 18 PNGs), ``spectrum`` (delay spectrum
+and delay-independent check), ``margins`` (those the designs did not already
+compute); ``other`` is the rest of the run (summaries, JSON). ``total`` is the
+interpreter's wall time from start to exit.
+
+Printed: the median of every phase over the repeats, its share of the total,
+and the 1-minute load average before each repeat (on a loaded machine compare
+shares and ratios, not times). Set ``OPENBLAS_NUM_THREADS=1`` on a shared
+machine (see benchmarks/README.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+PHASES = ("import", "design", "sdo", "simulations", "figures", "spectrum", "margins", "other")
+
+_RUN = """
+import json, sys, time
+t0 = time.perf_counter()
+import eidmrc_toolbox.cli
+from eidmrc_toolbox.reproduce import reproduce_f18
+t1 = time.perf_counter()
+summary = reproduce_f18(sys.argv[1], quick=sys.argv[2] == "quick")
+t2 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "run": t2 - t1, "phases": summary["wall_time_s"]}))
+"""
+
+
+def one_run(quick: bool) -> dict[str, float]:
+    """The phase times of one reproduction in a fresh interpreter (seconds)."""
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        done = subprocess.run(
+            [sys.executable, "-c", _RUN, out, "quick" if quick else "full"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=out,
+        )
+        total = time.perf_counter() - t0
+    data = json.loads(done.stdout.strip().splitlines()[-1])
+    times = {"import": data["import"], **data["phases"]}
+    times["other"] = data["run"] - sum(data["phases"].values())
+    times["total"] = total
+    return times
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="20 s horizon, dt = 1e-3")
+    parser.add_argument("--repeats", type=int, default=3, help="fresh runs (default 3)")
+    parser.add_argument("--json", help="also write the figures to this file")
+    args = parser.parse_args(argv)
+    runs, loads = [], []
+    for _ in range(args.repeats):
+        loads.append(os.getloadavg()[0])
+        runs.append(one_run(args.quick))
+    medians = {p: statistics.median(r.get(p, 0.0) for r in runs) for p in (*PHASES, "total")}
+    mode = "quick (20 s, dt = 1e-3)" if args.quick else "full (60 s, dt = 1e-4)"
+    print(
+        f"eidmrc reproduce f18, {mode}: medians of {args.repeats} fresh runs, "
+        f"load {', '.join(f'{x:.1f}' for x in loads)}, "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}"
+    )
+    for phase in (*PHASES, "total"):
+        share = 100 * medians[phase] / medians["total"]
+        print(f"  {phase:<12} {medians[phase]:7.2f} s  {share:5.1f} %")
+    result = {"mode": mode, "loads": loads, "runs": runs, "medians": medians}
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump(result, f, indent=2)
+    return result
+
+
+if __name__ == "__main__":
+    main()
