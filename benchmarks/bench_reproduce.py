@@ -4,6 +4,7 @@ Usage::
 
     python benchmarks/bench_reproduce.py               # 3 full runs (60 s horizon, dt = 1e-4)
     python benchmarks/bench_reproduce.py --quick       # the 20 s, dt = 1e-3 smoke version
+    python benchmarks/bench_reproduce.py --compare     # also without parallel figures
     python benchmarks/bench_reproduce.py --repeats 5 --json out.json
 
 Each repeat is a fresh interpreter (``sys.executable``) that imports the command
@@ -16,8 +17,13 @@ sets: ``design`` (the LMI and Riccati designs with their verification), ``sdo``
 set), ``figures`` (drawing and saving the 18 PNGs), ``spectrum`` (delay spectrum
 and delay-independent check), ``margins`` (those the designs did not already
 compute); ``other`` is the rest of the run (summaries, JSON). ``total`` is the
-interpreter's wall time from start to exit.
+interpreter's wall time from start to exit, ``cpu`` the user + system time of
+the run and of the children it forked: equal CPU with a smaller total is work
+that overlapped.
 
+By default the figures are drawn in forked children (``parallel_figures=True``,
+the figures phase is then only the waiting for them); ``--compare`` alternates
+runs with ``parallel_figures=False`` and prints the ratio of the totals.
 Printed: the median of every phase over the repeats, its share of the total,
 and the 1-minute load average before each repeat (on a loaded machine compare
 shares and ratios, not times). Set ``OPENBLAS_NUM_THREADS=1`` on a shared
@@ -29,6 +35,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -43,28 +50,41 @@ t0 = time.perf_counter()
 import eidmrc_toolbox.cli
 from eidmrc_toolbox.reproduce import reproduce_f18
 t1 = time.perf_counter()
-summary = reproduce_f18(sys.argv[1], quick=sys.argv[2] == "quick")
+summary = reproduce_f18(
+    sys.argv[1], quick=sys.argv[2] == "quick", parallel_figures=sys.argv[3] == "parallel"
+)
 t2 = time.perf_counter()
 print(json.dumps({"import": t1 - t0, "run": t2 - t1, "phases": summary["wall_time_s"]}))
 """
 
 
-def one_run(quick: bool) -> dict[str, float]:
+def one_run(quick: bool, parallel: bool) -> dict[str, float]:
     """The phase times of one reproduction in a fresh interpreter (seconds)."""
     with tempfile.TemporaryDirectory() as out:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         done = subprocess.run(
-            [sys.executable, "-c", _RUN, out, "quick" if quick else "full"],
+            [
+                sys.executable,
+                "-c",
+                _RUN,
+                out,
+                "quick" if quick else "full",
+                "parallel" if parallel else "serial",
+            ],
             capture_output=True,
             text=True,
             check=True,
             cwd=out,
         )
         total = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
     data = json.loads(done.stdout.strip().splitlines()[-1])
     times = {"import": data["import"], **data["phases"]}
     times["other"] = data["run"] - sum(data["phases"].values())
     times["total"] = total
+    # user + system time of the run and the children it forked (the figures)
+    times["cpu"] = sum(getattr(after, f) - getattr(before, f) for f in ("ru_utime", "ru_stime"))
     return times
 
 
@@ -72,22 +92,41 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="20 s horizon, dt = 1e-3")
     parser.add_argument("--repeats", type=int, default=3, help="fresh runs (default 3)")
+    parser.add_argument(
+        "--compare",
+        action="store_true",
+        help="alternate runs with and without parallel_figures (default: parallel only)",
+    )
     parser.add_argument("--json", help="also write the figures to this file")
     args = parser.parse_args(argv)
-    runs, loads = [], []
+    variants = {"parallel figures": True, "serial figures": False}
+    if not args.compare:
+        variants.pop("serial figures")
+    runs: dict[str, list[dict[str, float]]] = {name: [] for name in variants}
+    loads = []
     for _ in range(args.repeats):
         loads.append(os.getloadavg()[0])
-        runs.append(one_run(args.quick))
-    medians = {p: statistics.median(r.get(p, 0.0) for r in runs) for p in (*PHASES, "total")}
+        for name, parallel in variants.items():
+            runs[name].append(one_run(args.quick, parallel))
     mode = "quick (20 s, dt = 1e-3)" if args.quick else "full (60 s, dt = 1e-4)"
     print(
         f"eidmrc reproduce f18, {mode}: medians of {args.repeats} fresh runs, "
         f"load {', '.join(f'{x:.1f}' for x in loads)}, "
         f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}"
     )
-    for phase in (*PHASES, "total"):
-        share = 100 * medians[phase] / medians["total"]
-        print(f"  {phase:<12} {medians[phase]:7.2f} s  {share:5.1f} %")
+    medians = {
+        name: {p: statistics.median(r.get(p, 0.0) for r in rs) for p in (*PHASES, "total", "cpu")}
+        for name, rs in runs.items()
+    }
+    print(f"  {'phase':<12}" + "".join(f"{name:>24}" for name in medians))
+    for phase in (*PHASES, "total", "cpu"):
+        cells = [
+            f"{m[phase]:8.2f} s ({100 * m[phase] / m['total']:4.1f} %)" for m in medians.values()
+        ]
+        print(f"  {phase:<12}" + "".join(f"{c:>24}" for c in cells))
+    if args.compare:
+        ratio = medians["serial figures"]["total"] / medians["parallel figures"]["total"]
+        print(f"  total serial / parallel: {ratio:.2f}x")
     result = {"mode": mode, "loads": loads, "runs": runs, "medians": medians}
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:

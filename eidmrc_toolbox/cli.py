@@ -330,6 +330,9 @@ def _read_gains(spec: str, example) -> Gains:
 
 
 def _cmd_reproduce(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only; the figures are drawn in forked processes
     from .reproduce import reproduce_f18
 
     out = _Out(args.quiet)

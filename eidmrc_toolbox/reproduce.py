@@ -11,8 +11,14 @@ computed once: a designed gain set's margins come from its verification.
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
+import os
+import signal
+import sys
+import threading
 import time
+import traceback
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -49,6 +55,15 @@ _SELECTED = {
     "paper": ("paper",),
     "design": ("design",),
     "margin": ("margin",),
+}
+#: The PNG files of each gain set's folder and their titles (the paper's Figs. 2-7).
+FIGURES = {
+    "fig2_tracking_r1.png": "Fig. 2: tracking of r1 (angle of attack)",
+    "fig3_tracking_r2.png": "Fig. 3: tracking of r2 (pitch rate)",
+    "fig4_disturbance_estimates.png": "Fig. 4: disturbances and EID estimates",
+    "fig5_tracking_error.png": "Fig. 5: tracking error",
+    "fig6_control.png": "Fig. 6: control signals",
+    "fig7_eid_vs_sdo.png": "Fig. 7: EID vs SDO disturbance estimates",
 }
 #: The estimation-error window: while the ramp disturbances act (15 < t <= 45).
 ESTIMATION_WINDOW = (16.0, 45.0)
@@ -170,46 +185,81 @@ class _PhaseClock:
             self.seconds[phase] = self.seconds.get(phase, 0.0) + time.perf_counter() - t0
 
 
-def _save(cplt, path: Path, title: str) -> str:
+def _save(cplt, path: Path, title: str) -> None:
     fig = cplt.figure
     fig.suptitle(title)
     # the figure's constrained layout already fits labels, legends and the title:
     # bbox_inches="tight" would lay it out again (twice) for the same picture
     fig.savefig(path, dpi=110)
     plt.close(fig)  # the plots are pyplot figures (inline in notebooks)
-    return path.name
 
 
-def _figures(folder: Path, runs: dict[str, Any], with_eid, sdo) -> list[str]:
-    """The paper's Figs. 2-7 of one gain set, as PNG files in ``folder``."""
-    return [
-        _save(
-            plot_tracking(runs, channels=[0]),
-            folder / "fig2_tracking_r1.png",
-            "Fig. 2: tracking of r1 (angle of attack)",
-        ),
-        _save(
-            plot_tracking(runs, channels=[1]),
-            folder / "fig3_tracking_r2.png",
-            "Fig. 3: tracking of r2 (pitch rate)",
-        ),
-        _save(
-            plot_disturbance_estimates(with_eid),
-            folder / "fig4_disturbance_estimates.png",
-            "Fig. 4: disturbances and EID estimates",
-        ),
-        _save(
-            plot_tracking_error(runs),
-            folder / "fig5_tracking_error.png",
-            "Fig. 5: tracking error",
-        ),
-        _save(plot_control(runs), folder / "fig6_control.png", "Fig. 6: control signals"),
-        _save(
-            plot_estimate_comparison(with_eid, sdo),
-            folder / "fig7_eid_vs_sdo.png",
-            "Fig. 7: EID vs SDO disturbance estimates",
-        ),
-    ]
+def _figures(folder: Path, runs: dict[str, Any], with_eid, sdo) -> None:
+    """The paper's Figs. 2-7 of one gain set, as the PNG files :data:`FIGURES` in ``folder``."""
+    plots = {
+        "fig2_tracking_r1.png": lambda: plot_tracking(runs, channels=[0]),
+        "fig3_tracking_r2.png": lambda: plot_tracking(runs, channels=[1]),
+        "fig4_disturbance_estimates.png": lambda: plot_disturbance_estimates(with_eid),
+        "fig5_tracking_error.png": lambda: plot_tracking_error(runs),
+        "fig6_control.png": lambda: plot_control(runs),
+        "fig7_eid_vs_sdo.png": lambda: plot_estimate_comparison(with_eid, sdo),
+    }
+    for name, title in FIGURES.items():
+        _save(plots[name](), folder / name, title)
+
+
+class _Background:
+    """Run callables in forked child processes and wait for them all at the end.
+
+    The figures take a third of the reproduction's time, in one thread of
+    matplotlib: a forked child draws them from the parent's results (inherited,
+    not copied) while the parent simulates and analyses the next gain set. Where
+    ``os.fork`` is missing, or this process runs other threads (a fork copies
+    their locks), a callable runs at once in this process. A child that fails is
+    re-run here, so its error is raised in this process; an interrupted parent
+    ends its children.
+    """
+
+    def __init__(self, enabled: bool = True) -> None:
+        self.enabled = enabled
+        self._children: list[tuple[int, Callable[[], None]]] = []
+
+    def __enter__(self) -> _Background:
+        return self
+
+    def run(self, task: Callable[[], None]) -> None:
+        if not (self.enabled and hasattr(os, "fork")) or threading.active_count() > 1:
+            task()
+            return
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:  # the child: run the task, never return into the caller
+            code = 1
+            try:
+                task()
+                code = 0
+            except BaseException:
+                traceback.print_exc()
+            finally:
+                os._exit(code)
+        self._children.append((pid, task))
+
+    def wait(self) -> None:
+        """Wait for every child; re-run here the task of any that failed."""
+        while self._children:
+            pid, task = self._children.pop(0)
+            _, status = os.waitpid(pid, 0)
+            if os.waitstatus_to_exitcode(status) != 0:
+                task()
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        for pid, _ in self._children:  # only left on an error or interrupt
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGTERM)
+            with contextlib.suppress(ChildProcessError):
+                os.waitpid(pid, 0)
+        self._children.clear()
 
 
 def reproduce_f18(
@@ -221,6 +271,7 @@ def reproduce_f18(
     seed: int = 2019,
     design_kwargs: dict[str, Any] | None = None,
     progress: Callable[[str], None] | None = None,
+    parallel_figures: bool = True,
 ) -> dict[str, Any]:
     """Run the F-18 reproduction and write figures and ``summary.json`` to ``out_dir``.
 
@@ -247,6 +298,11 @@ def reproduce_f18(
         (the paper's sigma, rho, gamma, eps, beta are the defaults).
     progress : callable(str), optional
         Receives one line per stage.
+    parallel_figures : bool
+        Draw each gain set's figures in a forked child process while this one
+        goes on with the next set (default), where ``os.fork`` exists and no
+        other thread runs; ``False`` draws them here, one after the other. The
+        files are the same.
 
     Returns
     -------
@@ -254,7 +310,9 @@ def reproduce_f18(
         The summary that is also written to ``out_dir/summary.json``; its
         ``"wall_time_s"`` gives the seconds per phase (``design``, ``sdo``,
         ``simulations``, ``figures``, ``spectrum``, ``margins``), summed over
-        the gain sets (``benchmarks/bench_reproduce.py`` reads it).
+        the gain sets (``benchmarks/bench_reproduce.py`` reads it); with
+        ``parallel_figures`` the figures' time is only what this process spent
+        starting and waiting for them.
 
     Raises
     ------
@@ -273,26 +331,6 @@ def reproduce_f18(
     dt = (1e-3 if quick else 1e-4) if dt is None else dt
     ex = f18(t_final=t_final)
     clock = _PhaseClock()
-    sets: dict[str, tuple[Gains, dict[str, Any]]] = {}
-    known_margins: dict[str, dict[str, Any]] = {}
-    chosen = _SELECTED[gains]
-    if "paper" in chosen:
-        sets["paper"] = (ex.paper_gains, {"source": "printed in Section IV of the paper"})
-    for label, synthesis, what in (
-        ("design", "lmi", "Theorem 3.1, exact formulation"),
-        ("margin", "riccati", "margin-aware Riccati synthesis"),
-    ):
-        if label in chosen:
-            say(f"designing gains ({what})")
-            t0 = time.perf_counter()
-            with clock("design"):
-                g, info, margins = _design(ex, dict(design_kwargs or {}), synthesis)
-            info["source"] = f"design_eid_mrc(synthesis={synthesis!r})"
-            info["wall_time_s"] = time.perf_counter() - t0
-            sets[label] = (g, info)
-            if margins is not None:
-                known_margins[label] = margins
-
     common: dict[str, Any] = {"dt": dt, "seed": seed, "n_paths": 1}
     est_window, B1 = _clip(ESTIMATION_WINDOW, t_final), ex.plant.B1
     say(f"simulating the SDO baseline ({t_final:g} s, dt = {dt:g})")
@@ -310,39 +348,61 @@ def reproduce_f18(
         },
         "gain_sets": {},
     }
-    for label, (g, info) in sets.items():
-        folder = out / label
-        folder.mkdir(exist_ok=True)
-        say(f"[{label}] simulating with and without EID")
-        with clock("simulations"):
-            with_eid = simulate(ex, g, eid=True, **common)
-            without = simulate(ex, g, eid=False, **common)
+    syntheses = {
+        "design": ("lmi", "Theorem 3.1, exact formulation"),
+        "margin": ("riccati", "margin-aware Riccati synthesis"),
+    }
+    # The paper's set first: its figures are drawn (in the background where possible)
+    # while the designs run.
+    with _Background(parallel_figures) as background:
+        for label in _SELECTED[gains]:
+            margins: dict[str, Any] | None = None
+            info: dict[str, Any]
+            if label == "paper":
+                g, info = ex.paper_gains, {"source": "printed in Section IV of the paper"}
+            else:
+                synthesis, what = syntheses[label]
+                say(f"designing gains ({what})")
+                t0 = time.perf_counter()
+                with clock("design"):
+                    g, info, margins = _design(ex, dict(design_kwargs or {}), synthesis)
+                info["source"] = f"design_eid_mrc(synthesis={synthesis!r})"
+                info["wall_time_s"] = time.perf_counter() - t0
+            folder = out / label
+            folder.mkdir(exist_ok=True)
+            say(f"[{label}] simulating with and without EID")
+            with clock("simulations"):
+                with_eid = simulate(ex, g, eid=True, **common)
+                without = simulate(ex, g, eid=False, **common)
+            runs = {"With EID": with_eid, "Without EID": without}
+            with clock("figures"):
+                background.run(functools.partial(_figures, folder, runs, with_eid, sdo))
+            say(f"[{label}] stability analysis and margins")
+            with clock("spectrum"):
+                stability = _stability(ex, g, max_nodes=200 if quick else 1200)
+            with clock("margins"):
+                margins = margins or _margins(ex, g)
+            summary["gain_sets"][label] = {
+                **info,
+                "gains": g.as_dict(),
+                "stability": stability,
+                "margins": margins,
+                "tracking_error": {
+                    "with_eid": window_summary(with_eid, WINDOWS),
+                    "without_eid": window_summary(without, WINDOWS),
+                },
+                "estimation_rms": {
+                    "eid_ye": _estimation_error(with_eid, "ye", est_window),
+                    "eid_w_hat": _estimation_error(with_eid, "w_hat", est_window),
+                },
+                "state_effect_rms": {
+                    "eid_ye": _estimation_error(with_eid, "ye", est_window, B1),
+                    "eid_w_hat": _estimation_error(with_eid, "w_hat", est_window, B1),
+                },
+                "figures": [f"{label}/{name}" for name in FIGURES],
+            }
         with clock("figures"):
-            files = _figures(folder, {"With EID": with_eid, "Without EID": without}, with_eid, sdo)
-        say(f"[{label}] stability analysis and margins")
-        with clock("spectrum"):
-            stability = _stability(ex, g, max_nodes=200 if quick else 1200)
-        with clock("margins"):
-            margins = known_margins.get(label) or _margins(ex, g)
-        summary["gain_sets"][label] = {
-            **info,
-            "gains": g.as_dict(),
-            "stability": stability,
-            "margins": margins,
-            "tracking_error": {
-                "with_eid": window_summary(with_eid, WINDOWS),
-                "without_eid": window_summary(without, WINDOWS),
-            },
-            "estimation_rms": {
-                "eid_ye": _estimation_error(with_eid, "ye", est_window),
-                "eid_w_hat": _estimation_error(with_eid, "w_hat", est_window),
-            },
-            "state_effect_rms": {
-                "eid_ye": _estimation_error(with_eid, "ye", est_window, B1),
-                "eid_w_hat": _estimation_error(with_eid, "w_hat", est_window, B1),
-            },
-            "figures": [f"{label}/{f}" for f in files],
-        }
+            background.wait()
     summary["wall_time_s"] = dict(clock.seconds)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return summary

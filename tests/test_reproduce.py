@@ -1,13 +1,17 @@
 """The F-18 reproduction: gain sets side by side, with their margins."""
 
+import functools
 import importlib
 import json
+import os
+import threading
+import time
 
 import pytest
 
 from eidmrc_toolbox.cli import REPRODUCE_GAIN_SETS
 from eidmrc_toolbox.errors import InputError
-from eidmrc_toolbox.reproduce import GAIN_SETS, reproduce_f18
+from eidmrc_toolbox.reproduce import GAIN_SETS, _Background, reproduce_f18
 
 
 def _count_calls(monkeypatch) -> dict[str, int]:
@@ -51,7 +55,8 @@ def test_unknown_gain_set_is_refused(tmp_path):
 def test_margin_aware_design_side_by_side_with_the_paper_gains(tmp_path, monkeypatch):
     calls = _count_calls(monkeypatch)
     lines: list[str] = []
-    reproduce_f18(tmp_path, gains="all", quick=True, progress=lines.append)
+    # serial figures: the counters see only this process (tests/test_cli.py runs the default)
+    reproduce_f18(tmp_path, gains="all", quick=True, progress=lines.append, parallel_figures=False)
     # nothing computed twice: one loop_shape per gain set (the designs' verification
     # computes theirs), and each of the 18 figures laid out once, never re-fitted
     assert calls == {"loop_shape": 3, "layout": 18, "figure_tightbbox": 0}
@@ -72,3 +77,69 @@ def test_margin_aware_design_side_by_side_with_the_paper_gains(tmp_path, monkeyp
     phases = summary["wall_time_s"]
     assert set(phases) == {"design", "sdo", "simulations", "figures", "spectrum", "margins"}
     assert all(t > 0 for t in phases.values())
+
+
+needs_fork = pytest.mark.skipif(not hasattr(os, "fork"), reason="os.fork is not available")
+
+
+def _write_pid(path):
+    path.write_text(str(os.getpid()))
+
+
+@needs_fork
+def test_background_tasks_run_in_child_processes(tmp_path):
+    files = [tmp_path / f"{i}.txt" for i in range(3)]
+    with _Background() as background:
+        for f in files:
+            background.run(functools.partial(_write_pid, f))
+        background.wait()
+    pids = {int(f.read_text()) for f in files}
+    assert len(pids) == 3 and os.getpid() not in pids
+
+
+@needs_fork
+def test_a_failed_child_is_rerun_here_and_its_error_raised(tmp_path, capfd):
+    parent, done = os.getpid(), tmp_path / "done.txt"
+
+    def only_here():  # fails in any other process
+        if os.getpid() != parent:
+            raise RuntimeError("not in the child")
+        _write_pid(done)
+
+    def always_fails():
+        raise ValueError("bad figure")
+
+    with _Background() as background:
+        background.run(only_here)
+        background.wait()
+    assert int(done.read_text()) == parent  # the re-run in this process
+    assert "not in the child" in capfd.readouterr().err  # the child's traceback
+    with pytest.raises(ValueError, match="bad figure"), _Background() as background:
+        background.run(always_fails)
+        background.wait()
+
+
+def test_background_runs_in_place_when_disabled_or_other_threads_run(tmp_path):
+    stop = threading.Event()
+    worker = threading.Thread(target=stop.wait)
+    worker.start()
+    try:
+        with _Background() as background:
+            background.run(functools.partial(_write_pid, tmp_path / "a.txt"))
+    finally:
+        stop.set()
+        worker.join()
+    with _Background(enabled=False) as background:
+        background.run(functools.partial(_write_pid, tmp_path / "b.txt"))
+    assert int((tmp_path / "a.txt").read_text()) == os.getpid()
+    assert int((tmp_path / "b.txt").read_text()) == os.getpid()
+
+
+@needs_fork
+def test_an_interrupted_run_ends_its_children():
+    with pytest.raises(KeyboardInterrupt), _Background() as background:
+        background.run(functools.partial(time.sleep, 60))
+        (pid, _), *_ = background._children
+        raise KeyboardInterrupt
+    with pytest.raises(ProcessLookupError):  # ended and reaped
+        os.kill(pid, 0)
