@@ -111,7 +111,10 @@ __all__ = [
 
 METHODS = ("exponential", "exponential-euler", "euler")
 _BLOCK_ELEMENTS = 1 << 20  # 8 MB of float64 per block of step slots (cache-sized)
-_NOISE_STEPS = 128  # steps of normals drawn per path and generator call (cache-sized)
+_STEP_MATRIX_ELEMENTS = 1 << 17  # 1 MB of step matrices per block: read every step, keep in L2
+_NOISE_STEPS = 128  # least steps of normals drawn per path and generator call
+_NOISE_ELEMENTS = 1 << 16  # normals buffered per chunk when that allows more steps (512 kB)
+_SERIAL_ROWS = 2048  # rows per product in _rows_times: few enough that BLAS stays on one thread
 _INTEGER_TOL = 1e-9
 _RANK_TOL = 1e-13  # eigenvalues of the noise covariance below this x the largest are rounding
 _DOUBLING_NORM = 0.25  # ||A|| h at which Van Loan's exponential starts the doublings
@@ -507,7 +510,7 @@ class _DelayLine:
         self.integer = abs(D - round(D)) <= _INTEGER_TOL * D
         self.Dc = round(D) if self.integer else math.ceil(D)
         self.frac = 0.0 if self.integer else self.Dc - D
-        self.Cy, self.Dy = system.Cy, system.Dy
+        self.Cy, self.CyT, self.DyT = system.Cy, system.Cy.T, system.Dy.T
         self.kd = system.Cy.shape[0]
         self.use_end = bool(np.any(disc.D1 != 0))  # Euler holds y_d[n] only
         # the step t_n < P < t_n+1 starts its (split) hold at y(0), see D0_start
@@ -531,8 +534,11 @@ class _DelayLine:
         while done < Z.shape[0]:  # at most two contiguous pieces of the ring
             k = min(Z.shape[0] - done, self.L - start)
             piece = self.ring[start : start + k]
-            np.matmul(self.Cy, Z[done : done + k], out=piece)
-            piece += (g[done : done + k] @ self.Dy.T)[:, :, None]
+            if piece.shape[2] == 1:  # one 2-D product instead of k tiny ones
+                _rows_times(Z[done : done + k, :, 0], self.CyT, piece[:, :, 0])
+            else:
+                np.matmul(self.Cy, Z[done : done + k], out=piece)
+            piece += _rows_times(g[done : done + k], self.DyT, np.empty((k, self.kd)))[:, :, None]
             start, done = 0, done + k
 
     def fill(self, n0: int, b: int, slots: np.ndarray) -> None:
@@ -568,30 +574,61 @@ class _DelayLine:
 class _Noise:
     """Standard normals, ``rank`` per step, path ``i`` from its own generator, in blocks of steps.
 
-    Each path's normals are drawn ``_NOISE_STEPS`` steps at a time (few
-    generator calls); a path's stream does not depend on how steps are blocked.
+    Each path's normals are drawn at least ``_NOISE_STEPS`` steps at a time
+    (more for few paths: few generator calls); a generator's consecutive calls
+    continue one stream, so a path's normals depend neither on how steps are
+    blocked nor on the buffer's length.
     """
 
     def __init__(self, seeds: list[np.random.SeedSequence], rank: int):
         self.gens = [np.random.default_rng(s) for s in seeds]
         self.rank = rank
-        self.buf = np.empty((len(seeds), _NOISE_STEPS * rank))
-        self.pos = _NOISE_STEPS
+        # few paths: more steps per call (a call costs about a microsecond)
+        self.steps = max(_NOISE_STEPS, _NOISE_ELEMENTS // (rank * len(seeds)))
+        self.buf = np.empty((len(seeds), self.steps * rank))
+        self.pos = self.steps
 
     def take(self, out: np.ndarray) -> None:
         """Fill ``out`` (b, rank, paths) with the next ``b`` steps of normals of every path."""
         done, b, r = 0, out.shape[0], self.rank
         while done < b:
-            if self.pos == _NOISE_STEPS:
+            if self.pos == self.steps:
                 for row, gen in zip(self.buf, self.gens, strict=True):
                     gen.standard_normal(out=row)
                 self.pos = 0
-            k = min(b - done, _NOISE_STEPS - self.pos)
+            k = min(b - done, self.steps - self.pos)
             # read the buffer contiguously, write strided (the faster order)
             piece = self.buf[:, self.pos * r : (self.pos + k) * r]
             np.copyto(out[done : done + k].reshape(k * r, -1).T, piece)
             self.pos += k
             done += k
+
+
+def _rows_times(a: np.ndarray, m: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``out[:] = a @ m`` for a tall ``a`` (rows, k) and a small ``m`` (k, d).
+
+    In pieces of :data:`_SERIAL_ROWS` rows: OpenBLAS splits one large product
+    over threads, and on a busy machine waiting for the second thread cost
+    100x the arithmetic (20 ms instead of 0.2 ms for 20 000 x 8 x 8).
+    """
+    for i in range(0, a.shape[0], _SERIAL_ROWS):
+        np.matmul(a[i : i + _SERIAL_ROWS], m, out=out[i : i + _SERIAL_ROWS])
+    return out
+
+
+def _values_from_limits(
+    signal: Signal, t: np.ndarray, left: np.ndarray, right: np.ndarray
+) -> np.ndarray:
+    """``g(t)`` from its one-sided limits: equal to both except where the signal jumps.
+
+    Evaluates ``g`` itself only at the (few) jump times, a third of the cost
+    of evaluating it everywhere.
+    """
+    g = right.copy()
+    jumps = np.flatnonzero(np.any(left != right, axis=1))
+    if jumps.size:
+        g[jumps] = evaluate(signal, t[jumps])
+    return g
 
 
 def _check_nonlinearity_output(h: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -673,11 +710,13 @@ def integrate_blocks(
     K = N + nw + 1 + nd  # slot rows: state, noise products, a row of ones, delayed values
     block = _BLOCK_ELEMENTS // max(1, n_paths * K)
     block = max(1, min(n_steps, max(16, block), disc.max_block or n_steps))
+    # the step matrices of a sub-block are read every step: keep them cache-sized
+    sub = max(1, min(block, _STEP_MATRIX_ELEMENTS // (N * K)))
     Z = np.zeros((block + 1, K, n_paths))
     Z[:, N + nw] = 1.0
     Z[0, :N] = system.z0[:, None]
     # W[s].T = [Φ Ψ c_s D0 D1]' as F-ordered (K, N) matrices; only c_s changes per step
-    W = np.empty((block, N, K))
+    W = np.empty((sub, N, K))
     W[:, :, :N] = disc.Phi
     W[:, :, N : N + nw] = disc.Psi
     start_step: int | None = None
@@ -696,6 +735,8 @@ def integrate_blocks(
         noise = _Noise(seeds, rank)
         eta = np.empty((block, rank, n_paths))
     G0T, G1T = disc.G0.T, disc.G1.T
+    held = np.empty((block, N))  # c_s: the held inputs' contribution of each step
+    held_end = np.empty((block, N))
     nl = system.nonlinearity
     if nl is not None:
         assert system.Bh is not None and disc.H0 is not None
@@ -708,29 +749,35 @@ def integrate_blocks(
     for n0 in range(0, n_steps, block):
         b = min(block, n_steps - n0)
         t = (n0 + np.arange(b + 1)) * dt
-        g = evaluate(system.inputs, t)
         # first-order hold between the one-sided limits g(t_n+) and g(t_n+1-)
-        g_start = evaluate_limit(system.inputs, t[:-1], "right")
-        g_end = evaluate_limit(system.inputs, t[1:], "left")
-        W[:b, :, N + nw] = g_start @ G0T + g_end @ G1T
-        s_split = -1 if start_step is None else start_step - n0
-        if 0 <= s_split < b:
-            W[s_split, :, N + nw + 1 :] = start_hold
+        g_right = evaluate_limit(system.inputs, t, "right")
+        g_left = evaluate_limit(system.inputs, t, "left")
+        g = _values_from_limits(system.inputs, t, g_left, g_right)
+        _rows_times(g_right[:-1], G0T, held[:b])
+        _rows_times(g_left[1:], G1T, held_end[:b])
+        held[:b] += held_end[:b]
         if delay is not None:
             delay.fill(n0, b, Z[:b, N + nw + 1 :])
         if eta is not None:
             noise.take(eta[:b])
-        if nl is None:
-            advance(Z, W, eta, b, N, cols, rank)
-        else:
-            for s in range(b):
-                e_s = None if eta is None else eta[s : s + 1]
-                advance(Z[s : s + 2], W[s : s + 1], e_s, 1, N, cols, rank)
-                h = _check_nonlinearity_output(nl(t[s], Z[s, :nh].T), (n_paths, nh))
-                np.matmul(H0, h.T, out=hbuf)
-                Z[s + 1, :N] += hbuf
-        if 0 <= s_split < b:
-            W[s_split, :, N + nw + 1 :] = delay_hold
+        for a in range(0, b, sub):
+            m = min(sub, b - a)
+            W[:m, :, N + nw] = held[a : a + m]
+            s_split = -1 if start_step is None else start_step - n0 - a
+            if 0 <= s_split < m:
+                W[s_split, :, N + nw + 1 :] = start_hold
+            eta_a = None if eta is None else eta[a:]
+            if nl is None:
+                advance(Z[a:], W, eta_a, m, N, cols, rank)
+            else:
+                for s in range(a, a + m):
+                    e_s = None if eta is None else eta[s : s + 1]
+                    advance(Z[s : s + 2], W[s - a : s - a + 1], e_s, 1, N, cols, rank)
+                    h = _check_nonlinearity_output(nl(t[s], Z[s, :nh].T), (n_paths, nh))
+                    np.matmul(H0, h.T, out=hbuf)
+                    Z[s + 1, :N] += hbuf
+            if 0 <= s_split < m:
+                W[s_split, :, N + nw + 1 :] = delay_hold
         yield n0, Z[: b + 1, :N], g
         if delay is not None:
             delay.write(n0 + 1, Z[1 : b + 1, :N], g[1:])

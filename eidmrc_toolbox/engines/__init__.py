@@ -18,9 +18,14 @@ Engines
 -------
 ``"loop"``
     :mod:`~eidmrc_toolbox.engines.loop`: one BLAS ``dgemm`` per step over all
-    paths (NumPy/SciPy only). Best for many paths.
+    paths (NumPy/SciPy only), always available.
+``"numba"``
+    :mod:`~eidmrc_toolbox.engines.compiled`: the whole block as one compiled
+    kernel (needs the ``fast`` extra, ``pip install eidmrc_toolbox[fast]``);
+    much faster for few paths, and at least as fast for many.
 ``"auto"``
-    The fastest engine available for the run (:func:`select_engine`).
+    The fastest engine available for the run (:func:`select_engine`): the
+    compiled one when numba imports, else the loop.
 """
 
 from __future__ import annotations
@@ -36,7 +41,16 @@ __all__ = ["ENGINES", "BlockAdvance", "check_engine", "select_engine"]
 #: ``advance(Z, W, eta, b, N, cols, rank)``; ``eta`` is ``None`` without noise.
 BlockAdvance = Callable[[np.ndarray, np.ndarray, "np.ndarray | None", int, int, slice, int], None]
 
-ENGINES = ("auto", "loop")
+ENGINES = ("auto", "loop", "numba")
+
+
+def _compiled_engine() -> BlockAdvance | None:
+    """The numba kernel, or ``None`` when numba is not installed (imported lazily)."""
+    try:
+        from .compiled import advance_block
+    except ImportError:
+        return None
+    return advance_block
 
 
 def check_engine(engine: str) -> str:
@@ -80,9 +94,19 @@ def select_engine(engine: str, n_paths: int) -> BlockAdvance:
     Raises
     ------
     InputError
-        Unknown engine.
+        Unknown engine, or ``"numba"`` without numba installed.
     """
     check_engine(engine)
+    if engine in ("auto", "numba"):
+        compiled = _compiled_engine()
+        if compiled is not None:
+            return compiled
+        if engine == "numba":
+            raise InputError(
+                "engine='numba' needs numba: install the fast extra "
+                "(pip install 'eidmrc_toolbox[fast]') or use engine='auto' or 'loop'",
+                argument="engine",
+            )
     from .loop import advance_block
 
     return advance_block
