@@ -1,0 +1,147 @@
+"""The compiled (numba) block engine against the NumPy loop engine and exact moments."""
+
+import subprocess
+import sys
+
+import control
+import numpy as np
+import pytest
+
+from eidmrc_toolbox import MRC, EIDFilter, Gains, InputError, Scenario, StochasticPlant
+from eidmrc_toolbox.engines import select_engine
+from eidmrc_toolbox.examples import f18
+from eidmrc_toolbox.signals import Sinusoid, Stack
+from eidmrc_toolbox.simulate import _PATH_FIELDS, eid_mrc_system, simulate
+
+# The documented bounds of engines/compiled.py: the two engines' states agree to
+# this fraction of their largest magnitude, outputs that are differences of
+# large terms (w_hat, u) to the second.
+STATE_AGREEMENT = 1e-12
+OUTPUT_AGREEMENT = 1e-10
+STATES = ("x", "x_hat", "xe")
+
+
+@pytest.fixture(scope="module")
+def compiled():
+    """The compiled engine's module; the tests using it skip without numba."""
+    pytest.importorskip("numba")
+    from eidmrc_toolbox.engines import compiled
+
+    return compiled
+
+
+def three_state_case(AS):
+    """n = 3, m = 1, q = 2 (non-square), P = 1: LQR/observer gains, a stable loop."""
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, -3.0, -3.0]])
+    B1 = np.array([[0.0], [0.0], [1.0]])
+    C = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    K, _, _ = control.lqr(A, B1, np.eye(3), 1.0)
+    Lt, _, _ = control.lqr(A.T, C.T, np.eye(3), np.eye(2))
+    sc = Scenario(
+        plant=StochasticPlant(A, B1, C, AS=AS),
+        mrc=MRC(period=1.0, cutoff=[20.0, 10.0]),
+        eid=EIDFilter(Ae=[[-6.0]], Be=[[5.0]], Ce=[[1.0]]),
+        reference=Stack((Sinusoid(0.5, 2 * np.pi), Sinusoid(0.4, 2 * np.pi, phase=1.0))),
+        disturbance=Sinusoid(0.4, 3.0),
+        x0=[0.1, 0.0, 0.0],
+        xo0=[0.0, 0.0, 0.0],
+        t_final=3.0,
+        tracking="output",
+    )
+    return sc, Gains(Ko=-K, Km=np.full((1, 2), 0.3), L=Lt.T)
+
+
+def assert_engines_agree(a, b):
+    """Every recorded path signal of two results equal to its bound x its largest magnitude."""
+    for name in _PATH_FIELDS:
+        x, y = getattr(a, name), getattr(b, name)
+        bound = STATE_AGREEMENT if name in STATES else OUTPUT_AGREEMENT
+        scale = max(np.abs(y).max(), 1e-300)
+        assert np.abs(x - y).max() <= bound * scale, (name, np.abs(x - y).max() / scale)
+
+
+def test_auto_picks_the_compiled_engine(compiled):
+    assert select_engine("auto", 1) is compiled.advance_block
+    assert select_engine("numba", 1000) is compiled.advance_block
+    assert select_engine("loop", 1) is not compiled.advance_block
+
+
+def test_f18_single_path_60_s_matches_the_loop_engine(compiled):
+    """The paper's run (ramps on at 15 s and off at 45 s, delay line active from 2 s)."""
+    ex = f18()
+    fast = simulate(ex, ex.paper_gains, seed=1, engine="numba")
+    ref = simulate(ex, ex.paper_gains, seed=1, engine="loop")
+    assert fast.t[-1] == pytest.approx(60.0)
+    assert np.abs(fast.x).max() > 0.1  # the run did something
+    assert_engines_agree(fast, ref)
+
+
+@pytest.mark.parametrize("noise", [True, False])
+def test_f18_several_paths_split_delay_start_match_the_loop_engine(compiled, noise):
+    """5 paths, P / dt = 6666.67 (interpolated delay line, the step containing t = P split)."""
+    ex = f18()
+    kw = dict(dt=3e-4, t_final=4.5, n_paths=5, seed=3, noise=noise, record_every=5)
+    fast = simulate(ex, ex.paper_gains, engine="numba", **kw)
+    ref = simulate(ex, ex.paper_gains, engine="loop", **kw)
+    assert_engines_agree(fast, ref)
+    if not noise:
+        np.testing.assert_array_equal(fast.x[:, 0], fast.x[:, 4])
+
+
+def test_nonsquare_large_noise_plant_matches_and_is_independent_of_chunking(compiled):
+    """n = 3, AS = 1.5 I, past the delay start (P / dt = 333.3): the loop engine agrees;
+    a path's states are bitwise the same whether integrated alone or with others."""
+    sc, gains = three_state_case(AS=1.5 * np.eye(3))
+    kw = dict(dt=3e-3, n_paths=6, seed=4, record_every=1)
+    together = simulate(sc, gains, engine="numba", chunk_size=6, **kw)
+    alone = simulate(sc, gains, engine="numba", chunk_size=1, **kw)
+    ref = simulate(sc, gains, engine="loop", chunk_size=6, **kw)
+    assert_engines_agree(together, ref)
+    np.testing.assert_array_equal(together.x, alone.x)
+
+
+@pytest.mark.parametrize(
+    "case, dt, times",
+    [("three-state", 1e-2, (0.3, 0.6, 0.98)), ("f18", 5e-4, (0.25, 0.5))],
+)
+def test_compiled_moments_match_the_moment_ode(compiled, moments, case, dt, times):
+    """6000 paths through the kernel (chunks of 100) on [0, P): mean and covariance of x,
+    |z| < 4.5, against the exact moment ODE (large noise AS = 1.5 I; the stiff F-18 loop)."""
+    if case == "f18":
+        sc = f18()
+        gains = sc.paper_gains
+    else:
+        sc, gains = three_state_case(AS=1.5 * np.eye(3))
+    mean, cov = moments.exact_moments(eid_mrc_system(sc, gains), times)
+    res = simulate(
+        sc,
+        gains,
+        dt=dt,
+        t_final=max(times),
+        n_paths=6000,
+        seed=11,
+        record_every=round(0.02 / dt),
+        chunk_size=100,
+        engine="numba",
+    )
+    n = sc.plant.n
+    for t, m, C in zip(times, mean, cov, strict=True):
+        j = int(np.argmin(np.abs(res.t - t)))
+        z_mean, z_cov = moments.moment_z_scores(res.x[j], m[:n], C[:n, :n])
+        assert np.abs(z_mean).max() < 4.5 and np.abs(z_cov).max() < 4.5, (t, z_mean, z_cov)
+
+
+def test_numba_engine_without_numba_names_the_fast_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "numba", None)  # import numba now raises ImportError
+    monkeypatch.delitem(sys.modules, "eidmrc_toolbox.engines.compiled", raising=False)
+    with pytest.raises(InputError, match=r"fast extra") as info:
+        select_engine("numba", 1)
+    assert info.value.argument == "engine"
+    from eidmrc_toolbox.engines.loop import advance_block
+
+    assert select_engine("auto", 1) is advance_block  # the fallback
+
+
+def test_importing_the_package_does_not_import_numba():
+    code = "import sys, eidmrc_toolbox; assert 'numba' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True)
