@@ -20,6 +20,13 @@ Usage::
    tracing slows allocations) of ``simulate_ensemble`` for 1000 paths x 60 s
    at dt = 1e-4, each in a fresh process.
 
+4. Engines (``engine="loop"``: one BLAS call per step; ``"numba"``: the
+   compiled kernel of the ``fast`` extra): one path x 60 s at dt = 1e-4 (the
+   paper's run, ``simulate(ex, ex.paper_gains, seed=1)``), first call in a
+   fresh process (the kernel loaded from numba's cache, or compiled) and warm;
+   and path-steps per second at 1000 paths (one chunk), with the noise rank
+   ``r`` (normals per step and path) and the cost of drawing them alone.
+
 Reported: medians over repeats and the ratios.
 """
 
@@ -205,6 +212,69 @@ def ensemble_per_simulated_second(quick: bool) -> list[dict]:
     return rows
 
 
+def engine_first_call_child(engine: str) -> None:
+    """Time the first 60 s single-path run in this fresh process (compile or cache load)."""
+    ex = f18()
+    t0 = time.perf_counter()
+    simulate(ex, ex.paper_gains, seed=1, engine=engine)
+    print(json.dumps({"engine": engine, "first_s": time.perf_counter() - t0}))
+
+
+def engines(quick: bool) -> dict:
+    """Section 4: loop vs numba, one path x 60 s and 1000 paths (see the module docstring)."""
+    from eidmrc_toolbox.engines import _compiled_engine
+    from eidmrc_toolbox.integrators import _Noise, discretise
+    from eidmrc_toolbox.simulate import eid_mrc_system
+
+    if _compiled_engine() is None:
+        return {"missing": "numba is not installed (pip install -e '.[fast]')"}
+    ex = f18()
+    repeats = 1 if quick else 3
+    t_single = 6.0 if quick else 60.0
+    out: dict = {"single_t_final": t_single}
+    for engine in ("loop", "numba"):
+        first = subprocess.run(
+            [sys.executable, __file__, "--first-call-child", engine],
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        out[f"first_{engine}_s"] = json.loads(first.stdout.strip().splitlines()[-1])["first_s"]
+        out[f"single_{engine}_s"] = _median_time(
+            lambda e=engine: simulate(ex, ex.paper_gains, seed=1, t_final=t_single, engine=e),
+            repeats,
+        )
+    n_paths, horizon = (200, 0.05) if quick else (1000, 0.5)
+    steps = round(horizon / 1e-4)
+    for engine in ("loop", "numba"):
+        wall = _median_time(
+            lambda e=engine: simulate(
+                ex,
+                ex.paper_gains,
+                t_final=horizon,
+                n_paths=n_paths,
+                seed=1,
+                record_every=100,
+                chunk_size=n_paths,
+                engine=e,
+            ),
+            repeats,
+        )
+        out[f"ensemble_{engine}_path_steps_per_s"] = n_paths * steps / wall
+    disc = discretise(eid_mrc_system(ex, ex.paper_gains), 1e-4, "exponential")
+    rank = disc.noise_rank
+    noise = _Noise([np.random.SeedSequence(1, spawn_key=(i,)) for i in range(n_paths)], rank)
+    eta = np.empty((49, rank, n_paths))
+    blocks = max(1, steps // 49)
+    normals = _median_time(lambda: [noise.take(eta) for _ in range(blocks)], repeats)
+    out.update(
+        n_paths=n_paths,
+        rank=rank,
+        normals_ns_per_path_step=normals / (blocks * 49 * n_paths) * 1e9,
+    )
+    return out
+
+
 def memory_child(n_paths: int, t_final: float, dt: float, traced: bool) -> None:
     """One ensemble run in this (fresh) process; prints JSON with time and memory."""
     ex = f18()
@@ -266,7 +336,16 @@ def main() -> None:
     parser.add_argument(
         "--memory-child", nargs=4, metavar=("PATHS", "T", "DT", "TRACED"), help=argparse.SUPPRESS
     )
+    parser.add_argument("--first-call-child", metavar="ENGINE", help=argparse.SUPPRESS)
+    parser.add_argument("--engines-only", action="store_true", help="section 4 only")
     args = parser.parse_args()
+    if args.first_call_child:
+        engine_first_call_child(args.first_call_child)
+        return
+    if args.engines_only:
+        print(f"load average {os.getloadavg()[0]:.1f}")
+        _print_engines(engines(args.quick))
+        return
     if args.memory_child:
         n, t, dt, traced = args.memory_child
         memory_child(int(n), float(t), float(dt), traced == "1")
@@ -305,6 +384,25 @@ def main() -> None:
         f"{traced['tracemalloc_peak_MB']:.0f} MB, ru_maxrss {traced['ru_maxrss_MB']:.0f} MB"
     )
     print(f"   mean RMS of e per window: {np.round(m['rms_e_mean'], 4).tolist()}")
+    print(f"load average {os.getloadavg()[0]:.1f}")
+    _print_engines(engines(args.quick))
+
+
+def _print_engines(e: dict) -> None:
+    if "missing" in e:
+        print(f"4. engines: {e['missing']}")
+        return
+    print(f"4. engines, one path x {e['single_t_final']:g} s at dt = 1e-4 (medians; first call")
+    print("   of 60 s in a fresh process, numba's kernel loaded from its cache or compiled)")
+    for engine in ("loop", "numba"):
+        first, warm = e[f"first_{engine}_s"], e[f"single_{engine}_s"]
+        print(f"   {engine:>5}: first {first:.3f} s, warm {warm:.3f} s")
+    print(f"   ratio loop / numba (warm): {e['single_loop_s'] / e['single_numba_s']:.1f}")
+    print(
+        f"   {e['n_paths']} paths: loop {e['ensemble_loop_path_steps_per_s']:.3e}, numba "
+        f"{e['ensemble_numba_path_steps_per_s']:.3e} path-steps/s; noise rank r = {e['rank']}, "
+        f"drawing the normals alone {e['normals_ns_per_path_step']:.1f} ns per path-step"
+    )
 
 
 if __name__ == "__main__":

@@ -43,7 +43,12 @@ Methods (``dt = Δ``, ``t_n = n Δ``, ``Φ = e^{MΔ}``):
     ``J S z = Σ_j Ψ_j z η_j`` with fixed matrices ``Ψ_j`` and
     ``ΔW = f' η`` (``Discretisation.wiener_weights``). ``r = 4`` for the F-18
     loop at Δ = 1e-4: four normals per step instead of one, which makes
-    drawing them the dominant cost of a step.
+    drawing them the dominant cost of a step. A coarser truncation was
+    measured and not taken: what matters is the variance each entry of
+    ``X`` loses, and with ``r = 3`` some entry of ``J`` loses 1.1e-4 of its
+    variance at Δ = 1e-4 (``r = 4``: 3.7e-9; ``r = 2``: 7.6e-2), an error
+    that about 1e7 paths could already resolve (relative standard error of
+    a variance ``sqrt(2/n)``), although it is only 7e-9 of the trace.
 ``"exponential-euler"``
     ``z[n+1] = Φ (z[n] + S z[n] ΔW[n]) + ...``, the noise injected at the
     start of the step and then damped by ``Φ`` (one normal per step). Its

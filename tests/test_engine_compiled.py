@@ -102,7 +102,7 @@ def test_nonsquare_large_noise_plant_matches_and_is_independent_of_chunking(comp
 
 @pytest.mark.parametrize(
     "case, dt, times",
-    [("three-state", 1e-2, (0.3, 0.6, 0.98)), ("f18", 5e-4, (0.25, 0.5))],
+    [("three-state", 1e-2, (0.3, 0.6, 0.98)), ("f18", 5e-4, (0.3, 0.6))],
 )
 def test_compiled_moments_match_the_moment_ode(compiled, moments, case, dt, times):
     """6000 paths through the kernel (chunks of 100) on [0, P): mean and covariance of x,
@@ -127,6 +127,7 @@ def test_compiled_moments_match_the_moment_ode(compiled, moments, case, dt, time
     n = sc.plant.n
     for t, m, C in zip(times, mean, cov, strict=True):
         j = int(np.argmin(np.abs(res.t - t)))
+        assert res.t[j] == pytest.approx(t)  # the times are recorded ones
         z_mean, z_cov = moments.moment_z_scores(res.x[j], m[:n], C[:n, :n])
         assert np.abs(z_mean).max() < 4.5 and np.abs(z_cov).max() < 4.5, (t, z_mean, z_cov)
 

@@ -21,8 +21,10 @@ Engines
     paths (NumPy/SciPy only), always available.
 ``"numba"``
     :mod:`~eidmrc_toolbox.engines.compiled`: the whole block as one compiled
-    kernel (needs the ``fast`` extra, ``pip install eidmrc_toolbox[fast]``);
-    much faster for few paths, and at least as fast for many.
+    kernel (needs the ``fast`` extra, ``pip install eidmrc_toolbox[fast]``):
+    about 7x faster than the loop for one path; chunks of more than
+    :data:`~eidmrc_toolbox.engines.compiled.KERNEL_MAX_PATHS` paths use the
+    loop's ``dgemm``, faster there.
 ``"auto"``
     The fastest engine available for the run (:func:`select_engine`): the
     compiled one when numba imports, else the loop.

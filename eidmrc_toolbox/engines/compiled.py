@@ -5,20 +5,26 @@ state dimension, slot size, noise rank and number of paths: per step, the
 noise products ``Z[s, N + j w + c] = Z[s, cols][c] η[s, j]``, then
 ``Z[s+1, i] = Σ_k W[s, i, k] Z[s, k]`` summed in the order ``k = 0 .. K-1``
 for every path (one path: four rows' sums interleaved; several: vectorised
-over tiles of paths). The
-whole block runs without returning to Python, which is what a single path
-needs (the NumPy loop engine spends about 3 us of interpreter time per step).
+over tiles of paths). The whole block runs without returning to Python,
+which is what a single path needs (the NumPy loop engine spends about 3 us
+of interpreter time per step).
 
 Agreement with the loop engine: both compute the same products; only the
 order in which BLAS ``dgemm`` sums the ``K`` terms of a row differs, so a step
 differs by a few units in the last place and the differences of a stable loop
 do not grow. Measured on the F-18 loop with the paper's gains, one path, 60 s
-at ``dt = 1e-4`` (600 000 steps, delay line and ramps active): the largest
-state difference is below ``1e-12`` relative to the largest state magnitude
-(``tests/test_engine_compiled.py`` checks that bound). Compiled with
-``fastmath`` off, so no reassociation or fused multiply-add changes the
-arithmetic; the sum order does not depend on the number of paths, so a path
-gives bitwise the same states whichever chunk it is integrated in.
+at ``dt = 1e-4`` (600 000 steps, ramps and delay line active): states differ
+by at most 8e-14 of their largest magnitude (x: 6e-15), outputs likewise.
+Documented bound, checked by ``tests/test_engine_compiled.py``: ``1e-12``
+of the largest magnitude for the states, ``1e-10`` for outputs that are
+differences of large terms (``w_hat``). Compiled with ``fastmath`` off, so no
+reassociation or fused multiply-add changes the arithmetic; the sum order
+does not depend on the number of paths, so a path's states are bitwise the
+same whichever chunk (of up to :data:`KERNEL_MAX_PATHS` paths) it is in.
+
+Chunks wider than :data:`KERNEL_MAX_PATHS` paths go to the loop engine's
+``dgemm``: measured on F-18, it is faster there, and its interpreter cost
+per step is shared by the paths.
 
 numba is imported only when this module is, which happens when the engine is
 first selected (``import eidmrc_toolbox`` does not import it). The kernel is
