@@ -17,17 +17,16 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import shutil
 import sys
 import tempfile
 from collections.abc import Iterator
-from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
-import numpy as np
-
+from . import __version__
 from .errors import EidMrcError, InfeasibleDesignError, InputError, VerificationError
 
 if TYPE_CHECKING:
@@ -38,20 +37,11 @@ __all__ = ["build_parser", "main"]
 
 EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_DESIGN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
-# The parser is built from these copies, and the commands import the toolbox inside, so
-# that `eidmrc --help` loads neither python-control nor cvxpy nor matplotlib
-# (tests/test_cli.py checks that the copies match the originals).
+# The parser is built from these copies, and the commands import the toolbox (and
+# numpy) inside, so that `eidmrc --help` loads neither python-control nor cvxpy nor
+# matplotlib (tests/test_cli.py checks that the copies match the originals).
 REPRODUCE_GAIN_SETS = ["all", "both", "paper", "design", "margin"]  # reproduce.GAIN_SETS
 SIMULATION_METHODS = ["exponential", "exponential-euler", "euler"]  # integrators.METHODS
-
-
-def _version() -> str:
-    try:
-        return metadata.version("eidmrc_toolbox")
-    except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
-        from . import __version__
-
-        return __version__
 
 
 class _Parser(argparse.ArgumentParser):
@@ -67,7 +57,7 @@ def _positive_float(text: str) -> float:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (np.isfinite(value) and value > 0):
+    if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"must be a positive finite number; got {text}")
     return value
 
@@ -129,7 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="EID-based modified repetitive control toolbox.",
         epilog="Exit status: 0 success, 2 bad input, 3 infeasible design, 1 other error.",
     )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument(
         "--traceback",
         action="store_true",
@@ -386,6 +376,7 @@ def _cmd_design(args) -> int:
 
 def _cmd_simulate(args) -> int:
     import matplotlib.pyplot as plt
+    import numpy as np
 
     from .plots.time import plot_control, plot_tracking, plot_tracking_error
     from .reproduce import window_summary

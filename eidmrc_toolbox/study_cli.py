@@ -35,8 +35,6 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from .errors import InputError
 
 if TYPE_CHECKING:
@@ -168,6 +166,8 @@ def _write_summary(out: Path, data: dict) -> None:
 
 
 def _ensemble(scenario, gains, executor, out: Path, resume: bool, **kw) -> dict:
+    import numpy as np
+
     from .studies.ensembles import run_ensemble
 
     st = run_ensemble(

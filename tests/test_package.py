@@ -93,11 +93,12 @@ def test_typed_package_with_one_version():
 
 
 HEAVY = ("control", "cvxpy", "matplotlib", "scipy.signal", "dask", "numba")
+LIGHT = ("numpy",)  # not needed to answer --help
 
 
 def _heavy_modules_after(code: str) -> list[str]:
     """The heavy modules a fresh interpreter has loaded after running ``code``."""
-    report = f"import sys; print(','.join(m for m in {HEAVY!r} if m in sys.modules))"
+    report = f"import sys; print(','.join(m for m in {HEAVY + LIGHT!r} if m in sys.modules))"
     done = subprocess.run(
         [sys.executable, "-c", f"{code}\n{report}"], capture_output=True, text=True, check=True
     )
@@ -106,7 +107,7 @@ def _heavy_modules_after(code: str) -> list[str]:
 
 
 def test_import_loads_no_heavy_module():
-    assert _heavy_modules_after("import eidmrc_toolbox") == []
+    assert _heavy_modules_after("import eidmrc_toolbox") == []  # not even numpy
     # and the first use of a name does load what it needs (the check can see a module)
     assert "control" in _heavy_modules_after("import eidmrc_toolbox; eidmrc_toolbox.closed_loop")
 
