@@ -240,21 +240,54 @@ def input_gain_loop(
     return np.asarray(loop.A, dtype=float), np.asarray(loop.B @ loop.C, dtype=float)
 
 
-def _evaluate(sys: control.StateSpace, s: np.ndarray) -> np.ndarray:
-    """``C (sI - A)^{-1} B + D`` at each ``s`` as (N, outputs, inputs), batched solves."""
-    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
-    out = np.empty((s.size, *D.shape), dtype=complex)
-    eye = np.eye(A.shape[0])
-    for start in range(0, s.size, 2048):
-        z = s[start : start + 2048]
-        X = np.linalg.solve(z[:, None, None] * eye - A, np.broadcast_to(B, (z.size, *B.shape)))
-        out[start : start + z.size] = C @ X + D
-    return out
+_CHUNK = 256  # frequencies per batched LU solve (larger batches run slower, out of cache)
 
 
-def _close_delay(sys: control.StateSpace, k: int, period: float, s: np.ndarray) -> np.ndarray:
-    """Exact closure ``xmd = e^{-sP} xm``: (N, outputs - k, inputs - k) from the cut system."""
-    H = _evaluate(sys, s)
+@dataclass(frozen=True, eq=False)
+class _Resolvent:
+    """``C (sI - A)^{-1} B + D`` at many ``s`` at once (batched LU solves).
+
+    Built once per system with only the rows and columns a caller needs. LU
+    with pivoting, not a Schur basis: these loops mix scales by many orders of
+    magnitude, and a unitary change of basis costs them digits (measured: 3e-10
+    against 4e-14 relative error at low frequency for a Riccati design).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+    @classmethod
+    def of(cls, sys: control.StateSpace, outputs=slice(None), inputs=slice(None)) -> _Resolvent:
+        """The resolvent of ``sys`` restricted to the given output rows and input columns."""
+        return cls(
+            np.asarray(sys.A, dtype=float),
+            np.asarray(sys.B, dtype=float)[:, inputs],
+            np.asarray(sys.C, dtype=float)[outputs, :],
+            np.asarray(sys.D, dtype=float)[outputs][:, inputs],
+        )
+
+    def __call__(self, s: np.ndarray) -> np.ndarray:
+        """``(N, outputs, inputs)`` at the ``N`` points ``s``."""
+        s = np.asarray(s, dtype=complex).reshape(-1)
+        out = np.empty((s.size, *self.D.shape), dtype=complex)
+        eye = np.eye(self.A.shape[0])
+        for start in range(0, s.size, _CHUNK):
+            z = s[start : start + _CHUNK]
+            X = np.linalg.solve(
+                z[:, None, None] * eye - self.A, np.broadcast_to(self.B, (z.size, *self.B.shape))
+            )
+            out[start : start + z.size] = self.C @ X + self.D
+        return out
+
+
+def _close_delay(G: _Resolvent, k: int, period: float, s: np.ndarray) -> np.ndarray:
+    """Exact closure ``xmd = e^{-sP} xm``: (N, outputs - k, inputs - k) from the cut system.
+
+    ``G`` has the outputs ``xm`` first and the inputs ``xmd`` first.
+    """
+    H = G(s)
     G11, G12 = H[:, :k, :k], H[:, :k, k:]
     G21, G22 = H[:, k:, :k], H[:, k:, k:]
     d = np.exp(-s * period)[:, None, None]
@@ -266,6 +299,47 @@ def _close_delay(sys: control.StateSpace, k: int, period: float, s: np.ndarray) 
             argument="omega",
         ) from exc
     return G22 + (G21 * d) @ xm
+
+
+def _singular_values(M: np.ndarray) -> np.ndarray:
+    """Singular values (N, min(a, b)) of a stack of matrices, descending.
+
+    Closed form for ``2 x 2`` (the eigenvalues of the Hermitian ``M^H M`` without
+    cancellation under the square root, the smaller one as ``|det M| / s1``),
+    LAPACK otherwise: the loops' margins evaluate tens of thousands of them.
+    """
+    if M.shape[1:] != (2, 2):
+        return np.linalg.svd(M, compute_uv=False)
+    scale = np.abs(M).max(axis=(1, 2))
+    scale = np.where(scale > 0, scale, 1.0)
+    a, b = M[:, 0, 0] / scale, M[:, 0, 1] / scale
+    c, d = M[:, 1, 0] / scale, M[:, 1, 1] / scale
+    p = a.real**2 + a.imag**2 + c.real**2 + c.imag**2
+    q = b.real**2 + b.imag**2 + d.real**2 + d.imag**2
+    cross = np.abs(a.conj() * b + c.conj() * d)
+    s1 = np.sqrt(0.5 * (p + q) + np.hypot(0.5 * (p - q), cross))
+    det = np.abs(a * d - b * c)
+    s2 = np.divide(det, s1, out=np.zeros_like(s1), where=s1 > 0)
+    return np.stack([s1, np.minimum(s2, s1)], axis=1) * scale[:, None]
+
+
+def _eigenvalues(M: np.ndarray) -> np.ndarray:
+    """Eigenvalues (N, m) of a stack of square matrices; closed form for ``2 x 2``.
+
+    ``t +- q`` with ``q = sqrt(((a - d)/2)^2 + bc)``: the larger in modulus has no
+    cancellation, the other is ``det / larger``.
+    """
+    if M.shape[1:] != (2, 2):
+        return np.linalg.eigvals(M)
+    scale = np.abs(M).max(axis=(1, 2))
+    scale = np.where(scale > 0, scale, 1.0)
+    a, b = M[:, 0, 0] / scale, M[:, 0, 1] / scale
+    c, d = M[:, 1, 0] / scale, M[:, 1, 1] / scale
+    t = 0.5 * (a + d)
+    q = np.sqrt((0.5 * (a - d)) ** 2 + b * c)
+    big = np.where(np.abs(t + q) >= np.abs(t - q), t + q, t - q)
+    small = np.divide(a * d - b * c, big, out=np.zeros_like(big), where=big != 0)
+    return np.stack([big, small], axis=1) * scale[:, None]
 
 
 # ---------------------------------------------------------------------------
@@ -390,7 +464,7 @@ def loop_response(
     k = _check(plant, mrc, eid, gains, tracking)
     w = mrc.frequency_grid() if omega is None else as_omega(omega)
     sys = cut_loop(plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid)
-    H = _close_delay(sys, k, mrc.period, 1j * w)  # outputs [e, u], inputs [r, wd]
+    H = _close_delay(_Resolvent.of(sys), k, mrc.period, 1j * w)  # outputs [e, u], inputs [r, wd]
     m, p = plant.m, plant.p
     r_in, wd_in = signal_names("r", k), signal_names("wd", p)
     e_out, u_out = signal_names("e", k), signal_names("u", m)
@@ -553,7 +627,7 @@ def harmonic_tracking(
         raise InputError(f"epsilon must be positive; got {epsilon!r}", argument="epsilon")
     sys = cut_loop(plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid)
     w = mrc.fundamental * h
-    H = _close_delay(sys, k, mrc.period, 1j * np.r_[w, eps])
+    H = _close_delay(_Resolvent.of(sys), k, mrc.period, 1j * np.r_[w, eps])
     low = H[-1, :k, k:]
     return HarmonicTracking(
         harmonics=h,
@@ -845,15 +919,59 @@ def _single_loop(H: np.ndarray, i: int) -> np.ndarray:
     return -Hii
 
 
-def _bisect(f, a: np.ndarray, b: np.ndarray, fa: np.ndarray, iterations: int = 48):
-    """Vectorised bisection of the sign changes of ``f`` on the brackets ``[a, b]``."""
-    for _ in range(iterations):
+def _single_loops(H: np.ndarray) -> np.ndarray:
+    """Every channel's ``L_i`` (N, m) from ``u = H up`` (N, m, m)."""
+    return np.stack([_single_loop(H, i) for i in range(H.shape[1])], axis=1)
+
+
+def _crossings(
+    f, a: np.ndarray, b: np.ndarray, fa: np.ndarray, fb: np.ndarray, width: float
+) -> np.ndarray:
+    """Roots of ``f`` in the brackets ``[a, b]`` (signs of ``fa``, ``fb`` differ), all at once.
+
+    ``f(x, index)`` evaluates at points ``x`` of the brackets ``index``. Brackets
+    wider than ``width`` are bisected first: there a wiggling loop can cross
+    more than once, and bisection picks the crossing (``width`` is the scale on
+    which the loop wiggles, a fraction of the MRC's harmonic spacing). Then the
+    Illinois variant of regula falsi (which keeps a bracket) converges
+    superlinearly to rounding, in a few calls instead of some forty halvings.
+    """
+    a, b, fa, fb = (np.array(v, dtype=float) for v in (a, b, fa, fb))
+    for _ in range(64):
         mid = 0.5 * (a + b)
-        fm = f(mid)
-        left = np.sign(fm) == np.sign(fa)
-        a, fa = np.where(left, mid, a), np.where(left, fm, fa)
-        b = np.where(left, b, mid)
-    return 0.5 * (a + b)
+        index = np.flatnonzero((np.abs(b - a) > width) & (mid > a) & (mid < b) & (fa != 0))
+        if index.size == 0:
+            break
+        fm = f(mid[index], index)
+        left = np.sign(fm) == np.sign(fa[index])
+        a[index[left]], fa[index[left]] = mid[index[left]], fm[left]
+        b[index[~left]], fb[index[~left]] = mid[index[~left]], fm[~left]
+    x = np.where(fa == 0, a, np.where(fb == 0, b, 0.5 * (a + b)))
+    active = (fa != 0) & (fb != 0)
+    for _ in range(100):
+        index = np.flatnonzero(active)
+        if index.size == 0:
+            break
+        A, B, FA, FB = a[index], b[index], fa[index], fb[index]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            X = B - FB * (B - A) / (FB - FA)
+        lo, hi = np.minimum(A, B), np.maximum(A, B)
+        # a secant point that rounds onto an end: the root is that end, to rounding
+        at_end = ~((X > lo) & (X < hi)) & ~np.isnan(X)
+        x[index[at_end]] = np.where(np.abs(FA) <= np.abs(FB), A, B)[at_end]
+        active[index[at_end]] = False
+        keep = ~at_end
+        index, A, B, FA, FB = index[keep], A[keep], B[keep], FA[keep], FB[keep]
+        X = np.where(np.isnan(X[keep]), 0.5 * (A + B), X[keep])
+        if index.size == 0:
+            break
+        FX = f(X, index)
+        flip = np.sign(FX) != np.sign(FB)  # the root lies between B and X: B becomes A
+        a[index], fa[index] = np.where(flip, B, A), np.where(flip, FB, 0.5 * FA)
+        b[index], fb[index], x[index] = X, FX, X
+        done = (FX == 0) | (np.abs(X - a[index]) <= 4 * np.finfo(float).eps * np.abs(X))
+        active[index[done]] = False
+    return x
 
 
 def _phase_to_minus_one(L: np.ndarray) -> np.ndarray:
@@ -861,81 +979,162 @@ def _phase_to_minus_one(L: np.ndarray) -> np.ndarray:
     return np.remainder(np.angle(L) - np.pi, 2 * np.pi)
 
 
-def _channel_margins(loop, w: np.ndarray, Li: np.ndarray, i: int) -> ChannelMargins:
-    """Margins of ``L_i`` (``loop(w)`` evaluates it exactly), grid crossings refined."""
+def _channel_margins(
+    loops, w: np.ndarray, L: np.ndarray, width: float
+) -> tuple[ChannelMargins, ...]:
+    """Margins of every ``L_i`` (``loops(x)`` evaluates them exactly), grid crossings refined.
+
+    The phase and gain crossings of all channels are refined together (one
+    evaluation of the loop per step).
+    """
     from scipy.optimize import minimize_scalar
 
-    im = Li.imag
-    pc = np.where((np.sign(im[:-1]) != np.sign(im[1:])) & (Li.real[:-1] < 0))[0]
-    wpc = _bisect(lambda x: loop(x).imag, w[pc], w[pc + 1], im[pc]) if pc.size else pc
-    Lpc = loop(wpc) if wpc.size else np.zeros(0, complex)
-    keep = Lpc.real < 0
-    wpc, Lpc = wpc[keep], Lpc[keep]
-    mag = np.abs(Li) - 1
-    gc = np.where(np.sign(mag[:-1]) != np.sign(mag[1:]))[0]
-    wgc = _bisect(lambda x: np.abs(loop(x)) - 1, w[gc], w[gc + 1], mag[gc]) if gc.size else gc
-    with np.errstate(divide="ignore"):
-        gm_all = 1.0 / np.abs(Lpc)
-    Lgc = loop(wgc) if wgc.size else np.zeros(0, complex)
-    pm_all = np.remainder(np.angle(Lgc, deg=True), 360.0) - 180.0
-    delay = float(np.min(_phase_to_minus_one(Lgc) / wgc)) if wgc.size else np.inf
-    j = int(np.argmin(np.abs(1 + Li)))
-    lo, hi = w[max(j - 1, 0)], w[min(j + 1, w.size - 1)]
-    wsm, sm = w[j], float(np.abs(1 + Li[j]))
-    if hi > lo:
-        res = minimize_scalar(
-            lambda x: np.abs(1 + loop(np.array([x]))[0]),
-            bounds=(lo, hi),
-            method="bounded",
-            options={"xatol": 1e-12 * hi},
-        )
-        if res.fun < sm:
-            wsm, sm = float(res.x), float(res.fun)
-    g = int(np.argmin(np.abs(np.log(gm_all)))) if gm_all.size else None
-    q = int(np.argmin(np.abs(pm_all))) if pm_all.size else None
-    return ChannelMargins(
-        channel=i,
-        gain_margin=float(gm_all[g]) if g is not None else np.inf,
-        phase_margin=float(pm_all[q]) if q is not None else np.inf,
-        stability_margin=sm,
-        phase_crossover=float(wpc[g]) if g is not None else np.nan,
-        gain_crossover=float(wgc[q]) if q is not None else np.nan,
-        stability_margin_frequency=float(wsm),
-        phase_crossings=int(wpc.size),
-        gain_crossings=int(wgc.size),
-        delay_margin=delay,
+    mag = np.abs(L) - 1
+    phase = (np.sign(L.imag[:-1]) != np.sign(L.imag[1:])) & (L.real[:-1] < 0)
+    gain_brackets = np.sign(mag[:-1]) != np.sign(mag[1:])
+    j, chan = (
+        np.r_[p, g] for p, g in zip(np.nonzero(phase), np.nonzero(gain_brackets), strict=True)
     )
+    gain = np.arange(j.size) >= np.count_nonzero(phase)
+
+    def value(Lx, index):
+        return np.where(gain[index], np.abs(Lx) - 1, Lx.imag)
+
+    def f(x, index):
+        return value(loops(x)[np.arange(x.size), chan[index]], index)
+
+    every = np.arange(j.size)
+    fa, fb = value(L[j, chan], every), value(L[j + 1, chan], every)
+    roots = _crossings(f, w[j], w[j + 1], fa, fb, width)
+    at_roots = loops(roots)[every, chan] if j.size else np.zeros(0, complex)
+    out = []
+    for i in range(L.shape[1]):
+        mine = (chan == i) & ~gain
+        wpc, Lpc = roots[mine], at_roots[mine]
+        keep = Lpc.real < 0
+        wpc, Lpc = wpc[keep], Lpc[keep]
+        wgc, Lgc = roots[(chan == i) & gain], at_roots[(chan == i) & gain]
+        with np.errstate(divide="ignore"):
+            gm_all = 1.0 / np.abs(Lpc)
+        pm_all = np.remainder(np.angle(Lgc, deg=True), 360.0) - 180.0
+        delay = float(np.min(_phase_to_minus_one(Lgc) / wgc)) if wgc.size else np.inf
+        Li = L[:, i]
+        near = int(np.argmin(np.abs(1 + Li)))
+        lo, hi = w[max(near - 1, 0)], w[min(near + 1, w.size - 1)]
+        wsm, sm = w[near], float(np.abs(1 + Li[near]))
+        if hi > lo:
+            res = minimize_scalar(
+                lambda x, i=i: np.abs(1 + loops(np.array([x]))[0, i]),
+                bounds=(lo, hi),
+                method="bounded",
+                options={"xatol": 1e-12 * hi},
+            )
+            if res.fun < sm:
+                wsm, sm = float(res.x), float(res.fun)
+        g = int(np.argmin(np.abs(np.log(gm_all)))) if gm_all.size else None
+        q = int(np.argmin(np.abs(pm_all))) if pm_all.size else None
+        out.append(
+            ChannelMargins(
+                channel=i,
+                gain_margin=float(gm_all[g]) if g is not None else np.inf,
+                phase_margin=float(pm_all[q]) if q is not None else np.inf,
+                stability_margin=sm,
+                phase_crossover=float(wpc[g]) if g is not None else np.nan,
+                gain_crossover=float(wgc[q]) if q is not None else np.nan,
+                stability_margin_frequency=float(wsm),
+                phase_crossings=int(wpc.size),
+                gain_crossings=int(wgc.size),
+                delay_margin=delay,
+            )
+        )
+    return tuple(out)
 
 
-def _refine_peak(f, w: np.ndarray, values: np.ndarray) -> tuple[float, float]:
-    """Maximum of ``f`` (vectorised): every local grid maximum refined between its neighbours.
+_PEAK_XTOL = 1e-9  # relative frequency tolerance of the peak searches
+
+
+def _refine_peaks(f, w: np.ndarray, values: np.ndarray) -> list[tuple[float, float]]:
+    """Maximum of each curve ``values[c]``: every local grid maximum refined between its neighbours.
 
     The MRC's resonances sit just below the harmonics and are far narrower than
     any grid, but their tails make the nearest grid point a local maximum; a
-    golden-section search on all local maxima at once (40 steps) finds them.
+    search on all local maxima of all curves at once (``f(x, curve)`` evaluates
+    the curves at the points) finds them: Brent's method (parabolic steps,
+    golden-section steps when they do not shrink the bracket), vectorised and
+    started at the grid point, to ``_PEAK_XTOL``.
     """
-    interior = np.where((values[1:-1] >= values[:-2]) & (values[1:-1] >= values[2:]))[0] + 1
-    local = np.unique(np.r_[interior, 0, values.size - 1, np.argmax(values)]).astype(int)
+    brackets = []
+    for v in values:
+        interior = np.where((v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:]))[0] + 1
+        brackets.append(np.unique(np.r_[interior, 0, v.size - 1, np.argmax(v)]).astype(int))
+    local = np.concatenate(brackets)
+    curve = np.repeat(np.arange(len(brackets)), [b.size for b in brackets])
     a = w[np.maximum(local - 1, 0)]
     b = w[np.minimum(local + 1, w.size - 1)]
-    ratio = (np.sqrt(5) - 1) / 2
-    c, d = b - ratio * (b - a), a + ratio * (b - a)
-    fc, fd = f(c), f(d)
-    for _ in range(40):
-        left = fc > fd  # keep [a, d] (old c becomes d), else [c, b] (old d becomes c)
-        b, a = np.where(left, d, b), np.where(left, a, c)
-        new_c, new_d = b - ratio * (b - a), a + ratio * (b - a)
-        fx = f(np.where(left, new_c, new_d))
-        c, d, fc, fd = (
-            np.where(left, new_c, d),
-            np.where(left, c, new_d),
-            np.where(left, fx, fd),
-            np.where(left, fc, fx),
+    x, fx = _brent_min(lambda u, index: -f(u, curve[index]), a, b, w[local], -values[curve, local])
+    out = []
+    for k in range(len(brackets)):
+        i = int(np.argmin(np.where(curve == k, fx, np.inf)))
+        out.append((float(-fx[i]), float(x[i])))
+    return out
+
+
+def _brent_min(g, a: np.ndarray, b: np.ndarray, x: np.ndarray, gx: np.ndarray):
+    """Brent's minimisation of ``g`` on the brackets ``[a, b]`` from ``x`` (with ``g(x) = gx``).
+
+    All brackets at once: ``g(u, index)`` evaluates at points ``u`` of the
+    brackets ``index`` still running (Numerical Recipes' ``brent``, vectorised).
+    Returns the final ``x`` and ``g(x)``.
+    """
+    cgold = 0.5 * (3 - np.sqrt(5))
+    a, b, x, fx = (np.array(v, dtype=float) for v in (a, b, x, gx))
+    v, w, fv, fw = x.copy(), x.copy(), fx.copy(), fx.copy()
+    d, e = np.zeros_like(x), np.zeros_like(x)
+    active = np.ones(x.size, dtype=bool)
+    for _ in range(200):
+        xm = 0.5 * (a + b)
+        tol1 = _PEAK_XTOL * np.abs(x) + 1e-300
+        active &= np.abs(x - xm) > 2 * tol1 - 0.5 * (b - a)
+        i = np.flatnonzero(active)
+        if i.size == 0:
+            break
+        A, B, X, XM, T1 = a[i], b[i], x[i], xm[i], tol1[i]
+        V, W, FX, FV, FW, D, E = v[i], w[i], fx[i], fv[i], fw[i], d[i], e[i]
+        r = (X - W) * (FX - FV)
+        q = (X - V) * (FX - FW)
+        p = (X - V) * q - (X - W) * r
+        q = 2 * (q - r)
+        p = np.where(q > 0, -p, p)
+        q = np.abs(q)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            parabolic = (
+                (np.abs(E) > T1)
+                & (np.abs(p) < np.abs(0.5 * q * E))
+                & (p > q * (A - X))
+                & (p < q * (B - X))
+            )
+            step = np.where(parabolic, p / np.where(q == 0, 1.0, q), 0.0)
+        U = X + step
+        step = np.where(
+            parabolic & ((U - A < 2 * T1) | (B - U < 2 * T1)), np.copysign(T1, XM - X), step
         )
-    cand_w = np.r_[w[local], c, d]
-    cand_f = np.r_[values[local], fc, fd]
-    i = int(np.argmax(cand_f))
-    return float(cand_f[i]), float(cand_w[i])
+        golden_e = np.where(X >= XM, A - X, B - X)
+        E = np.where(parabolic, D, golden_e)
+        D = np.where(parabolic, step, cgold * golden_e)
+        U = np.where(np.abs(D) >= T1, X + D, X + np.copysign(T1, D))
+        FU = g(U, i)
+        better = FU <= FX
+        a[i] = np.where(better, np.where(U >= X, X, A), np.where(U < X, U, A))
+        b[i] = np.where(better, np.where(U >= X, B, X), np.where(U < X, B, U))
+        shift_w = ~better & ((FU <= FW) | (W == X))
+        shift_v = ~better & ~shift_w & ((FU <= FV) | (V == X) | (V == W))
+        v[i] = np.where(better | shift_w, W, np.where(shift_v, U, V))
+        fv[i] = np.where(better | shift_w, FW, np.where(shift_v, FU, FV))
+        w[i] = np.where(better, X, np.where(shift_w, U, W))
+        fw[i] = np.where(better, FX, np.where(shift_w, FU, FW))
+        x[i], fx[i] = np.where(better, U, X), np.where(better, FU, FX)
+        d[i], e[i] = D, E
+    return x, fx
 
 
 def loop_shape_grid(
@@ -1012,27 +1211,35 @@ def loop_shape_grid(
     return grid[grid > 0]
 
 
-def _loop_modes(plant, mrc, eid, gains, tracking, with_eid, broken) -> np.ndarray:
+def _loop_modes(broken: control.StateSpace, k: int, p: int, m: int) -> np.ndarray:
     """Frequencies where the loop at the plant input can still change (as complex 'modes').
 
     The eigenvalues of the closed loop with the delay line cut and at ``P = 0``
-    (``A``, ``A + Ad``), those of the loop broken at the input, and the
+    (``A``, ``A + Ad`` of :func:`input_gain_loop` with unit gains, closed here
+    from ``broken`` itself), those of the loop broken at the input, and the
     high-frequency crossover ``||C_u B_up||`` of ``L(s) ~ C_u B_up / s``: a
     high-gain loop crosses over far above its fastest closed-loop mode.
     """
-    A, Ad = input_gain_loop(
-        plant, mrc, eid, gains, np.ones(plant.m), tracking=tracking, with_eid=with_eid
-    )
-    k, p = mrc.channels, plant.p
-    Bu = np.asarray(broken.B, dtype=float)[:, k + k + p :]
-    Cu = np.asarray(broken.C, dtype=float)[k + k :, :]
-    crossover = float(np.linalg.norm(Cu @ Bu, 2))
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (broken.A, broken.B, broken.C, broken.D))
+    n = A.shape[0]
+    xmd, up = slice(0, k), slice(2 * k + p, 2 * k + p + m)
+    xm, u = slice(0, k), slice(2 * k, 2 * k + m)
+    # up = u: u = Kx x + Kd xmd; then xmd = xm(t - P) (xm has no direct term from xmd)
+    K = np.linalg.solve(np.eye(m) - D[u, up], np.hstack([C[u], D[u, xmd]]))
+    closed = A + B[:, up] @ K[:, :n]
+    delayed = (B[:, xmd] + B[:, up] @ K[:, n:]) @ (C[xm] + D[xm, up] @ K[:, :n])
+    crossover = float(np.linalg.norm(C[u] @ B[:, up], 2))
     return np.r_[
+        np.linalg.eigvals(closed),
+        np.linalg.eigvals(closed + delayed),
         np.linalg.eigvals(A),
-        np.linalg.eigvals(A + Ad),
-        np.linalg.eigvals(np.asarray(broken.A, dtype=float)),
         -crossover,
     ]
+
+
+def _outside(H: np.ndarray) -> np.ndarray:
+    """Eigenvalues of ``L = -H`` outside the unit circle, at each frequency (N,)."""
+    return np.sum(np.abs(_eigenvalues(-H)) > 1, axis=-1)
 
 
 def _input_delay_margin(input_loop, w: np.ndarray, H: np.ndarray) -> tuple[float, float]:
@@ -1040,34 +1247,32 @@ def _input_delay_margin(input_loop, w: np.ndarray, H: np.ndarray) -> tuple[float
 
     The number of eigenvalues of ``L(jw)`` outside the unit circle changes where a
     locus crosses it; each change is bracketed on the grid and bisected on that
-    count (ordering of the eigenvalues plays no part).
+    count (ordering of the eigenvalues plays no part), all brackets at once,
+    each until its midpoint is one of its ends.
     """
-
-    def outside(x):
-        return np.sum(np.abs(np.linalg.eigvals(-input_loop(x))) > 1, axis=-1)
-
-    count = np.sum(np.abs(np.linalg.eigvals(-H)) > 1, axis=-1)
-    brackets = np.where(count[:-1] != count[1:])[0]
-    best, where = np.inf, np.nan
-    for j in brackets:
-        a, b, ca = w[j], w[j + 1], count[j]
-        for _ in range(60):
-            mid = 0.5 * (a + b)
-            if outside(np.array([mid]))[0] == ca:
-                a = mid
-            else:
-                b = mid
-        x = 0.5 * (a + b)
-        lam = np.linalg.eigvals(-input_loop(np.array([x]))[0])
-        lam = lam[np.argmin(np.abs(np.abs(lam) - 1))]
-        tau = float(_phase_to_minus_one(lam) / x)
-        if tau < best:
-            best, where = tau, float(x)
-    return best, where
+    count = _outside(H)
+    j = np.flatnonzero(count[:-1] != count[1:])
+    if j.size == 0:
+        return np.inf, np.nan
+    a, b, ca = w[j], w[j + 1], count[j]
+    for _ in range(60):
+        mid = 0.5 * (a + b)
+        open_ = np.flatnonzero((mid > a) & (mid < b))
+        if open_.size == 0:
+            break
+        same = _outside(input_loop(mid[open_])) == ca[open_]
+        a[open_[same]] = mid[open_[same]]
+        b[open_[~same]] = mid[open_[~same]]
+    x = 0.5 * (a + b)
+    lam = _eigenvalues(-input_loop(x))
+    lam = lam[np.arange(x.size), np.argmin(np.abs(np.abs(lam) - 1), axis=1)]
+    tau = _phase_to_minus_one(lam) / x
+    i = int(np.argmin(tau))
+    return float(tau[i]), float(x[i])
 
 
-def _bandwidth(f, w: np.ndarray, sT: np.ndarray) -> float:
-    """Highest frequency with ``sigma_max(T) >= 1/sqrt(2)``, bisected on the grid bracket."""
+def _bandwidth(f, w: np.ndarray, sT: np.ndarray, width: float) -> float:
+    """Highest frequency with ``sigma_max(T) >= 1/sqrt(2)``, refined in the grid bracket."""
     level = 1 / np.sqrt(2)
     above = np.where(sT >= level)[0]
     if above.size == 0:
@@ -1076,7 +1281,8 @@ def _bandwidth(f, w: np.ndarray, sT: np.ndarray) -> float:
     if j == w.size - 1:
         return float(w[-1])
     a, b = np.array([w[j]]), np.array([w[j + 1]])
-    return float(_bisect(lambda x: f(x) - level, a, b, np.array([sT[j] - level]))[0])
+    fa, fb = np.array([sT[j] - level]), np.array([sT[j + 1] - level])
+    return float(_crossings(lambda x, _: f(x) - level, a, b, fa, fb, width)[0])
 
 
 def loop_shape(
@@ -1130,38 +1336,31 @@ def loop_shape(
     sys = cut_loop(
         plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid, break_at_input=True
     )
-    if omega is None:
-        modes = _loop_modes(plant, mrc, eid, gains, tracking, with_eid, sys)
-        w = loop_shape_grid(mrc, modes=modes)
-    else:
-        w = as_omega(omega)
+    w = loop_shape_grid(mrc, modes=_loop_modes(sys, k, p, m)) if omega is None else as_omega(omega)
+    # only xm and u out, xmd and up in: u = H up once the delay line is closed
+    G = _Resolvent.of(sys, np.r_[0:k, 2 * k : 2 * k + m], np.r_[0:k, 2 * k + p : 2 * k + p + m])
     eye = np.eye(m)
 
     def input_loop(x):  # u = H up at frequencies x
-        return _close_delay(sys, k, mrc.period, 1j * np.asarray(x, dtype=float).reshape(-1))[
-            :, k:, k + p :
-        ]
+        return _close_delay(G, k, mrc.period, 1j * np.asarray(x, dtype=float).reshape(-1))
 
-    def sigma(x, which):
-        S = np.linalg.inv(eye - input_loop(x))
-        M = {"S": S, "T": eye - S, "S-T": 2 * S - eye}[which]
-        return np.linalg.norm(M, ord=2, axis=(1, 2))
+    def sigma(x, curve):  # sigma_max of S, T or S - T (curve 0, 1, 2) at each x
+        points, back = np.unique(x, return_inverse=True)  # the curves' searches share points
+        S = np.linalg.inv(eye - input_loop(points))[back.reshape(-1)]
+        c = np.asarray(curve)[:, None, None]
+        return _singular_values(np.where(c == 0, S, np.where(c == 1, eye - S, 2 * S - eye)))[:, 0]
 
     H = input_loop(w)
     S = np.linalg.inv(eye - H)  # I + L with L = -H
     T = eye - S
-    sS = np.linalg.svd(S, compute_uv=False)
-    sT = np.linalg.svd(T, compute_uv=False)
-    peak_S = _refine_peak(lambda x: sigma(x, "S"), w, sS[:, 0])
-    peak_T = _refine_peak(lambda x: sigma(x, "T"), w, sT[:, 0])
-    peak_ST = _refine_peak(lambda x: sigma(x, "S-T"), w, np.linalg.norm(S - T, ord=2, axis=(1, 2)))
+    sS, sT = _singular_values(S), _singular_values(T)
+    grid = np.stack([sS[:, 0], sT[:, 0], _singular_values(S - T)[:, 0]])
+    peak_S, peak_T, peak_ST = _refine_peaks(sigma, w, grid)
     alpha = 2.0 / peak_ST[0]
     up, u = signal_names("up", m), signal_names("u", m)
     gm = ((2 - alpha) / (2 + alpha), (2 + alpha) / (2 - alpha)) if alpha < 2 else (0.0, np.inf)
-    channels = tuple(
-        _channel_margins(lambda x, i=i: _single_loop(input_loop(x), i), w, _single_loop(H, i), i)
-        for i in range(m)
-    )
+    wiggle = mrc.fundamental / 64  # the loop's wiggles are a harmonic spacing apart
+    channels = _channel_margins(lambda x: _single_loops(input_loop(x)), w, _single_loops(H), wiggle)
     delay, delay_w = _input_delay_margin(input_loop, w, H)
     return LoopShape(
         omega=frozen_array(w),
@@ -1181,5 +1380,5 @@ def loop_shape(
         disk_margin_frequency=peak_ST[1],
         input_delay_margin=delay,
         input_delay_frequency=delay_w,
-        bandwidth_T=_bandwidth(lambda x: sigma(x, "T"), w, sT[:, 0]),
+        bandwidth_T=_bandwidth(lambda x: sigma(x, np.ones(x.size, int)), w, sT[:, 0], wiggle),
     )

@@ -15,6 +15,13 @@ from eidmrc_toolbox import (
     closed_loop,
 )
 from eidmrc_toolbox.loop_response import (
+    _CHUNK,
+    _crossings,
+    _eigenvalues,
+    _loop_modes,
+    _refine_peaks,
+    _Resolvent,
+    _singular_values,
     cut_loop,
     harmonic_tracking,
     loop_response,
@@ -377,7 +384,9 @@ def test_sensitivity_plot_draws_the_singular_values(small_shape, tmp_path):
         assert len(lines) == 2
         for j, line in enumerate(lines):
             np.testing.assert_allclose(line.get_xdata(), small_shape.omega)
-            np.testing.assert_allclose(line.get_ydata(), sigma[:, j], rtol=1e-10)
+            # an SVD is accurate to rounding relative to the largest singular value
+            atol = 1e-13 * sigma[:, 0]
+            assert np.all(np.abs(line.get_ydata() - sigma[:, j]) <= atol + 1e-10 * sigma[:, j])
     marker = next(ln for ln in cplt.axes[0, 0].get_lines() if ln.get_marker() == "v")
     assert marker.get_ydata()[0] == pytest.approx(small_shape.peak_S)
     cplt.figure.savefig(tmp_path / "s.png")
@@ -525,3 +534,148 @@ def test_bandwidth_of_a_scalar_loop_matches_a_dense_grid():
     assert ls.bandwidth_T == pytest.approx(dense, rel=3e-4)
     margins = ls.margins()
     assert margins["bandwidth_T"] == ls.bandwidth_T and len(margins["channels"]) == 1
+
+
+# --- the batched evaluation and searches behind loop_shape ------------------------------
+
+
+def test_batched_resolvent_matches_the_closed_form_of_a_stiff_triangular_system():
+    """(sI - A)^{-1} of [[a, c], [0, b]] in closed form; modes 1e-3 and 1e6 apart by 1e9,
+    non-square B and C, more frequencies than one batch, and one at a time."""
+    a, b, c = -1e-3, -1e6, 1e4
+    B = np.array([[1.0, 2.0, -1.0], [0.5, 0.0, 3.0]])
+    C = np.array([[1.0, -2.0]])
+    D = np.array([[0.0, 0.1, 0.0]])
+    sys = control.ss([[a, c], [0.0, b]], B, C, D)
+    s = 1j * np.geomspace(1e-6, 1e9, 2 * _CHUNK + 7)
+    R = np.zeros((s.size, 2, 2), complex)
+    R[:, 0, 0], R[:, 1, 1] = 1 / (s - a), 1 / (s - b)
+    R[:, 0, 1] = c / ((s - a) * (s - b))
+    exact = C @ R @ B + D
+    G = _Resolvent.of(sys)
+    np.testing.assert_allclose(G(s), exact, rtol=1e-12, atol=0)
+    one_by_one = np.concatenate([G(z) for z in s[::97]])
+    np.testing.assert_allclose(one_by_one, exact[::97], rtol=1e-13, atol=0)
+    # rows and columns picked before the solves
+    np.testing.assert_allclose(_Resolvent.of(sys, [0], [2, 0])(s), exact[:, :, [2, 0]], rtol=1e-12)
+
+
+def test_small_matrix_closed_forms_match_lapack(rng):
+    """2 x 2 singular values and eigenvalues: random, scaled by 1e+-150, singular and with
+    nearly equal singular values; other sizes go to LAPACK."""
+    M = rng.normal(size=(4000, 2, 2)) + 1j * rng.normal(size=(4000, 2, 2))
+    M[:1000] *= np.geomspace(1e-150, 1e150, 1000)[:, None, None]
+    M[1000:1500, 1] = 3 * M[1000:1500, 0]  # rank one
+    Q = np.linalg.qr(rng.normal(size=(2, 2)))[0]
+    M[1500:2000] = Q @ np.diag([1.0, 1 + 1e-9]) @ Q.T
+    sv = np.linalg.svd(M, compute_uv=False)
+    got = _singular_values(M)
+    assert np.all(np.abs(got - sv) <= 4e-15 * sv[:, :1])
+    ev = np.sort(np.abs(np.linalg.eigvals(M)), axis=1)
+    near_defective = np.abs(ev[:, 1] - ev[:, 0]) < 1e-6 * ev[:, 1]
+    mine = np.sort(np.abs(_eigenvalues(M)), axis=1)
+    err = np.abs(mine - ev) / ev[:, 1:]
+    assert err[~near_defective].max() < 1e-13 and err.max() < 1e-7
+    tall = rng.normal(size=(5, 3, 2))
+    np.testing.assert_allclose(_singular_values(tall), np.linalg.svd(tall, compute_uv=False))
+
+
+def bisection(f, a, b, steps=80):
+    """Plain bisection of one bracket (the reference)."""
+    fa = f(a)
+    for _ in range(steps):
+        mid = 0.5 * (a + b)
+        if np.sign(f(mid)) == np.sign(fa):
+            a, fa = mid, f(mid)
+        else:
+            b = mid
+    return 0.5 * (a + b)
+
+
+def test_crossings_find_the_root_bisection_picks_and_converge_to_rounding():
+    """sin x: a wide bracket holding three roots gives the one bisection finds (pi), narrow
+    brackets the exact roots; brackets starting on a root return it."""
+    a = np.array([0.5, 3.0, 6.0, np.pi, 9.0])
+    b = np.array([10.5, 3.3, 6.5, 4.0, 9.6])
+    calls = []
+
+    def f(x, index):
+        calls.append(x.size)
+        return np.sin(x)
+
+    roots = _crossings(f, a, b, np.sin(a), np.sin(b), width=1.0)
+    assert bisection(np.sin, 0.5, 10.5) == pytest.approx(np.pi, abs=1e-12)
+    np.testing.assert_allclose(roots, [np.pi, np.pi, 2 * np.pi, np.pi, 3 * np.pi], atol=2e-15)
+    assert len(calls) < 20  # the narrow brackets: a few secant steps, not fifty halvings
+
+
+def test_refine_peaks_find_a_resonance_far_narrower_than_the_grid():
+    """Lorentzian peaks 1 / ((x - x0)^2 + eps^2), eps = 1e-7 of a grid spacing of 0.1,
+    two curves refined together; the exact maxima are 1 / eps^2 at x0."""
+    w = np.arange(1.0, 20.0, 0.1)
+    x0 = np.array([7.0123456789, 13.3])
+    eps = np.array([1e-7, 1e-3])
+
+    def curves(x, k):
+        return 1.0 / ((x - x0[k]) ** 2 + eps[k] ** 2)
+
+    grid = np.stack([curves(w, np.zeros(w.size, int)), curves(w, np.ones(w.size, int))])
+    (p0, x_0), (p1, x_1) = _refine_peaks(curves, w, grid)
+    assert grid[0].max() < 1e-9 * p0  # the grid alone misses the peak by nine decades
+    assert p0 == pytest.approx(1 / eps[0] ** 2, rel=1e-6) and x_0 == pytest.approx(x0[0], abs=1e-8)
+    assert p1 == pytest.approx(1 / eps[1] ** 2, rel=1e-12) and x_1 == pytest.approx(x0[1], abs=1e-8)
+
+
+def test_loop_modes_are_those_of_the_interconnected_input_gain_loop(f18_example):
+    """The closure of the broken loop in numpy gives the eigenvalues of input_gain_loop."""
+    ex = f18_example
+    for spec in (TWO_CHANNEL_LOOP, (ex.plant, ex.mrc, ex.eid, ex.paper_gains)):
+        plant, mrc = spec[0], spec[1]
+        A, Ad = input_gain_loop(*spec, np.ones(plant.m))
+        broken = cut_loop(*spec, break_at_input=True)
+        modes = _loop_modes(broken, mrc.channels, plant.p, plant.m)
+        n = A.shape[0]
+        for got, want in (
+            (modes[:n], np.linalg.eigvals(A)),
+            (modes[n : 2 * n], np.linalg.eigvals(A + Ad)),
+        ):
+            got, want = np.sort_complex(got), np.sort_complex(want)
+            np.testing.assert_allclose(got, want, rtol=1e-7, atol=1e-9 * np.abs(want).max())
+
+
+def test_input_delay_margin_matches_a_bracket_by_bracket_search_on_python_controls_response():
+    """The vectorised search against the former one (each bracket bisected on its own, 60
+    halvings), with the loop evaluated by python-control's own frequency response."""
+    spec = TWO_CHANNEL_LOOP
+    plant, mrc = spec[0], spec[1]
+    ls = loop_shape(*spec)
+    cut = cut_loop(*spec, break_at_input=True)
+    k, p = mrc.channels, plant.p
+
+    def input_loop(x):
+        x = np.atleast_1d(x)
+        H = cut(1j * x).reshape(cut.noutputs, cut.ninputs, x.size).transpose(2, 0, 1)
+        d = np.exp(-1j * x * mrc.period)[:, None, None]
+        G11, G12 = H[:, :k, :k], H[:, :k, 2 * k + p :]
+        G21, G22 = H[:, 2 * k :, :k], H[:, 2 * k :, 2 * k + p :]
+        return G22 + (G21 * d) @ np.linalg.solve(np.eye(k) - G11 * d, G12)
+
+    def outside(x):
+        return np.sum(np.abs(np.linalg.eigvals(-input_loop(x))) > 1, axis=-1)
+
+    w = ls.omega
+    count = outside(w)
+    best, where = np.inf, np.nan
+    for j in np.flatnonzero(count[:-1] != count[1:]):
+        a, b = w[j], w[j + 1]
+        for _ in range(60):
+            mid = 0.5 * (a + b)
+            a, b = (mid, b) if outside(mid)[0] == count[j] else (a, mid)
+        x = 0.5 * (a + b)
+        lam = np.linalg.eigvals(-input_loop(x)[0])
+        lam = lam[np.argmin(np.abs(np.abs(lam) - 1))]
+        tau = np.remainder(np.angle(lam) - np.pi, 2 * np.pi) / x
+        best, where = (tau, x) if tau < best else (best, where)
+    assert np.isfinite(best)
+    assert ls.input_delay_margin == pytest.approx(best, rel=1e-9)
+    assert ls.input_delay_frequency == pytest.approx(where, rel=1e-9)
