@@ -924,6 +924,9 @@ def _single_loops(H: np.ndarray) -> np.ndarray:
     return np.stack([_single_loop(H, i) for i in range(H.shape[1])], axis=1)
 
 
+_ROOT_RTOL = 1e-12  # relative step at which the crossing searches stop
+
+
 def _crossings(
     f, a: np.ndarray, b: np.ndarray, fa: np.ndarray, fb: np.ndarray, width: float
 ) -> np.ndarray:
@@ -968,8 +971,13 @@ def _crossings(
         FX = f(X, index)
         flip = np.sign(FX) != np.sign(FB)  # the root lies between B and X: B becomes A
         a[index], fa[index] = np.where(flip, B, A), np.where(flip, FB, 0.5 * FA)
+        # done: on the root, the bracket at rounding, or a secant step below _ROOT_RTOL
+        # (superlinear convergence: the error is far smaller; beyond it the loop's
+        # rounding noise decides the signs and the steps would only wander)
+        step = np.abs(X - x[index])
         b[index], fb[index], x[index] = X, FX, X
         done = (FX == 0) | (np.abs(X - a[index]) <= 4 * np.finfo(float).eps * np.abs(X))
+        done |= step <= _ROOT_RTOL * np.abs(X)
         active[index[done]] = False
     return x
 
