@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from ._blas import single_blas_thread
 from ._validation import as_matrix, as_positive_scalar, frozen_array
 from .errors import ConvergenceError, InputError
 
@@ -312,7 +313,8 @@ def delay_margins_matrices(A, Ad, tau_max: float | None = None) -> DelayMargins:
     lam0 = np.linalg.eigvals(A + Ad)
     zero_root = bool(np.min(np.abs(lam0)) <= 1e-10 * max(1.0, np.abs(lam0).max()))
     unstable0 = int(np.sum(lam0.real > 0))
-    pairs = _crossing_frequencies(A_b, Ad_b)
+    with single_blas_thread():  # a dense eigenproblem of order 2 N^2 (see _blas)
+        pairs = _crossing_frequencies(A_b, Ad_b)
     if tau_max is None:
         tau_max = (
             3 * max(t / w for w, t in pairs) + 4 * np.pi / min(w for w, _ in pairs)

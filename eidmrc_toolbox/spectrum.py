@@ -65,6 +65,7 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg as sla
 
+from ._blas import single_blas_thread
 from ._validation import as_matrix, as_positive_scalar, frozen_array
 from .errors import ConvergenceError, InputError
 
@@ -816,12 +817,13 @@ def delay_spectrum_matrices(
         be, smin = _residuals(A, Ad, tau, roots)
         return _result(roots, 0, True, 0.0, be, smin, -np.inf, 0.0, np.inf, tau, 0)
 
-    if method == "dense" or nodes is not None:
-        est = _dense(A, U, V, tau, count, nodes, max_nodes)
-    else:
-        est = _targeted(A, U, V, tau, count, max_nodes)
-        if est.problems:  # roots beyond the window of max_nodes: the dense estimate within it
-            est = _dense(A, U, V, tau, count, None, max_nodes)
+    with single_blas_thread():  # OpenBLAS's threads slow these eigenproblems down (_blas)
+        if method == "dense" or nodes is not None:
+            est = _dense(A, U, V, tau, count, nodes, max_nodes)
+        else:
+            est = _targeted(A, U, V, tau, count, max_nodes)
+            if est.problems:  # roots beyond the window of max_nodes: the dense estimate in it
+                est = _dense(A, U, V, tau, count, None, max_nodes)
     problems = list(est.problems)
     max_change = float(est.change.max()) if est.change.size else 0.0
     if max_change > tol:
