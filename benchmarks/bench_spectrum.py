@@ -17,17 +17,21 @@ Loops (the F-18 example):
 
 For each: the median wall time over the repeats of ``method="targeted"`` (default)
 and ``method="dense"`` (the previous algorithm), their ratio, whether both
-converged, and the largest difference between their roots. The 1-minute load
-average is printed with the figures: on a loaded machine compare the ratio, not
-the times. OpenBLAS threads matter under load (see benchmarks/README.md).
+converged, and the largest difference between their roots; and the targeted method
+once more without the one-BLAS-thread block of ``eidmrc_toolbox._blas`` (as before it
+existed: it matters when OpenBLAS runs its default threads, i.e. without
+``OPENBLAS_NUM_THREADS=1``). The 1-minute load average is printed with the figures: on
+a loaded machine compare the ratio, not the times (see benchmarks/README.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
+import sys
 import time
 
 import numpy as np
@@ -59,6 +63,17 @@ def timed(cl, kwargs, method: str, repeats: int):
     return statistics.median(times), sp
 
 
+def timed_without_thread_limit(cl, kwargs, repeats: int):
+    """``method="targeted"`` with ``single_blas_thread`` replaced by a no-op (the former code)."""
+    spectrum = sys.modules["eidmrc_toolbox.spectrum"]
+    limit = spectrum.single_blas_thread
+    spectrum.single_blas_thread = contextlib.nullcontext
+    try:
+        return timed(cl, kwargs, "targeted", repeats)
+    finally:
+        spectrum.single_blas_thread = limit
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one repeat of each")
@@ -71,10 +86,12 @@ def main(argv=None) -> dict:
         delay_spectrum(cl, **kwargs)  # warm-up: imports, caches
         load = os.getloadavg()[0]
         new, sp_new = timed(cl, kwargs, "targeted", repeats)
+        unlimited, _ = timed_without_thread_limit(cl, kwargs, repeats)
         old, sp_old = timed(cl, kwargs, "dense", repeats)
         diff = float(np.max(np.abs(sp_new.roots - sp_old.roots)))
         rows[name] = {
             "targeted_s": new,
+            "targeted_without_thread_limit_s": unlimited,
             "dense_s": old,
             "ratio": old / new,
             "load": load,
@@ -84,7 +101,8 @@ def main(argv=None) -> dict:
             "rightmost": [sp_new.roots[0].real, abs(sp_new.roots[0].imag)],
         }
         print(
-            f"{name:24s} targeted {new:7.3f} s  dense {old:7.3f} s  ratio {old / new:6.1f}  "
+            f"{name:24s} targeted {new:7.3f} s  (no thread limit {unlimited:7.3f} s)  "
+            f"dense {old:7.3f} s  ratio {old / new:6.1f}  "
             f"converged {sp_new.converged}/{sp_old.converged}  nodes {sp_new.nodes}/"
             f"{sp_old.nodes}  roots differ {diff:.1e}  rightmost {sp_new.roots[0]:.6g}  "
             f"load {load:.2f}",

@@ -1061,30 +1061,46 @@ def _channel_margins(
 _PEAK_XTOL = 1e-9  # relative frequency tolerance of the peak searches
 
 
-def _refine_peaks(f, w: np.ndarray, values: np.ndarray) -> list[tuple[float, float]]:
-    """Maximum of each curve ``values[c]``: every local grid maximum refined between its neighbours.
+def _local_maxima(v: np.ndarray) -> np.ndarray:
+    """Grid indices to refine: the local maxima of ``v``, both ends and the largest value."""
+    interior = np.where((v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:]))[0] + 1
+    return np.unique(np.r_[interior, 0, v.size - 1, np.argmax(v)]).astype(int)
+
+
+def _refine_peaks(f, w: np.ndarray, values: np.ndarray, local: list[np.ndarray]):
+    """Maxima of the curves ``values[c]`` from their grid points ``local[c]`` (all at once).
 
     The MRC's resonances sit just below the harmonics and are far narrower than
-    any grid, but their tails make the nearest grid point a local maximum; a
-    search on all local maxima of all curves at once (``f(x, curve)`` evaluates
-    the curves at the points) finds them: Brent's method (parabolic steps,
-    golden-section steps when they do not shrink the bracket), vectorised and
-    started at the grid point, to ``_PEAK_XTOL``.
+    any grid, but their tails make the nearest grid point a local maximum: each
+    such point is refined between its neighbours (``f(x, curve)`` evaluates the
+    curves at the points) by Brent's method (parabolic steps, golden-section
+    steps when they do not shrink the bracket), vectorised and started at the
+    grid point, to ``_PEAK_XTOL``.
+
+    Returns
+    -------
+    peaks : list of (float, float)
+        Each curve's maximum and where it is.
+    upper : ndarray (C, N - 1)
+        On each grid interval, the largest value found there (grid ends and
+        refined maxima of the brackets that cover it): the supremum of the
+        curve there, under the premise above (a hidden peak makes a grid point
+        a local maximum).
     """
-    brackets = []
-    for v in values:
-        interior = np.where((v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:]))[0] + 1
-        brackets.append(np.unique(np.r_[interior, 0, v.size - 1, np.argmax(v)]).astype(int))
-    local = np.concatenate(brackets)
-    curve = np.repeat(np.arange(len(brackets)), [b.size for b in brackets])
-    a = w[np.maximum(local - 1, 0)]
-    b = w[np.minimum(local + 1, w.size - 1)]
-    x, fx = _brent_min(lambda u, index: -f(u, curve[index]), a, b, w[local], -values[curve, local])
-    out = []
-    for k in range(len(brackets)):
+    index = np.concatenate(local)
+    curve = np.repeat(np.arange(len(local)), [i.size for i in local])
+    a = w[np.maximum(index - 1, 0)]
+    b = w[np.minimum(index + 1, w.size - 1)]
+    x, fx = _brent_min(lambda u, i: -f(u, curve[i]), a, b, w[index], -values[curve, index])
+    upper = np.maximum(values[:, :-1], values[:, 1:])
+    for side in (index - 1, index):  # a bracket covers the intervals on both sides of its point
+        ok = (side >= 0) & (side < w.size - 1)
+        np.maximum.at(upper, (curve[ok], side[ok]), -fx[ok])
+    peaks = []
+    for k in range(len(local)):
         i = int(np.argmin(np.where(curve == k, fx, np.inf)))
-        out.append((float(-fx[i]), float(x[i])))
-    return out
+        peaks.append((float(-fx[i]), float(x[i])))
+    return peaks, upper
 
 
 def _brent_min(g, a: np.ndarray, b: np.ndarray, x: np.ndarray, gx: np.ndarray):
@@ -1293,6 +1309,30 @@ def _bandwidth(f, w: np.ndarray, sT: np.ndarray, width: float) -> float:
     return float(_crossings(lambda x, _: f(x) - level, a, b, fa, fb, width)[0])
 
 
+def _sensitivity_peaks(sigma, w: np.ndarray, grid: np.ndarray) -> list[tuple[float, float]]:
+    """Peaks of ``sigma_max`` of ``S``, ``T`` and ``S - T`` (curves 0, 1, 2 of ``grid``).
+
+    ``S - T`` first; since ``S = (I + (S - T)) / 2`` and ``T = (I - (S - T)) / 2``,
+    ``sigma(S)`` and ``sigma(T)`` stay below ``(1 + sigma(S - T)) / 2`` and reach
+    ``(peak(S - T) - 1) / 2``: the brackets of ``S`` and ``T`` whose bound is
+    below what the curve already reaches cannot hold its peak and are not searched
+    (for a sharp peak, nearly all of them).
+    """
+    local = [_local_maxima(v) for v in grid]
+    (peak_ST,), upper = _refine_peaks(
+        lambda x, _: sigma(x, np.full(x.size, 2)), w, grid[2:], local[2:]
+    )
+    bound = (1 + upper[0]) / 2  # per grid interval
+    kept = []
+    for c in (0, 1):
+        reached = max(grid[c].max(), (peak_ST[0] - 1) / 2)
+        i = local[c]
+        covering = np.maximum(bound[np.maximum(i - 1, 0)], bound[np.minimum(i, w.size - 2)])
+        kept.append(i[covering * (1 + 1e-9) >= reached])
+    (peak_S, peak_T), _ = _refine_peaks(sigma, w, grid[:2], kept)
+    return [peak_S, peak_T, peak_ST]
+
+
 def loop_shape(
     plant: StochasticPlant | control.StateSpace,
     mrc: MRC,
@@ -1363,7 +1403,7 @@ def loop_shape(
     T = eye - S
     sS, sT = _singular_values(S), _singular_values(T)
     grid = np.stack([sS[:, 0], sT[:, 0], _singular_values(S - T)[:, 0]])
-    peak_S, peak_T, peak_ST = _refine_peaks(sigma, w, grid)
+    peak_S, peak_T, peak_ST = _sensitivity_peaks(sigma, w, grid)
     alpha = 2.0 / peak_ST[0]
     up, u = signal_names("up", m), signal_names("u", m)
     gm = ((2 - alpha) / (2 + alpha), (2 + alpha) / (2 - alpha)) if alpha < 2 else (0.0, np.inf)
