@@ -18,9 +18,11 @@ from eidmrc_toolbox.loop_response import (
     _CHUNK,
     _crossings,
     _eigenvalues,
+    _local_maxima,
     _loop_modes,
     _refine_peaks,
     _Resolvent,
+    _sensitivity_peaks,
     _singular_values,
     cut_loop,
     harmonic_tracking,
@@ -620,7 +622,8 @@ def test_refine_peaks_find_a_resonance_far_narrower_than_the_grid():
         return 1.0 / ((x - x0[k]) ** 2 + eps[k] ** 2)
 
     grid = np.stack([curves(w, np.zeros(w.size, int)), curves(w, np.ones(w.size, int))])
-    (p0, x_0), (p1, x_1) = _refine_peaks(curves, w, grid)
+    ((p0, x_0), (p1, x_1)), upper = _refine_peaks(curves, w, grid, [_local_maxima(v) for v in grid])
+    assert upper.shape == (2, w.size - 1) and upper[0].max() == p0
     assert grid[0].max() < 1e-9 * p0  # the grid alone misses the peak by nine decades
     assert p0 == pytest.approx(1 / eps[0] ** 2, rel=1e-6) and x_0 == pytest.approx(x0[0], abs=1e-8)
     assert p1 == pytest.approx(1 / eps[1] ** 2, rel=1e-12) and x_1 == pytest.approx(x0[1], abs=1e-8)
@@ -679,3 +682,29 @@ def test_input_delay_margin_matches_a_bracket_by_bracket_search_on_python_contro
     assert np.isfinite(best)
     assert ls.input_delay_margin == pytest.approx(best, rel=1e-9)
     assert ls.input_delay_frequency == pytest.approx(where, rel=1e-9)
+
+
+def test_sensitivity_peaks_skip_only_brackets_that_cannot_hold_a_peak(rng):
+    """S(w) = I + R / (j (w - w0) + eps) with a narrow resonance (eps = 1e-6, grid spacing
+    0.05), T = I - S: the pruned search gives the peaks of the search over every bracket, and
+    those are the closed-form sup sigma_max (at w0, dominated by R / eps)."""
+    R = rng.normal(size=(2, 2)) + 1j * rng.normal(size=(2, 2))
+    w0, eps, eye = 3.0123, 1e-6, np.eye(2)
+
+    def S_at(x):
+        return eye + R / (1j * (x - w0) + eps)[:, None, None]
+
+    def sigma(x, curve):
+        S = S_at(x)
+        c = np.asarray(curve)[:, None, None]
+        return _singular_values(np.where(c == 0, S, np.where(c == 1, eye - S, 2 * S - eye)))[:, 0]
+
+    w = np.arange(0.05, 10.0, 0.05)
+    grid = np.stack([sigma(w, np.full(w.size, c)) for c in range(3)])
+    pruned = _sensitivity_peaks(sigma, w, grid)
+    full, _ = _refine_peaks(sigma, w, grid, [_local_maxima(v) for v in grid])
+    assert [p for p, _ in pruned] == pytest.approx([p for p, _ in full], rel=1e-12)
+    dense = np.linspace(w0 - 1e-4, w0 + 1e-4, 200001)
+    for c, (peak, where) in enumerate(pruned):
+        truth = sigma(dense, np.full(dense.size, c)).max()
+        assert peak == pytest.approx(truth, rel=1e-6) and abs(where - w0) < 1e-8
