@@ -22,7 +22,8 @@ The reference is ``eidmrc_toolbox/loop_response.py`` as of a git commit (default
 beside today's module, so both run on the same machine state. For each loop: the
 medians, their ratio, and the largest relative difference over the numbers of
 ``LoopShape.margins()`` (a peak's frequency is not among them: on a flat peak it is
-ill-determined). The 1-minute load average is printed with the figures.
+ill-determined). The 1-minute load average is printed with the figures, and the CPU
+time of the new code (with one BLAS thread, close to its wall time on a quiet machine).
 """
 
 from __future__ import annotations
@@ -79,13 +80,15 @@ def loops():
 
 
 def timed(func, loop, repeats: int):
+    """Median wall time, median CPU time of this process, and the last ``margins()``."""
     plant, mrc, eid, gains, tracking = loop
-    times, margins = [], None
+    times, cpu, margins = [], [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         margins = func(plant, mrc, eid, gains, tracking=tracking).margins()
         times.append(time.perf_counter() - t0)
-    return statistics.median(times), margins
+        cpu.append(time.process_time() - c0)
+    return statistics.median(times), statistics.median(cpu), margins
 
 
 def numbers(margins: dict) -> np.ndarray:
@@ -117,11 +120,11 @@ def main(argv=None) -> dict:
     for name, loop in loops().items():
         timed(loop_shape, loop, 1)  # warm-up: imports, caches
         load = os.getloadavg()[0]
-        new, m_new = timed(loop_shape, loop, repeats)
-        row = {"new_s": new, "load": load}
-        line = f"{name:8s} new {new:6.3f} s"
+        new, new_cpu, m_new = timed(loop_shape, loop, repeats)
+        row = {"new_s": new, "new_cpu_s": new_cpu, "load": load}
+        line = f"{name:8s} new {new:6.3f} s (cpu {new_cpu:5.3f} s)"
         if old_func is not None:
-            old, m_old = timed(old_func, loop, max(1, min(repeats, 3)))
+            old, _, m_old = timed(old_func, loop, max(1, min(repeats, 3)))
             a, b = numbers(m_new), numbers(m_old)
             both = np.isfinite(a) & np.isfinite(b)
             same_inf = bool(np.array_equal(np.isfinite(a), np.isfinite(b)))
@@ -132,13 +135,19 @@ def main(argv=None) -> dict:
             line += f"  reference {old:6.3f} s  ratio {old / new:5.1f}  margins differ {diff:.1e}"
         rows[name] = row
         print(f"{line}  load {load:.2f}", flush=True)
-    five = rows["paper"]["new_s"] + 2 * (rows["lmi"]["new_s"] + rows["riccati"]["new_s"])
-    print(f"five calls of eidmrc reproduce f18 (paper + 2 lmi + 2 riccati): {five:.3f} s")
+
+    def five(key):  # paper + 2 lmi + 2 riccati
+        return rows["paper"][key] + 2 * (rows["lmi"][key] + rows["riccati"][key])
+
+    print(
+        f"five calls of eidmrc reproduce f18: {five('new_s'):.3f} s (cpu {five('new_cpu_s'):.3f} s)"
+    )
     info = {
         "repeats": repeats,
         "reference": args.reference,
         "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
-        "five_calls_s": five,
+        "five_calls_s": five("new_s"),
+        "five_calls_cpu_s": five("new_cpu_s"),
         "rows": rows,
     }
     print(f"medians of {repeats}; OPENBLAS_NUM_THREADS={info['OPENBLAS_NUM_THREADS']}")
