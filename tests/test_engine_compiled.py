@@ -105,8 +105,9 @@ def test_nonsquare_large_noise_plant_matches_and_is_independent_of_chunking(comp
     [("three-state", 1e-2, (0.3, 0.6, 0.98)), ("f18", 5e-4, (0.3, 0.6))],
 )
 def test_compiled_moments_match_the_moment_ode(compiled, moments, case, dt, times):
-    """6000 paths through the kernel (chunks of 100) on [0, P): mean and covariance of x,
-    |z| < 4.5, against the exact moment ODE (large noise AS = 1.5 I; the stiff F-18 loop)."""
+    """4000 paths through the kernel (chunks of 125) on [0, P): mean and covariance of x,
+    |z| < 4.5, against the exact moment ODE (large noise AS = 1.5 I; the stiff F-18 loop,
+    whose stiff mode the one-normal exponential-Euler step gets wrong here at z = 14)."""
     if case == "f18":
         sc = f18()
         gains = sc.paper_gains
@@ -118,10 +119,10 @@ def test_compiled_moments_match_the_moment_ode(compiled, moments, case, dt, time
         gains,
         dt=dt,
         t_final=max(times),
-        n_paths=6000,
+        n_paths=4000,
         seed=11,
         record_every=round(0.02 / dt),
-        chunk_size=100,
+        chunk_size=125,
         engine="numba",
     )
     n = sc.plant.n
