@@ -97,6 +97,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from ._blas import single_blas_thread
 from ._validation import frozen_array
 from .engines import select_engine
 from .errors import DimensionError, InputError, StepSizeWarning
@@ -119,7 +120,6 @@ _BLOCK_ELEMENTS = 1 << 20  # 8 MB of float64 per block of step slots (cache-size
 _STEP_MATRIX_ELEMENTS = 1 << 17  # 1 MB of step matrices per block: read every step, keep in L2
 _NOISE_STEPS = 128  # least steps of normals drawn per path and generator call
 _NOISE_ELEMENTS = 1 << 16  # normals buffered per chunk when that allows more steps (512 kB)
-_SERIAL_ROWS = 2048  # rows per product in _rows_times: few enough that BLAS stays on one thread
 _INTEGER_TOL = 1e-9
 _RANK_TOL = 1e-13  # eigenvalues of the noise covariance below this x the largest are rounding
 _DOUBLING_NORM = 0.25  # ||A|| h at which Van Loan's exponential starts the doublings
@@ -305,7 +305,8 @@ def _phi_integrals(M: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np
     X[:N, :N] = M
     X[:N, N : 2 * N] = np.eye(N)
     X[N : 2 * N, 2 * N :] = np.eye(N)
-    E = scipy.linalg.expm(X * dt)
+    with single_blas_thread():  # small products: OpenBLAS's threads cost 100x under load
+        E = scipy.linalg.expm(X * dt)
     return E[:N, :N], E[:N, N : 2 * N], E[:N, 2 * N :]
 
 
@@ -351,12 +352,13 @@ def convolution_covariance(M: np.ndarray, columns, dt: float) -> np.ndarray:
     X[:d, :d] = -A
     X[:d, d:] = np.outer(beta, beta)
     X[d:, d:] = A.T
-    E = scipy.linalg.expm(X * h)
-    expA = E[d:, d:].T  # e^{A h}
-    Q = expA @ E[:d, d:]
-    for _ in range(k):
-        Q = Q + expA @ Q @ expA.T
-        expA = expA @ expA
+    with single_blas_thread():  # small products: OpenBLAS's threads cost 100x under load
+        E = scipy.linalg.expm(X * h)
+        expA = E[d:, d:].T  # e^{A h}
+        Q = expA @ E[:d, d:]
+        for _ in range(k):
+            Q = Q + expA @ Q @ expA.T
+            expA = expA @ expA
     return (Q + Q.T) / 2
 
 
@@ -610,15 +612,14 @@ class _Noise:
 
 
 def _rows_times(a: np.ndarray, m: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """``out[:] = a @ m`` for a tall ``a`` (rows, k) and a small ``m`` (k, d).
+    """``out[:] = a @ m`` for a tall ``a`` (rows, k) and a small ``m`` (k, d), one BLAS thread.
 
-    In pieces of :data:`_SERIAL_ROWS` rows: OpenBLAS splits one large product
-    over threads, and on a busy machine waiting for the second thread cost
-    100x the arithmetic (20 ms instead of 0.2 ms for 20 000 x 8 x 8).
+    OpenBLAS splits one large product over threads, and on a busy machine
+    waiting for the second thread cost 100x the arithmetic (20 ms instead of
+    0.2 ms for 20 000 x 8 x 8).
     """
-    for i in range(0, a.shape[0], _SERIAL_ROWS):
-        np.matmul(a[i : i + _SERIAL_ROWS], m, out=out[i : i + _SERIAL_ROWS])
-    return out
+    with single_blas_thread():
+        return np.matmul(a, m, out=out)
 
 
 def _values_from_limits(
