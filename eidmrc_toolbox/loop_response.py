@@ -1266,20 +1266,39 @@ def _outside(H: np.ndarray) -> np.ndarray:
     return np.sum(np.abs(_eigenvalues(-H)) > 1, axis=-1)
 
 
+_DELAY_SCREEN = 20  # halvings of every bracket before the ones that cannot win are dropped
+
+
+def _crossing_delays(input_loop, x: np.ndarray) -> np.ndarray:
+    """Delay ``((arg lambda - pi) mod 2 pi) / x`` of the eigenvalue of ``L(jx)`` nearest |1|."""
+    lam = _eigenvalues(-input_loop(x))
+    lam = lam[np.arange(x.size), np.argmin(np.abs(np.abs(lam) - 1), axis=1)]
+    return _phase_to_minus_one(lam) / x
+
+
 def _input_delay_margin(input_loop, w: np.ndarray, H: np.ndarray) -> tuple[float, float]:
     """Uniform input delay that puts a root on the axis, from the eigenvalue loci of ``L``.
 
     The number of eigenvalues of ``L(jw)`` outside the unit circle changes where a
     locus crosses it; each change is bracketed on the grid and bisected on that
     count (ordering of the eigenvalues plays no part), all brackets at once,
-    each until its midpoint is one of its ends.
+    each until its midpoint is one of its ends. After ``_DELAY_SCREEN`` halvings
+    (a bracket a millionth of its grid interval) the delay at each midpoint is
+    known to far better than 0.1 %: brackets more than 0.1 % above the smallest
+    are dropped, unless their phase is within 1e-3 of the wrap at ``2 pi`` (where
+    the delay could jump to near zero).
     """
     count = _outside(H)
     j = np.flatnonzero(count[:-1] != count[1:])
     if j.size == 0:
         return np.inf, np.nan
     a, b, ca = w[j], w[j + 1], count[j]
-    for _ in range(60):
+    for step in range(60):
+        if step == _DELAY_SCREEN:
+            mid = 0.5 * (a + b)
+            tau = _crossing_delays(input_loop, mid)
+            keep = (tau <= 1.001 * tau.min()) | (tau * mid >= 2 * np.pi - 1e-3)
+            a, b, ca = a[keep], b[keep], ca[keep]
         mid = 0.5 * (a + b)
         open_ = np.flatnonzero((mid > a) & (mid < b))
         if open_.size == 0:
@@ -1288,9 +1307,7 @@ def _input_delay_margin(input_loop, w: np.ndarray, H: np.ndarray) -> tuple[float
         a[open_[same]] = mid[open_[same]]
         b[open_[~same]] = mid[open_[~same]]
     x = 0.5 * (a + b)
-    lam = _eigenvalues(-input_loop(x))
-    lam = lam[np.arange(x.size), np.argmin(np.abs(np.abs(lam) - 1), axis=1)]
-    tau = _phase_to_minus_one(lam) / x
+    tau = _crossing_delays(input_loop, x)
     i = int(np.argmin(tau))
     return float(tau[i]), float(x[i])
 
