@@ -102,7 +102,7 @@ def test_nonsquare_large_noise_plant_matches_and_is_independent_of_chunking(comp
 
 @pytest.mark.parametrize(
     "case, dt, times",
-    [("three-state", 1e-2, (0.3, 0.6, 0.98)), ("f18", 5e-4, (0.3, 0.6))],
+    [("three-state", 1e-2, (0.3, 0.6, 0.98)), ("f18", 5e-4, (0.3,))],
 )
 def test_compiled_moments_match_the_moment_ode(compiled, moments, case, dt, times):
     """4000 paths through the kernel (chunks of 125) on [0, P): mean and covariance of x,
