@@ -36,7 +36,7 @@ __all__ = ["ENGINES", "BlockAdvance", "check_engine", "select_engine"]
 #: ``advance(Z, W, eta, b, N, cols, rank)``; ``eta`` is ``None`` without noise.
 BlockAdvance = Callable[[np.ndarray, np.ndarray, "np.ndarray | None", int, int, slice, int], None]
 
-ENGINES = ("auto", "loop")
+ENGINES = ("auto", "loop", "scan")
 
 
 def check_engine(engine: str) -> str:
@@ -83,6 +83,9 @@ def select_engine(engine: str, n_paths: int) -> BlockAdvance:
         Unknown engine.
     """
     check_engine(engine)
+    if engine == "scan":
+        from .scan import advance_block
+        return advance_block
     from .loop import advance_block
 
     return advance_block
