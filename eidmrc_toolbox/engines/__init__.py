@@ -19,8 +19,14 @@ Engines
 ``"loop"``
     :mod:`~eidmrc_toolbox.engines.loop`: one BLAS ``dgemm`` per step over all
     paths (NumPy/SciPy only). Best for many paths.
+``"scan"``
+    :mod:`~eidmrc_toolbox.engines.scan`: the block's affine recurrence as a
+    two-level blocked scan, a few Python iterations per block (NumPy/SciPy
+    only). Best for few paths (up to :data:`~eidmrc_toolbox.engines.scan.MAX_PATHS`
+    together); it needs the columns of ``Φ`` and ``Ψ`` equal in every step.
 ``"auto"``
-    The fastest engine available for the run (:func:`select_engine`).
+    The fastest engine available for the run (:func:`select_engine`): scan
+    for few paths, else the loop.
 """
 
 from __future__ import annotations
@@ -83,9 +89,11 @@ def select_engine(engine: str, n_paths: int) -> BlockAdvance:
         Unknown engine.
     """
     check_engine(engine)
-    if engine == "scan":
-        from .scan import advance_block
-        return advance_block
+    if engine in ("auto", "scan"):
+        from . import scan
+
+        if engine == "scan" or n_paths <= scan.MAX_PATHS:
+            return scan.advance_block
     from .loop import advance_block
 
     return advance_block

@@ -56,15 +56,37 @@ __all__ = ["MAX_PATHS", "MIN_STEPS", "advance_block"]
 MAX_PATHS = 8
 #: Blocks shorter than this go to the loop engine (the passes' overhead would dominate).
 MIN_STEPS = 64
+_SINGLE_THREAD_GEMM = 1 << 18  # OpenBLAS runs a dgemm with m n k below this on one thread
 
 
-def segment_length(b: int) -> int:
-    """Steps per segment for a block of ``b`` steps (about ``sqrt(b / 6)``, at least 2).
+def segment_length(b: int, N: int, R: int, n_paths: int) -> int:
+    """Steps per segment for a block of ``b`` steps.
 
-    Balances the ``6 L`` Python calls of passes 1 and 3 against the ``m = b / L``
-    of the chain.
+    About ``sqrt(b / 5)``, which balances the ``5 L`` Python calls of passes 1
+    and 3 against the ``m = b / L`` of the chain; longer when pass 1's product
+    (``N x R`` times ``R x (N + 1) m paths``) would otherwise reach OpenBLAS's
+    threading threshold (``m n k = 2^18``): for products this thin its threads
+    cost far more than they give (30x slower on a busy two-core machine).
+
+    Parameters
+    ----------
+    b : int
+        Steps in the block.
+    N : int
+        State dimension.
+    R : int
+        Rows of a slot that ``[Φ, Ψ]`` multiplies (state and noise products).
+    n_paths : int
+        Paths advanced together.
+
+    Returns
+    -------
+    int
+        ``L``, between 1 and ``b``.
     """
-    return max(2, round(math.sqrt(b / 6)))
+    L = max(2, round(math.sqrt(b / 5)))
+    m_max = max(1, (_SINGLE_THREAD_GEMM - 1) // (N * R * (N + 1) * n_paths))
+    return max(1, min(b, max(L, -(-b // m_max))))
 
 
 def advance_block(
@@ -107,7 +129,7 @@ def _advance_group(
     nc = cols.stop - cols.start
     nw = rank * nc if eta is not None else 0
     R = N + nw  # slot rows the shared matrix [Φ, Ψ] multiplies
-    L = segment_length(b)
+    L = segment_length(b, N, R, P)
     m = -(-b // L)  # the last segment is padded with steps of zero input and noise
     PhiPsi = np.ascontiguousarray(W[0, :, :R])
 
