@@ -75,9 +75,17 @@ def test_f18_with_a_split_delay_step_and_several_paths(f18_loop):
     assert relative_difference(f18_loop, dt, 4.5, n_paths=3) < TOLERANCE
 
 
-def test_more_paths_than_the_cap_are_advanced_in_groups(f18_loop):
-    n_paths = scan.MAX_PATHS + 3
-    assert relative_difference(f18_loop, 2e-4, 2.5, n_paths=n_paths) < TOLERANCE
+def test_a_path_does_not_depend_on_the_other_paths_of_its_chunk(f18_loop):
+    """Path i of 4 equals path i of 2 bit for bit (the same blocks: one per delay).
+
+    With 11 paths the blocks are shorter (the slots' memory cap), so the
+    segments differ: equal to rounding only.
+    """
+    disc = discretise(f18_loop, 2e-4, "exponential")
+    n = round(2.5 / disc.dt)
+    four = all_states(f18_loop, disc, n, 4, "scan")
+    np.testing.assert_array_equal(all_states(f18_loop, disc, n, 2, "scan"), four[:, :, :2])
+    assert relative_difference(f18_loop, 2e-4, 2.5, n_paths=11) < TOLERANCE
 
 
 def test_non_square_three_state_plant_with_large_noise():
@@ -176,13 +184,13 @@ def test_short_blocks_go_to_the_loop_engine_bit_for_bit(f18_loop):
 
 
 @pytest.mark.parametrize("b", [64, 65, 777, 3120, 20000, 49_999])
-@pytest.mark.parametrize("N, R, n_paths", [(8, 16, 1), (8, 16, 8), (3, 12, 2), (30, 60, 8)])
-def test_segments_cover_the_block_and_keep_products_single_threaded(b, N, R, n_paths):
-    L = scan.segment_length(b, N, R, n_paths)
+@pytest.mark.parametrize("N, R", [(8, 16), (3, 12), (30, 60), (70, 140)])
+def test_segments_keep_pass_one_products_single_threaded(b, N, R):
+    L = scan.segment_length(b, N, R)
     m = -(-b // L)
     assert 1 <= L <= b
     # pass 1's dgemm below OpenBLAS's threading threshold, unless one segment alone is above
-    assert N * R * (N + 1) * m * n_paths < 1 << 18 or N * R * (N + 1) * n_paths >= 1 << 18
+    assert N * R * (N + 1) * m < 1 << 18 or (m == 1 and N * R * (N + 1) >= 1 << 18)
 
 
 def _without_numba(monkeypatch):
@@ -208,3 +216,22 @@ def test_auto_simulation_equals_the_scan_engine(monkeypatch, f18_loop):
     np.testing.assert_array_equal(
         all_states(f18_loop, disc, 3000, 1, "auto"), all_states(f18_loop, disc, 3000, 1, "scan")
     )
+
+
+def test_integrate_blocks_keeps_phi_and_psi_equal_in_every_step(f18_loop, monkeypatch):
+    """The scan engine's precondition, on the block that holds the split delay step."""
+    import eidmrc_toolbox.integrators as integrators
+
+    disc = discretise(f18_loop, 1.7e-4, "exponential")
+    R = f18_loop.order + disc.noise_rows
+    seen = []
+
+    def checking(Z, W, eta, b, N, cols, rank):
+        seen.append(bool(np.all(W[:b, :, :R] == W[0, :, :R])))
+        scan.advance_block(Z, W, eta, b, N, cols, rank)
+
+    monkeypatch.setattr(integrators, "select_engine", lambda engine, n_paths: checking)
+    n = round(2.5 / disc.dt)  # past t = P, so the split step's block is included
+    for _ in integrate_blocks(f18_loop, disc, n, np.random.SeedSequence(1).spawn(1)):
+        pass
+    assert len(seen) >= 2 and all(seen)

@@ -21,9 +21,10 @@ Engines
     paths (NumPy/SciPy only). Best for many paths.
 ``"scan"``
     :mod:`~eidmrc_toolbox.engines.scan`: the block's affine recurrence as a
-    two-level blocked scan, a few Python iterations per block (NumPy/SciPy
-    only). Best for few paths (up to :data:`~eidmrc_toolbox.engines.scan.MAX_PATHS`
-    together); it needs the columns of ``Φ`` and ``Ψ`` equal in every step.
+    two-level blocked scan, a few Python iterations per block and path
+    (NumPy/SciPy only). Best for few paths (``"auto"`` uses it for up to
+    :data:`~eidmrc_toolbox.engines.scan.MAX_PATHS`); it needs the columns of
+    ``Φ`` and ``Ψ`` equal in every step.
 ``"auto"``
     The fastest engine available for the run (:func:`select_engine`): scan
     for few paths, else the loop.
