@@ -113,15 +113,20 @@ def all_states(system, disc, n_steps: int, engine: str) -> np.ndarray:
     return out
 
 
-def agreement(system, t_final: float, dt: float = 1e-4) -> tuple[float, float]:
-    """``max|Δz| / max|z|`` and ``max_n |Δz_n| / max_{n'<=n} |z_n'|``, scan against loop."""
+def agreement(system, t_final: float, dt: float = 1e-4) -> tuple[float, float, float]:
+    """``max|Δz| / max|z|``, ``max_n |Δz_n| / max_{n'<=n} |z_n'|`` (scan against loop), growth.
+
+    Growth: the largest state of the last second over that of the first.
+    """
     disc = discretise(system, dt, "exponential")
     n = round(t_final / dt)
     ref = all_states(system, disc, n, "loop")
     new = all_states(system, disc, n, "scan")
     diff = np.abs(new - ref).max(axis=1)
     size = np.maximum.accumulate(np.abs(ref).max(axis=1))
-    return float(diff.max() / size[-1]), float((diff / size).max())
+    second = round(1.0 / dt)
+    growth = np.abs(ref[-second:]).max() / np.abs(ref[:second]).max()
+    return float(diff.max() / size[-1]), float((diff / size).max()), float(growth)
 
 
 def agreement_table(ex, t_final: float, design: bool) -> None:
@@ -140,10 +145,10 @@ def agreement_table(ex, t_final: float, design: bool) -> None:
     )
     for name, system in loops.items():
         fastest = np.abs(np.linalg.eigvals(system.M)).max()
-        overall, running = agreement(system, t_final)
+        overall, running, growth = agreement(system, t_final)
         print(
-            f"   {name:38s} |λ|max {fastest:8.3g}: max|Δz|/max|z| {overall:.1e}, "
-            f"max |Δz_n|/max_(n'<=n)|z_n'| {running:.1e}"
+            f"   {name:38s} |λ|max {fastest:8.3g}, growth {growth:8.3g}: "
+            f"max|Δz|/max|z| {overall:.1e}, max |Δz_n|/max_(n'<=n)|z_n'| {running:.1e}"
         )
     print(f"   {load()}")
 
