@@ -18,16 +18,22 @@ Engines
 -------
 ``"loop"``
     :mod:`~eidmrc_toolbox.engines.loop`: one BLAS ``dgemm`` per step over all
-    paths (NumPy/SciPy only). Best for many paths.
+    paths (NumPy/SciPy only), always available. Best for many paths.
 ``"scan"``
     :mod:`~eidmrc_toolbox.engines.scan`: the block's affine recurrence as a
     two-level blocked scan, a few Python iterations per block and path
-    (NumPy/SciPy only). Best for few paths (``"auto"`` uses it for up to
-    :data:`~eidmrc_toolbox.engines.scan.MAX_PATHS`); it needs the columns of
-    ``Φ`` and ``Ψ`` equal in every step.
+    (NumPy/SciPy only). Best for few paths without numba; it needs the
+    columns of ``Φ`` and ``Ψ`` equal in every step.
+``"numba"``
+    :mod:`~eidmrc_toolbox.engines.compiled`: the whole block as one compiled
+    kernel (needs the ``fast`` extra, ``pip install eidmrc_toolbox[fast]``):
+    about 7x faster than the loop for one path; chunks of more than
+    :data:`~eidmrc_toolbox.engines.compiled.KERNEL_MAX_PATHS` paths use the
+    loop's ``dgemm``, faster there.
 ``"auto"``
-    The fastest engine available for the run (:func:`select_engine`): scan
-    for few paths, else the loop.
+    The fastest engine available for the run (:func:`select_engine`): the
+    compiled one when numba imports; else scan for chunks of up to
+    :data:`~eidmrc_toolbox.engines.scan.MAX_PATHS` paths, the loop for wider ones.
 """
 
 from __future__ import annotations
@@ -43,7 +49,16 @@ __all__ = ["ENGINES", "BlockAdvance", "check_engine", "select_engine"]
 #: ``advance(Z, W, eta, b, N, cols, rank)``; ``eta`` is ``None`` without noise.
 BlockAdvance = Callable[[np.ndarray, np.ndarray, "np.ndarray | None", int, int, slice, int], None]
 
-ENGINES = ("auto", "loop", "scan")
+ENGINES = ("auto", "loop", "scan", "numba")
+
+
+def _compiled_engine() -> BlockAdvance | None:
+    """The numba kernel, or ``None`` when numba is not installed (imported lazily)."""
+    try:
+        from .compiled import advance_block
+    except ImportError:
+        return None
+    return advance_block
 
 
 def check_engine(engine: str) -> str:
@@ -87,9 +102,19 @@ def select_engine(engine: str, n_paths: int) -> BlockAdvance:
     Raises
     ------
     InputError
-        Unknown engine.
+        Unknown engine, or ``"numba"`` without numba installed.
     """
     check_engine(engine)
+    if engine in ("auto", "numba"):
+        compiled = _compiled_engine()
+        if compiled is not None:
+            return compiled
+        if engine == "numba":
+            raise InputError(
+                "engine='numba' needs numba: install the fast extra "
+                "(pip install 'eidmrc_toolbox[fast]') or use engine='auto', 'scan' or 'loop'",
+                argument="engine",
+            )
     if engine in ("auto", "scan"):
         from . import scan
 
