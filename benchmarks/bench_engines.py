@@ -16,7 +16,7 @@ Usage::
    (where the ``"auto"`` rule's cap comes from).
 3. Agreement: every state of every step, scan against loop, over 60 s with
    noise: the paper's gains, the designed gains (fast modes at |λ| ~ 5e4) and
-   the paper's loop with its drift shifted by +0.05 (a growing mode). Reported:
+   the paper's loop with its drift shifted by +1.2 (a growing mode). Reported:
    ``max |Δz| / max |z|`` and, for growth, ``max_n |Δz_n| / max_{n' <= n} |z_n'|``.
 
 Prints medians, ratios and the 1-minute load average.
@@ -140,8 +140,9 @@ def agreement_table(ex, t_final: float, design: bool) -> None:
         )
         loops["designed gains"] = eid_mrc_system(ex, res.gains)
     paper = loops["paper's gains"]
-    loops["paper's gains, M + 0.05 I (growing)"] = dataclasses.replace(
-        paper, M=paper.M + 0.05 * np.eye(paper.order)
+    # the rightmost root is near -1.05: a shift of 1.2 makes it grow (x 2e4 in 60 s)
+    loops["paper's gains, M + 1.2 I (growing)"] = dataclasses.replace(
+        paper, M=paper.M + 1.2 * np.eye(paper.order)
     )
     for name, system in loops.items():
         fastest = np.abs(np.linalg.eigvals(system.M)).max()
@@ -158,6 +159,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="short horizons, one repeat")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--no-design", action="store_true", help="skip the designed gains")
+    parser.add_argument("--sections", default="1,2,3", help="which of the sections to run")
     args = parser.parse_args()
     ex = f18()
     t_final = 6.0 if args.quick else 60.0
@@ -168,9 +170,13 @@ def main() -> None:
             select_engine("numba", 1)
         except InputError:  # numba not installed: report the NumPy engines
             engines.remove("numba")
-    single_path(ex, engines, t_final, repeats)
-    paths_sweep(ex, 2.5 if args.quick else 6.0, [1, 2, 4, 8, 16])
-    agreement_table(ex, t_final, design=not args.no_design)
+    sections = set(args.sections.split(","))
+    if "1" in sections:
+        single_path(ex, engines, t_final, repeats)
+    if "2" in sections:
+        paths_sweep(ex, 2.5 if args.quick else 6.0, [1, 2, 4, 8, 16])
+    if "3" in sections:
+        agreement_table(ex, t_final, design=not args.no_design)
 
 
 if __name__ == "__main__":

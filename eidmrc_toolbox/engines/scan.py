@@ -40,8 +40,9 @@ only the segment start states differ, by the rounding of the chained products
 more than the state itself. Measured against the loop engine (every state of
 every step, ``benchmarks/bench_engines.py``) on the F-18 loop over 60 s
 (600k steps, dt = 1e-4, noise on, fast modes at ``|λ| = 5.5e4``) with the
-paper's and the designed gains, and with a growing mode: the difference stays
-below ``1e-13`` of the largest state so far; ``tests/test_engine_scan.py``
+paper's and the designed gains: the difference stays below ``1e-13`` of the
+largest state so far; with a mode growing 2e5-fold (drift ``M + 1.2 I``),
+below ``5e-13`` of it. ``tests/test_engine_scan.py``
 checks ``1e-11`` on shorter runs of the F-18 loop, a non-square plant with
 large noise, a stiff loop (``|λ| dt = 50``) and a growing one, and the exact
 step response.
