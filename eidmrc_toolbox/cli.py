@@ -17,37 +17,31 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import shutil
 import sys
 import tempfile
 from collections.abc import Iterator
-from importlib import metadata
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
-import numpy as np
-
-from .config import ConfigError, ScenarioConfig, load_config, load_gains, scenario_to_toml
+from . import __version__
 from .errors import EidMrcError, InfeasibleDesignError, InputError, VerificationError
-from .gains import Gains
-from .integrators import METHODS
+
+if TYPE_CHECKING:
+    from .config import ScenarioConfig
+    from .gains import Gains
 
 __all__ = ["build_parser", "main"]
 
 EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_DESIGN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
-# reproduce.GAIN_SETS, repeated so that the CLI does not import the reproduction to parse
-REPRODUCE_GAIN_SETS = ["all", "both", "paper", "design", "margin"]
-
-
-def _version() -> str:
-    try:
-        return metadata.version("eidmrc_toolbox")
-    except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
-        from . import __version__
-
-        return __version__
+# The parser is built from these copies, and the commands import the toolbox (and
+# numpy) inside, so that `eidmrc --help` loads neither python-control nor cvxpy nor
+# matplotlib (tests/test_cli.py checks that the copies match the originals).
+REPRODUCE_GAIN_SETS = ["all", "both", "paper", "design", "margin"]  # reproduce.GAIN_SETS
+SIMULATION_METHODS = ["exponential", "exponential-euler", "euler"]  # integrators.METHODS
 
 
 class _Parser(argparse.ArgumentParser):
@@ -63,7 +57,7 @@ def _positive_float(text: str) -> float:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (np.isfinite(value) and value > 0):
+    if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"must be a positive finite number; got {text}")
     return value
 
@@ -125,7 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="EID-based modified repetitive control toolbox.",
         epilog="Exit status: 0 success, 2 bad input, 3 infeasible design, 1 other error.",
     )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument(
         "--traceback",
         action="store_true",
@@ -195,7 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument(
         "--method",
-        choices=list(METHODS),
+        choices=SIMULATION_METHODS,
         default="exponential",
         help="integration method (default: exponential, exact noise statistics at any step)",
     )
@@ -303,6 +297,8 @@ class _Out:
 # ----------------------------------------------------------------- commands --
 def _load(args) -> tuple[ScenarioConfig, Any]:
     """The scenario of a command: a file, or a built-in example (with its extras)."""
+    from .config import ScenarioConfig, load_config
+
     if (args.scenario is None) == (args.example is None):
         raise InputError("give either a scenario file or --example f18", argument="scenario")
     if args.example:
@@ -314,6 +310,8 @@ def _load(args) -> tuple[ScenarioConfig, Any]:
 
 
 def _read_gains(spec: str, example) -> Gains:
+    from .config import load_gains
+
     if spec == "paper":
         if example is None:
             raise InputError("--gains paper needs --example", argument="gains")
@@ -322,6 +320,9 @@ def _read_gains(spec: str, example) -> Gains:
 
 
 def _cmd_reproduce(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only; the figures are drawn in forked processes
     from .reproduce import reproduce_f18
 
     out = _Out(args.quiet)
@@ -375,6 +376,7 @@ def _cmd_design(args) -> int:
 
 def _cmd_simulate(args) -> int:
     import matplotlib.pyplot as plt
+    import numpy as np
 
     from .plots.time import plot_control, plot_tracking, plot_tracking_error
     from .reproduce import window_summary
@@ -413,7 +415,7 @@ def _cmd_simulate(args) -> int:
             ("control", plot_control),
         ):
             fig = fn(res).figure
-            fig.savefig(stage / f"{name}.png", dpi=110, bbox_inches="tight")
+            fig.savefig(stage / f"{name}.png", dpi=110)  # laid out by the figure's engine
             plt.close(fig)
     _Out(args.quiet)(f"wrote simulation.npz, summary.json and plots to {args.out}")
     return EXIT_OK
@@ -454,6 +456,7 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_example_config(args) -> int:
+    from .config import scenario_to_toml
     from .examples import f18
 
     ex = f18()
@@ -498,7 +501,7 @@ def main(argv: list[str] | None = None) -> int:
     except (InfeasibleDesignError, VerificationError) as exc:
         print(f"eidmrc: design failed: {_one_line(exc)}", file=sys.stderr)
         return EXIT_DESIGN
-    except (InputError, ConfigError) as exc:
+    except InputError as exc:  # config.ConfigError too
         print(f"eidmrc: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_INPUT
     except OSError as exc:  # the file system: permissions, full disk, a vanished folder
