@@ -18,7 +18,12 @@ Engines
 -------
 ``"loop"``
     :mod:`~eidmrc_toolbox.engines.loop`: one BLAS ``dgemm`` per step over all
-    paths (NumPy/SciPy only), always available.
+    paths (NumPy/SciPy only), always available. Best for many paths.
+``"scan"``
+    :mod:`~eidmrc_toolbox.engines.scan`: the block's affine recurrence as a
+    two-level blocked scan, a few Python iterations per block and path
+    (NumPy/SciPy only). Best for few paths without numba; it needs the
+    columns of ``Φ`` and ``Ψ`` equal in every step.
 ``"numba"``
     :mod:`~eidmrc_toolbox.engines.compiled`: the whole block as one compiled
     kernel (needs the ``fast`` extra, ``pip install eidmrc_toolbox[fast]``):
@@ -27,7 +32,8 @@ Engines
     loop's ``dgemm``, faster there.
 ``"auto"``
     The fastest engine available for the run (:func:`select_engine`): the
-    compiled one when numba imports, else the loop.
+    compiled one when numba imports; else scan for chunks of up to
+    :data:`~eidmrc_toolbox.engines.scan.MAX_PATHS` paths, the loop for wider ones.
 """
 
 from __future__ import annotations
@@ -43,7 +49,7 @@ __all__ = ["ENGINES", "BlockAdvance", "check_engine", "select_engine"]
 #: ``advance(Z, W, eta, b, N, cols, rank)``; ``eta`` is ``None`` without noise.
 BlockAdvance = Callable[[np.ndarray, np.ndarray, "np.ndarray | None", int, int, slice, int], None]
 
-ENGINES = ("auto", "loop", "numba")
+ENGINES = ("auto", "loop", "scan", "numba")
 
 
 def _compiled_engine() -> BlockAdvance | None:
@@ -106,9 +112,14 @@ def select_engine(engine: str, n_paths: int) -> BlockAdvance:
         if engine == "numba":
             raise InputError(
                 "engine='numba' needs numba: install the fast extra "
-                "(pip install 'eidmrc_toolbox[fast]') or use engine='auto' or 'loop'",
+                "(pip install 'eidmrc_toolbox[fast]') or use engine='auto', 'scan' or 'loop'",
                 argument="engine",
             )
+    if engine in ("auto", "scan"):
+        from . import scan
+
+        if engine == "scan" or n_paths <= scan.MAX_PATHS:
+            return scan.advance_block
     from .loop import advance_block
 
     return advance_block
