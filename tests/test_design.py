@@ -286,9 +286,13 @@ def hf_plant(nonlinearity=None):
 
 def test_linear_hf_that_destabilises_the_simulated_loop_fails_verification():
     plant, mrc, eid = hf_plant(LinearStateCoupling(10.0, 0, [1.0, 1.0, 1.0]))
+    # Clarabel's gains, pinned: with solver="auto" the refusal makes SCS re-solve, and its
+    # gains happen to keep the loop with Hf stable (Hf is not in the LMIs)
     with pytest.raises(VerificationError, match="linear Hf"):
-        design_eid_mrc(plant, mrc, eid, tracking="output")
-    res = design_eid_mrc(plant, mrc, eid, tracking="output", raise_on_failure=False)
+        design_eid_mrc(plant, mrc, eid, tracking="output", solver="CLARABEL")
+    res = design_eid_mrc(
+        plant, mrc, eid, tracking="output", solver="CLARABEL", raise_on_failure=False
+    )
     v = res.verification
     assert res.status == "failed" and v.hf_model == "linear"
     assert v.spectral_abscissa < 0  # the certified loop (14), Hf = 0, is stable ...
@@ -300,12 +304,20 @@ def test_linear_hf_that_destabilises_the_simulated_loop_fails_verification():
     assert sp.abscissa == pytest.approx(v.hf_loop.spectral_abscissa, rel=1e-6)
     assert not delay_independent_check(cl).stable_for_all_delays
     # the LMIs do not see Hf: the same plant without it gives the same gains, verified
-    plain = design_eid_mrc(*hf_plant(), tracking="output")
+    plain = design_eid_mrc(*hf_plant(), tracking="output", solver="CLARABEL")
     assert plain.success and plain.verification.hf_model == "none"
     assert plain.verification.hf_loop is None
     np.testing.assert_allclose(plain.Km, res.Km, rtol=1e-9)
     # without a spectrum only the delay-independent check is left, and it fails
-    res = design_eid_mrc(plant, mrc, eid, tracking="output", raise_on_failure=False, spectrum=False)
+    res = design_eid_mrc(
+        plant,
+        mrc,
+        eid,
+        tracking="output",
+        solver="CLARABEL",
+        raise_on_failure=False,
+        spectrum=False,
+    )
     assert res.status == "failed" and res.verification.hf_loop.spectral_abscissa is None
     assert "no stability evidence for the loop as simulated" in res.verification.reasons[0]
     assert "skipped (spectrum=False)" in res.verification.notes[0]
@@ -500,6 +512,7 @@ def test_bad_clarabel_option_value_is_an_input_error_not_infeasible(f18_example)
 
 # the design layer, bottom to top: a module imports and calls only modules before it
 LAYERS = [
+    "solver_choice",
     "options",
     "riccati",
     "certificate",
@@ -563,6 +576,7 @@ def test_a_design_call_goes_down_the_layers(f18_example, formulation):
             formulation=formulation,
             raise_on_failure=False,
             spectrum=False,
+            solver="CLARABEL",  # one attempt: "auto" goes down again for its re-solve
         )
     finally:
         sys.setprofile(None)

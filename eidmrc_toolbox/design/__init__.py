@@ -7,6 +7,8 @@ One job per module, data flowing one way (options -> problem -> certificate -> v
 * :mod:`.structure`: :func:`check_structure`, problems no gains can solve;
 * :mod:`.affine`: matrices affine in the decision vector, for cvxpy;
 * :mod:`.problem`: the Theorem 3.1 LMIs as a cvxpy problem (derivation there);
+* :mod:`.solver_choice`: the ``solver="auto"`` rule (Clarabel small, SCS large) and the
+  record of each solve;
 * :mod:`.certificate`: the plain :class:`Certificate`, its completion and JSON;
 * :mod:`.matrices`: the same LMIs rebuilt in numpy from a closed loop;
 * :mod:`.verification`: :func:`verify` in numpy only (no cvxpy), usable on a saved certificate;
@@ -38,7 +40,9 @@ _LAZY = {
     "Designer": "designer",
     "LoopStability": "verification",
     "OBJECTIVES": "options",
+    "SolveAttempt": "designer",
     "SolverInfo": "designer",
+    "choose_solver": "solver_choice",
     "Timings": "designer",
     "VerificationReport": "verification",
     "check_structure": "structure",

@@ -53,7 +53,7 @@ import numpy as np
 
 from ..closed_loop import ClosedLoop, closed_loop
 from ..eid import EIDFilter
-from ..errors import InputError, VerificationError
+from ..errors import InfeasibleDesignError, InputError, VerificationError
 from ..gains import Gains
 from ..mrc import MRC
 from ..plant import StochasticPlant, as_plant
@@ -68,6 +68,7 @@ from .problem import (
     minimise_gain_scale,
     raise_unless_accepted,
     solve,
+    solver_candidates,
 )
 from .riccati import riccati_gains
 from .structure import check_structure
@@ -84,6 +85,7 @@ __all__ = [
     "OBJECTIVES",
     "DesignResult",
     "Designer",
+    "SolveAttempt",
     "SolverInfo",
     "Timings",
     "design_eid_mrc",
@@ -129,6 +131,34 @@ class SolverInfo:
 
 
 @dataclass(frozen=True)
+class SolveAttempt:
+    """One solver run of a design and what became of it.
+
+    Attributes
+    ----------
+    solver : str
+        The solver used.
+    status : str
+        Its cvxpy status (``"solver_error"`` when it raised).
+    time : float
+        Wall-clock seconds of the solve(s) of this attempt.
+    verified : bool or None
+        ``True``/``False``: the verification accepted / refused the gains;
+        ``None``: not verified (the solve gave no usable solution, or
+        ``verify=False``).
+    reason : str
+        Why the attempt was not kept (the verifier's reasons or the solver's
+        failure); empty for the kept attempt.
+    """
+
+    solver: str
+    status: str
+    time: float
+    verified: bool | None
+    reason: str = ""
+
+
+@dataclass(frozen=True)
 class Timings:
     """Wall-clock seconds of the three stages.
 
@@ -171,7 +201,13 @@ class DesignResult:
     status : {"verified", "unverified", "failed"}
         ``"failed"`` only with ``raise_on_failure=False``.
     options : DesignOptions
-        The design options used.
+        The design options used (``solver`` as given, e.g. ``"auto"``;
+        ``solver.solver`` is the one that produced the gains).
+    attempts : tuple of SolveAttempt
+        Every solver run, in order, the returned one last: with
+        ``solver="auto"`` a refused or failed first solve and its reason come
+        before the re-solve (:mod:`~eidmrc_toolbox.design.solver_choice`).
+        Empty for results read from files written before attempts were recorded.
     """
 
     gains: Gains
@@ -182,6 +218,7 @@ class DesignResult:
     timings: Timings
     status: str
     options: DesignOptions
+    attempts: tuple[SolveAttempt, ...] = ()
 
     @property
     def Ko(self) -> np.ndarray:
@@ -237,6 +274,7 @@ class DesignResult:
             "options": self.options.to_dict(),
             "solver": dataclasses.asdict(self.solver),
             "timings": {**dataclasses.asdict(self.timings), "total": self.timings.total},
+            "attempts": [dataclasses.asdict(a) for a in self.attempts],
         }
         if self.verification is not None:
             out["verification"] = dataclasses.asdict(self.verification)
@@ -258,9 +296,11 @@ class DesignResult:
             if self.options.synthesis == "lmi"
             else f"synthesis='riccati', observer={self.options.observer!r}"
         )
+        tried = "" if len(self.attempts) < 2 else f" after {len(self.attempts) - 1} refused"
         return (
             f"DesignResult(status={self.status!r}, {norms}, {how}, "
-            f"solver={self.solver.solver!r} ({self.solver.status}), verification: {checks})"
+            f"solver={self.solver.solver!r} ({self.solver.status}{tried}), "
+            f"verification: {checks})"
         )
 
     def _repr_html_(self) -> str:
@@ -277,6 +317,17 @@ class DesignResult:
                 f"{self.solver.solver} ({self.solver.status}, {self.solver.num_solves} solve(s))",
             ),
             ("time (s)", f"{self.timings.total:.3g}"),
+        ]
+        rows += [
+            (
+                f"attempt {i}",
+                html.escape(
+                    f"{a.solver}: {a.status}, {a.time:.3g} s, "
+                    + ("verified" if a.verified else a.reason or "not verified")
+                ),
+            )
+            for i, a in enumerate(self.attempts, start=1)
+            if len(self.attempts) > 1
         ]
         ver = self.verification
         if ver is None:
@@ -378,6 +429,7 @@ class DesignResult:
             report = VerificationReport(**ver, hf_loop=None if hf is None else LoopStability(**hf))
         timings = dict(data["timings"])
         timings.pop("total", None)
+        attempts = tuple(SolveAttempt(**a) for a in data.get("attempts", ()))
         return cls(
             gains=gains,
             closed_loop=cl,
@@ -387,6 +439,7 @@ class DesignResult:
             timings=Timings(**timings),
             status=str(data["status"]),
             options=options,
+            attempts=attempts,
         )
 
 
@@ -503,8 +556,16 @@ class Designer:
         t0 = time.perf_counter()
         self.problem: DesignLMI = build_problem(plant, mrc, eid, options, parametric=parametric)
         self.build_time = time.perf_counter() - t0
+        #: The solvers :meth:`design` tries, in order (:func:`solver_candidates`).
+        self.plan: tuple[str, ...] = solver_candidates(self.problem, options)
+        #: The solver of the next :meth:`solve` (the plan's first).
+        self.solver: str = self.plan[0]
         self.cutoff_scale = 1.0
         self._outcome: SolveOutcome | None = None
+
+    def _solver_options(self) -> dict[str, Any] | None:
+        """The user's ``solver_options``: for the chosen solver only (with ``"auto"``)."""
+        return self.options.solver_options if self.solver == self.plan[0] else {}
 
     def solve(self, *, cutoff_scale: float | None = None) -> SolveOutcome:
         """Solve the problem (at ``wm -> cutoff_scale wm`` for a parametric one).
@@ -521,7 +582,9 @@ class Designer:
         if cutoff_scale is not None:
             self.problem.set_parameters(wm_scale=cutoff_scale)
             self.cutoff_scale = float(cutoff_scale)
-        self._outcome = solve(self.problem, self.options)
+        self._outcome = solve(
+            self.problem, self.options, solver=self.solver, solver_options=self._solver_options()
+        )
         return self._outcome
 
     @property
@@ -576,6 +639,20 @@ class Designer:
         VerificationError
             Verification failed and ``raise_on_failure`` is true.
         """
+        result = self._finish(solve_time=solve_time, gain_scale=gain_scale, solves=solves)
+        _raise_if_failed(result, "the designed gains")
+        return result
+
+    def _finish(
+        self,
+        *,
+        solve_time: float,
+        gain_scale: float | None,
+        solves: int,
+        margins_if_failed: bool = True,
+        attempts: tuple[SolveAttempt, ...] = (),
+    ) -> DesignResult:
+        """:meth:`finish` without raising; margins of refused gains only if asked."""
         opts, plant, mrc = self.options, self.plant, self.current_mrc
         outcome = self._outcome
         if outcome is None:
@@ -585,7 +662,7 @@ class Designer:
         gains = self.problem.gains()
         cert = self.problem.certificate()
         info = SolverInfo(
-            solver=opts.solver,
+            solver=self.solver,
             status=outcome.status,
             solve_time=outcome.solve_time,
             num_iters=outcome.num_iters,
@@ -603,21 +680,15 @@ class Designer:
                     plant, mrc, self.eid, gains, tracking=opts.tracking, hf="linear"
                 )
             general = plant.nonlinearity is not None and hf_loop is None
-            analysis = mean_square_analysis(cl, opts) if opts.formulation == "paper" else None
-            margins = (
-                input_margins(plant, mrc, self.eid, gains, tracking=opts.tracking)
-                if opts.report_margins
+            analysis = (
+                mean_square_analysis(cl, opts, solver=self.solver)
+                if opts.formulation == "paper"
                 else None
             )
-            report = verify(
-                cl,
-                cert,
-                opts,
-                hf_loop=hf_loop,
-                general_hf=general,
-                analysis=analysis,
-                margins=margins,
-            )
+            report = verify(cl, cert, opts, hf_loop=hf_loop, general_hf=general, analysis=analysis)
+            if opts.report_margins and (report.passed or margins_if_failed):
+                margins = input_margins(plant, mrc, self.eid, gains, tracking=opts.tracking)
+                report = dataclasses.replace(report, margins=margins)
         t3 = time.perf_counter()
         status = "unverified" if report is None else ("verified" if report.passed else "failed")
         result = DesignResult(
@@ -629,12 +700,32 @@ class Designer:
             timings=Timings(build=self.build_time, solve=solve_time, verify=t3 - t2),
             status=status,
             options=opts,
+            attempts=attempts,
         )
-        _raise_if_failed(result, "the designed gains")
         return result
 
+    def _solve_objective(self) -> tuple[float | None, int]:
+        """Solve for the options' objective with :attr:`solver`; ``(kappa, solves)``."""
+        if self.options.objective == "min_gain":
+            search = minimise_gain_scale(
+                self.problem,
+                self.options,
+                solver=self.solver,
+                solver_options=self._solver_options(),
+            )
+            self._outcome = search.outcome
+            return search.scale, search.solves
+        raise_unless_accepted(self.solve(), self.options)
+        return None, 1
+
     def design(self) -> DesignResult:
-        """Solve for the options' objective, then finish (verify).
+        """Solve for the options' objective, then finish (verify); re-solve once if refused.
+
+        The solvers of :attr:`plan` are tried in order (one for an explicit
+        solver name; with ``"auto"`` the size rule's choice, then the other):
+        the next one runs when verification refuses the gains or the solve
+        fails (any status but ``"optimal"`` or an infeasibility verdict). Every
+        run is recorded in ``DesignResult.attempts``.
 
         Returns
         -------
@@ -643,19 +734,76 @@ class Designer:
         Raises
         ------
         InfeasibleDesignError
-            The solve did not give a usable solution.
+            The LMIs are infeasible, or no solver gave a usable solution.
         VerificationError
-            Verification failed and ``raise_on_failure`` is true.
+            Verification refused the last solver's gains and ``raise_on_failure`` is true.
         """
-        t1 = time.perf_counter()
-        if self.options.objective == "min_gain":
-            search = minimise_gain_scale(self.problem, self.options)
-            self._outcome = search.outcome
-            kappa, solves = search.scale, search.solves
-        else:
-            raise_unless_accepted(self.solve(), self.options)
-            kappa, solves = None, 1
-        return self.finish(solve_time=time.perf_counter() - t1, gain_scale=kappa, solves=solves)
+        attempts: list[SolveAttempt] = []
+        refused: DesignResult | None = None
+        for i, name in enumerate(self.plan):
+            last = i == len(self.plan) - 1
+            self.solver = name
+            t1 = time.perf_counter()
+            try:
+                kappa, solves = self._solve_objective()
+            except InfeasibleDesignError as exc:
+                attempts.append(
+                    SolveAttempt(name, exc.status, time.perf_counter() - t1, None, str(exc))
+                )
+                if exc.status == "infeasible" or (last and refused is None):
+                    raise _with_attempts(exc, attempts) from None
+                if last:  # the re-solve gave nothing: the refused gains are the answer
+                    assert refused is not None
+                    return self._conclude(refused, attempts)
+                continue
+            solve_time = time.perf_counter() - t1
+            result = self._finish(
+                solve_time=solve_time, gain_scale=kappa, solves=solves, margins_if_failed=False
+            )
+            ver = result.verification
+            attempts.append(
+                SolveAttempt(
+                    name,
+                    result.solver.status,
+                    solve_time,
+                    None if ver is None else bool(ver.passed),
+                    "; ".join(ver.reasons) if ver is not None else "",
+                )
+            )
+            if result.status != "failed" or last:
+                return self._conclude(result, attempts)
+            refused = result
+        raise AssertionError("unreachable: the plan is never empty")  # pragma: no cover
+
+    def _conclude(self, result: DesignResult, attempts: list[SolveAttempt]) -> DesignResult:
+        """The returned result: the attempts recorded, margins added, raised if failed."""
+        ver = result.verification
+        if ver is not None and ver.margins is None and self.options.report_margins:
+            margins = input_margins(
+                self.plant,
+                self.current_mrc,
+                self.eid,
+                result.gains,
+                tracking=self.options.tracking,
+            )
+            result = dataclasses.replace(
+                result, verification=dataclasses.replace(ver, margins=margins)
+            )
+        result = dataclasses.replace(result, attempts=tuple(attempts))
+        _raise_if_failed(result, "the designed gains")
+        return result
+
+
+def _with_attempts(
+    exc: InfeasibleDesignError, attempts: list[SolveAttempt]
+) -> InfeasibleDesignError:
+    """``exc``, its message listing the earlier attempts when there were any."""
+    if len(attempts) < 2:
+        return exc
+    before = "; ".join(f"{a.solver}: {a.reason or a.status}" for a in attempts[:-1])
+    return InfeasibleDesignError(
+        f"{exc} (re-solve after: {before})", status=exc.status, hint=exc.hint
+    )
 
 
 def design_eid_mrc(
@@ -720,19 +868,26 @@ def design_eid_mrc(
         normalisation ``X~ >= I``; the default 1e-6 is 100 times Clarabel's
         feasibility tolerance.
     solver : str
-        Any installed SDP solver (:func:`sdp_solvers`), default ``"CLARABEL"``
-        (interior point: accurate, the choice for F-18-sized problems, whose
-        certificates span many decades). For ``n >= ~12`` states use
-        ``"SCS"``: Clarabel's time and memory grow steeply with the LMI size
-        (``benchmarks/bench_design.py``: n = 16 about 9 s; n = 24 over 2 min
-        and 2.8 GB, where SCS takes about 12 s). SCS is a first-order method
-        and less accurate, but that does not weaken the result: the
-        verification recomputes the LMI from the closed loop of the returned
-        gains without the solver, so a too-loose solution fails verification
-        instead of being returned.
+        ``"auto"`` (default) or any installed SDP solver (:func:`sdp_solvers`).
+        ``"auto"`` picks by the size of the main LMI
+        (:func:`~eidmrc_toolbox.design.solver_choice.choose_solver`, with the
+        measurements behind the threshold): Clarabel (interior point,
+        accurate, the choice for F-18-sized problems whose certificates span
+        many decades) up to dimension
+        :data:`~eidmrc_toolbox.design.solver_choice.AUTO_CLARABEL_MAX_DIMENSION`,
+        SCS (first order) above, where Clarabel's time and memory grow about
+        as ``D^6``. When verification refuses the gains or the solve fails, it
+        re-solves once with the other solver; ``attempts`` of the result
+        records every run. SCS's lower accuracy does not weaken the result:
+        the verification recomputes the LMI from the closed loop of the
+        returned gains without the solver, so a too-loose solution fails
+        verification instead of being returned. An explicit name is used
+        alone.
     solver_options : dict, optional
         Passed to ``cvxpy.Problem.solve`` (e.g. ``{"max_iters": 20000}`` for
-        SCS). Options the solver rejects raise :class:`InputError`.
+        SCS, on top of :data:`~eidmrc_toolbox.design.solver_choice.SCS_SETTINGS`);
+        with ``"auto"`` they go to the first solver only. Options the solver
+        rejects raise :class:`InputError`.
     verify : bool
         Run :func:`~eidmrc_toolbox.design.verification.verify` (default). With
         ``False`` the result has ``status="unverified"``. This and the other
@@ -741,8 +896,8 @@ def design_eid_mrc(
         Raise :class:`VerificationError` when verification fails (default); with
         ``False`` return ``status="failed"``.
     accept_inaccurate : bool
-        Treat ``optimal_inaccurate`` as a candidate for verification instead of
-        raising.
+        Treat ``optimal_inaccurate`` (or a solve stopped by an iteration limit,
+        ``user_limit``) as a candidate for verification instead of raising.
     spectrum : bool or "auto"
         Compute the rightmost roots at the actual period during verification.
         ``"auto"`` (default) does so while the discretised generator stays

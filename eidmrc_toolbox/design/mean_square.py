@@ -30,6 +30,7 @@ from .certificate import AnalysisCertificate
 from .matrices import mean_square_blocks, mean_square_matrix
 from .options import DesignOptions
 from .problem import ACCEPTED_STATUSES
+from .solver_choice import AUTO, choose_solver, solver_settings
 
 __all__ = ["balancing_scaling", "mean_square_analysis", "mean_square_lmi"]
 
@@ -136,7 +137,9 @@ def mean_square_lmi(
     return cp.Problem(cp.Minimize(0), cons), P, Q
 
 
-def mean_square_analysis(cl: ClosedLoop, options: DesignOptions) -> AnalysisCertificate:
+def mean_square_analysis(
+    cl: ClosedLoop, options: DesignOptions, *, solver: str | None = None
+) -> AnalysisCertificate:
     """Solve :func:`mean_square_lmi` for ``cl`` with the options' solver.
 
     Parameters
@@ -145,6 +148,10 @@ def mean_square_analysis(cl: ClosedLoop, options: DesignOptions) -> AnalysisCert
         The closed loop with fixed gains.
     options : DesignOptions
         ``margin``, ``decay_rate``, ``solver``, ``solver_options``.
+    solver : str, optional
+        The solver to use instead of ``options.solver`` (a design's re-solve);
+        ``"auto"`` is resolved by this LMI's size
+        (:func:`~eidmrc_toolbox.design.solver_choice.choose_solver`).
 
     Returns
     -------
@@ -160,13 +167,14 @@ def mean_square_analysis(cl: ClosedLoop, options: DesignOptions) -> AnalysisCert
     InputError
         The solver refuses ``solver_options``.
     """
-    first = _solve_analysis(cl, options, None)
+    name = options.solver if solver is None else solver
+    first = _solve_analysis(cl, options, None, name)
     if first.P_bar is not None:
         return first
     t = balancing_scaling(cl)
     if np.all(t == 1.0):
         return first
-    second = _solve_analysis(cl, options, t)
+    second = _solve_analysis(cl, options, t, name)
     if second.P_bar is not None:
         return second
     return first
@@ -185,22 +193,25 @@ def _holds(cl: ClosedLoop, P: np.ndarray, Q: np.ndarray, decay_rate: float) -> b
 
 
 def _solve_analysis(
-    cl: ClosedLoop, options: DesignOptions, t: np.ndarray | None
+    cl: ClosedLoop, options: DesignOptions, t: np.ndarray | None, solver: str
 ) -> AnalysisCertificate:
     prob, P, Q = mean_square_lmi(
         cl, margin=options.margin, decay_rate=options.decay_rate, scaling=t
     )
+    k = cl.partition["xm"].stop - cl.partition["xm"].start
+    if solver == AUTO:  # the design's size rule, on this LMI's size
+        solver = choose_solver(cl.order + k)
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-            prob.solve(solver=options.solver, **(options.solver_options or {}))
+            prob.solve(solver=solver, **solver_settings(solver, options.solver_options))
     except cp.error.SolverError:
         return AnalysisCertificate(status="solver_error")
     except (TypeError, ValueError, OverflowError) as exc:
         if not options.solver_options:
             raise
         raise InputError(
-            f"solver_options {options.solver_options} rejected by {options.solver}: {exc}",
+            f"solver_options {options.solver_options} rejected by {solver}: {exc}",
             argument="solver_options",
         ) from exc
     tag = "" if t is None else " (balanced)"

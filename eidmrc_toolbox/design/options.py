@@ -21,6 +21,7 @@ import numpy as np
 from .._validation import as_positive_scalar
 from ..errors import InputError
 from ..scenario import TRACKING_MODES
+from .solver_choice import AUTO
 
 __all__ = [
     "FORMULATIONS",
@@ -125,7 +126,7 @@ class DesignOptions:
     """Validated options of :func:`~eidmrc_toolbox.design.design_eid_mrc`.
 
     Every field is validated and normalised on construction (scalars as float,
-    ``solver`` upper case, ``structure`` resolved from ``formulation`` when
+    ``solver`` upper case or ``"auto"``, ``structure`` resolved from ``formulation`` when
     ``None``, ``gain_weights``/``gain_bound`` as triples, flags as bool); bad
     values raise :class:`~eidmrc_toolbox.errors.InputError` naming the field.
     The meaning of each option is documented at
@@ -155,9 +156,10 @@ class DesignOptions:
     margin : float
         Strict LMIs are imposed as ``<= -margin I``.
     solver : str
-        A cvxpy SDP solver name.
+        ``"auto"`` (the size rule of :mod:`~eidmrc_toolbox.design.solver_choice`,
+        with one re-solve by the other solver) or a cvxpy SDP solver name.
     solver_options : dict or None
-        Passed to ``cvxpy.Problem.solve``.
+        Passed to ``cvxpy.Problem.solve`` (with ``"auto"``: to the first solver only).
     verify : bool
         Run the verification.
     raise_on_failure : bool
@@ -211,7 +213,7 @@ class DesignOptions:
     gain_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
     decay_rate: float = 0.0
     margin: float = 1e-6
-    solver: str = "CLARABEL"
+    solver: str = AUTO
     solver_options: dict[str, Any] | None = field(default=None, hash=False)
     verify: bool = True
     raise_on_failure: bool = True
@@ -247,7 +249,7 @@ class DesignOptions:
                 f"solver must be the name of an SDP solver; got {self.solver!r}",
                 argument="solver",
             )
-        put("solver", self.solver.upper())
+        put("solver", AUTO if self.solver.lower() == AUTO else self.solver.upper())
         put("solver_options", _solver_options(self.solver_options))
         put("gain_weights", _positive_triple("gain_weights", self.gain_weights, sizes=(3,)))
         if self.gain_bound is not None:

@@ -150,9 +150,11 @@ from ..scenario import check_loop_dimensions, tracking_matrix
 from .affine import Affine, Space, bmat, scalar_eye, sym_blocks, symmetrize
 from .certificate import Certificate, complete_y_tilde, completion_delta
 from .options import FORMULATIONS, STRUCTURES, DesignOptions
+from .solver_choice import AUTO, choose_solver, solver_plan, solver_settings
 
 __all__ = [
     "ACCEPTED_STATUSES",
+    "INACCURATE_STATUSES",
     "DesignLMI",
     "GainSearch",
     "SolveOutcome",
@@ -163,6 +165,7 @@ __all__ = [
     "raise_unless_accepted",
     "sdp_solvers",
     "solve",
+    "solver_candidates",
 ]
 
 # ---------------------------------------------------------------------------
@@ -479,12 +482,12 @@ class DesignLMI:
         x = self.x
         # main LMI, affine in (s, s e^{alpha P}, alpha): assembled at the corners
         zero = np.zeros_like(d.wm)
-        base, lyap0 = _main_lmi(d, v, formulation, zero, zero, 0.0)
         parts: list[tuple[Any, Affine]]
         self.wm_scale: cp.Parameter | None
         self.delay_gain: cp.Parameter | None
         self.decay: cp.Parameter | None
         if parametric:
+            base, lyap0 = _main_lmi(d, v, formulation, zero, zero, 0.0)
             self.wm_scale = cp.Parameter(nonneg=True, value=1.0, name="wm_scale")
             self.delay_gain = cp.Parameter(nonneg=True, value=1.0, name="delay_gain")
             self.decay = cp.Parameter(nonneg=True, value=float(decay_rate), name="decay")
@@ -506,8 +509,8 @@ class DesignLMI:
             self._set(1.0, float(decay_rate))
         else:
             a = float(decay_rate)
-            main, lyap = _main_lmi(d, v, formulation, d.wm, np.exp(a * d.P) * d.wm, a)
-            parts = [(None, main)]
+            base, lyap = _main_lmi(d, v, formulation, d.wm, np.exp(a * d.P) * d.wm, a)
+            parts = [(None, base)]
             self._lyap_parts = [(None, lyap)]
             self.wm_scale = self.delay_gain = self.decay = None
             self._decay_value = a
@@ -754,6 +757,9 @@ def _evaluate(parts: list[tuple[Any, Affine]], x: np.ndarray) -> np.ndarray:
 #: cvxpy statuses that hand a solution on to verification (``optimal_inaccurate`` only
 #: with ``accept_inaccurate``).
 ACCEPTED_STATUSES = ("optimal",)
+#: Statuses with a solution that ``accept_inaccurate`` lets verification judge: an
+#: inaccurate solve, or one stopped by an iteration or time limit.
+INACCURATE_STATUSES = ("optimal_inaccurate", "user_limit")
 
 
 def sdp_solvers() -> list[str]:
@@ -789,11 +795,33 @@ def check_solver(options: DesignOptions) -> None:
         ``argument="solver"``.
     """
     solvers = sdp_solvers()
+    if options.solver == AUTO and {"CLARABEL", "SCS"} & set(solvers):
+        return
     if options.solver not in solvers:
         raise InputError(
-            f"solver must be an installed SDP solver, one of {solvers}; got {options.solver!r}",
+            f"solver must be 'auto' or an installed SDP solver, one of {solvers}; "
+            f"got {options.solver!r}",
             argument="solver",
         )
+
+
+def solver_candidates(lmi: DesignLMI, options: DesignOptions) -> tuple[str, ...]:
+    """The installed solvers a design tries, in order (:func:`~.solver_choice.solver_plan`).
+
+    Parameters
+    ----------
+    lmi : DesignLMI
+        The problem (its main LMI's size decides ``"auto"``).
+    options : DesignOptions
+        Its ``solver``: ``"auto"`` or an explicit name (checked by :func:`check_solver`).
+
+    Returns
+    -------
+    tuple of str
+        Never empty for options that passed :func:`check_solver`.
+    """
+    installed = set(sdp_solvers())
+    return tuple(s for s in solver_plan(options.solver, lmi.main_lmi_dim) if s in installed)
 
 
 def build_problem(
@@ -855,7 +883,7 @@ class SolveOutcome:
         cvxpy status, or ``"solver_error"``.
     accepted : bool
         Whether the solution goes on to verification: ``status`` is in
-        :data:`ACCEPTED_STATUSES`, or ``optimal_inaccurate`` with
+        :data:`ACCEPTED_STATUSES`, or in :data:`INACCURATE_STATUSES` with
         ``accept_inaccurate``.
     solve_time : float or None
         Solver-reported time (s).
@@ -869,8 +897,14 @@ class SolveOutcome:
     num_iters: int | None = None
 
 
-def solve(lmi: DesignLMI, options: DesignOptions) -> SolveOutcome:
-    """Solve once with ``options.solver`` and ``options.solver_options``.
+def solve(
+    lmi: DesignLMI,
+    options: DesignOptions,
+    *,
+    solver: str | None = None,
+    solver_options: dict[str, Any] | None = None,
+) -> SolveOutcome:
+    """Solve once with ``solver`` (default: ``options.solver``, ``"auto"`` resolved by size).
 
     Parameters
     ----------
@@ -878,6 +912,12 @@ def solve(lmi: DesignLMI, options: DesignOptions) -> SolveOutcome:
         The problem (its parameters already set).
     options : DesignOptions
         Solver, solver options and ``accept_inaccurate``.
+    solver : str, optional
+        The concrete solver (:func:`~eidmrc_toolbox.design.solver_choice.choose_solver`
+        of the main LMI's size when ``None`` and ``options.solver == "auto"``).
+    solver_options : dict, optional
+        The user's options for this solver (default ``options.solver_options``),
+        on top of :func:`~eidmrc_toolbox.design.solver_choice.solver_settings`.
 
     Returns
     -------
@@ -890,20 +930,24 @@ def solve(lmi: DesignLMI, options: DesignOptions) -> SolveOutcome:
         The solver refuses ``solver_options`` (a ``TypeError``, ``ValueError``
         or ``OverflowError`` while there are solver options).
     """
+    name = solver or options.solver
+    if name == AUTO:
+        name = choose_solver(lmi.main_lmi_dim)
+    user = options.solver_options if solver_options is None else solver_options
     try:
-        status = lmi.solve(options.solver, **(options.solver_options or {}))
+        status = lmi.solve(name, **solver_settings(name, user))
     except cp.error.SolverError:
         status = "solver_error"
     except (TypeError, ValueError, OverflowError) as exc:
-        if not options.solver_options:
+        if not user:
             raise
         raise InputError(
-            f"solver_options {options.solver_options} rejected by {options.solver}: {exc}",
+            f"solver_options {user} rejected by {name}: {exc}",
             argument="solver_options",
         ) from exc
     stats = lmi.problem.solver_stats if status != "solver_error" else None
     accepted = status in ACCEPTED_STATUSES or (
-        status == "optimal_inaccurate" and options.accept_inaccurate
+        status in INACCURATE_STATUSES and options.accept_inaccurate
     )
     return SolveOutcome(
         status=status,
@@ -996,7 +1040,13 @@ class GainSearch:
     outcome: SolveOutcome
 
 
-def minimise_gain_scale(lmi: DesignLMI, options: DesignOptions) -> GainSearch:
+def minimise_gain_scale(
+    lmi: DesignLMI,
+    options: DesignOptions,
+    *,
+    solver: str | None = None,
+    solver_options: dict[str, Any] | None = None,
+) -> GainSearch:
     """Smallest ``kappa`` (within ``min_gain_rtol``) with caps ``kappa * w`` feasible.
 
     Feasibility is monotone in ``kappa``; a decade search brackets it, then a
@@ -1009,6 +1059,8 @@ def minimise_gain_scale(lmi: DesignLMI, options: DesignOptions) -> GainSearch:
         Built with gain bounds.
     options : DesignOptions
         ``gain_weights``, ``gain_bound`` (start), ``min_gain_rtol``, solver.
+    solver, solver_options : optional
+        As for :func:`solve`.
 
     Returns
     -------
@@ -1029,7 +1081,8 @@ def minimise_gain_scale(lmi: DesignLMI, options: DesignOptions) -> GainSearch:
         nonlocal solves
         lmi.set_gain_cap(kappa * w)
         solves += 1
-        return solve(lmi, options).status in ACCEPTED_STATUSES
+        outcome = solve(lmi, options, solver=solver, solver_options=solver_options)
+        return outcome.status in ACCEPTED_STATUSES
 
     # bracket
     if feasible(hi):
@@ -1065,7 +1118,7 @@ def minimise_gain_scale(lmi: DesignLMI, options: DesignOptions) -> GainSearch:
         else:
             lo = mid
     lmi.set_gain_cap(best * w)
-    outcome = solve(lmi, options)
+    outcome = solve(lmi, options, solver=solver, solver_options=solver_options)
     solves += 1
     raise_unless_accepted(outcome, options, " at the smallest gain bound found")
     return GainSearch(scale=best, solves=solves, outcome=outcome)
