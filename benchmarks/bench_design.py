@@ -2,8 +2,10 @@
 
 Usage::
 
-    python benchmarks/bench_design.py            # full (about 5 minutes: Clarabel at n = 24)
+    python benchmarks/bench_design.py            # full (about 10 minutes: Clarabel at n = 24)
     python benchmarks/bench_design.py --quick    # sizes 2, 4, 8 only, fewer repeats
+    python benchmarks/bench_design.py --only-scaling --sizes 16,24,32 --solvers auto \
+        --repeats-scaling 3                      # the design-size targets
 
 1. ``design_eid_mrc`` on F-18 (exact, feasibility; then min_gain with a decay
    rate; then the paper formulation): build / solve / verify wall times,
@@ -14,13 +16,17 @@ Usage::
    ``q = n``, full-rank ``AS``, ``ne = m``, ``k = n``: the reduced main LMI is
    ``7n x 7n`` (N = 4n, plus delayed xm, n noise rows, Q row). Each case runs
    in a fresh process (peak RSS from ``ru_maxrss``, minus the process's RSS after
-   imports). Targets: n = 16 under 10 s, n = 24 under 60 s. Clarabel (the
-   default, interior point) grows steeply (n = 16 about 9 s; n = 24 over 2 min
-   and 2.8 GB); SCS does n = 24 in about 12 s, so for n >= ~12 SCS is the
-   practical choice. Its looser solutions are still safe: the verification
-   recomputes the LMI from the closed loop of the returned gains without the
-   solver (column "LMI eig", must be <= -margin/2), and a design that fails it
-   is reported "failed", never "verified".
+   imports), ``--repeats-scaling`` times (medians). Targets: verified designs
+   n = 16 under 2 s, n = 24 under 10 s, n = 32 under 30 s, peak memory under
+   2 GB. ``solver="auto"`` (the default) picks by the main LMI's size
+   (:mod:`eidmrc_toolbox.design.solver_choice`); "CLARABEL" and "SCS" force
+   one solver. Clarabel (interior point) grows about as n^6 (n = 24: over
+   2 min and 2.8 GB), so it is skipped above ``--clarabel-max`` (default 16).
+   SCS's looser solutions are still safe: the verification recomputes the LMI
+   from the closed loop of the returned gains without the solver (column "LMI
+   eig", must be <= -margin/2), and a design that fails it is reported
+   "failed", never "verified". The margins at the plant input
+   (``report_margins``) are not part of verification and are switched off here.
 4. A 50-point cutoff sweep (``sweep_cutoff``) and a ``select_cutoff`` on F-18.
 
 Runs with ``OPENBLAS_NUM_THREADS=1`` unless set otherwise (see below).
@@ -76,14 +82,20 @@ def child(n: int, solver: str) -> None:
     """One scaling case in this (fresh) process; prints a JSON line."""
     base = rss_mb()
     plant, mrc, eid = random_plant(n, seed=n)
-    res = design_eid_mrc(plant, mrc, eid, solver=solver, raise_on_failure=False)
+    t0 = time.perf_counter()
+    res = design_eid_mrc(
+        plant, mrc, eid, solver=solver, raise_on_failure=False, report_margins=False
+    )
+    wall = time.perf_counter() - t0
     t = res.timings
     print(
         json.dumps(
             {
                 "n": n,
                 "solver": solver,
+                "used": "+".join(a.solver for a in res.attempts),
                 "status": res.status,
+                "wall": wall,
                 "lmi": res.solver.lmi_dimension,
                 "nv": res.solver.num_variables,
                 "build": t.build,
@@ -176,42 +188,64 @@ def resolve_ratio(count: int) -> None:
     )
 
 
-def scaling(sizes, solvers) -> None:
-    print("\n3. Scaling, random plants, state tracking, m = q = ne = k = n (fresh process each)")
+def _child_run(n: int, solver: str) -> dict | str:
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", str(n), solver],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    try:
+        return json.loads(out.stdout.strip().splitlines()[-1])
+    except (IndexError, json.JSONDecodeError):
+        return f"failed: {out.stderr.strip().splitlines()[-1:]}"
+
+
+def scaling(sizes, solvers, repeats: int, clarabel_max: int) -> None:
     print(
-        f"{'n':>3s} {'solver':>8s} {'LMI':>5s} {'vars':>6s} {'build':>7s} {'solve':>8s} "
-        f"{'(solver)':>9s} {'iters':>5s} {'verify':>7s} {'total':>8s} {'peak RSS':>9s} "
-        f"{'(+)':>7s} {'LMI eig':>9s}  status"
+        f"\n3. Scaling, random plants, state tracking, m = q = ne = k = n (fresh process "
+        f"each, medians of {repeats}; load {os.getloadavg()[0]:.1f})"
+    )
+    print(
+        f"{'n':>3s} {'solver':>8s} {'used':>12s} {'LMI':>5s} {'vars':>6s} {'build':>7s} "
+        f"{'solve':>8s} {'(solver)':>9s} {'iters':>5s} {'verify':>7s} {'total':>8s} "
+        f"{'peak RSS':>9s} {'(+)':>7s} {'LMI eig':>9s} {'vs CLARABEL':>11s}  status"
     )
     for n in sizes:
+        clarabel_total = None
         for solver in solvers:
-            out = subprocess.run(
-                [sys.executable, __file__, "--child", str(n), solver],
-                capture_output=True,
-                text=True,
-                check=False,
-            )
-            try:
-                r = json.loads(out.stdout.strip().splitlines()[-1])
-            except (IndexError, json.JSONDecodeError):
-                print(f"{n:3d} {solver:>8s}  failed: {out.stderr.strip().splitlines()[-1:]}")
+            if solver == "CLARABEL" and n > clarabel_max:
+                print(f"{n:3d} {solver:>8s}  skipped (n > --clarabel-max {clarabel_max})")
                 continue
+            runs = [_child_run(n, solver) for _ in range(repeats)]
+            good = [r for r in runs if isinstance(r, dict)]
+            if not good:
+                print(f"{n:3d} {solver:>8s}  {runs[-1]}")
+                continue
+            r = dict(good[-1])
+            for key in ("build", "solve", "solver_time", "verify", "total", "rss"):
+                r[key] = statistics.median(g[key] for g in good)
+            r["rss_base"] = statistics.median(g["rss_base"] for g in good)
+            if solver == "CLARABEL":
+                clarabel_total = r["total"]
+            ratio = "" if clarabel_total is None else f"{clarabel_total / r['total']:.1f}x"
             print(
-                f"{n:3d} {solver:>8s} {r['lmi']:5d} {r['nv']:6d} {r['build']:7.3f} "
-                f"{r['solve']:8.3f} {r['solver_time']:9.3f} {r['iters']:5d} "
+                f"{n:3d} {solver:>8s} {r['used']:>12s} {r['lmi']:5d} {r['nv']:6d} "
+                f"{r['build']:7.3f} {r['solve']:8.3f} {r['solver_time']:9.3f} {r['iters']:5d} "
                 f"{r['verify']:7.3f} {r['total']:8.3f} {r['rss']:7.0f}MB "
-                f"{r['rss'] - r['rss_base']:5.0f}MB {r['lmi_max_eig']:9.2g}  {r['status']}",
+                f"{r['rss'] - r['rss_base']:5.0f}MB {r['lmi_max_eig']:9.2g} {ratio:>11s}  "
+                f"{r['status']}",
                 flush=True,
             )
     print(
-        "   seconds; targets: n = 16 total < 10 s, n = 24 < 60 s; (+) = RSS above the "
-        "process after imports"
+        "   seconds; targets (verified): n = 16 total < 2 s, n = 24 < 10 s, n = 32 < 30 s, "
+        "peak RSS < 2 GB;\n   (+) = RSS above the process after imports; 'vs CLARABEL' = "
+        "Clarabel's total / this row's (same n)"
     )
     print(
-        "   note: Clarabel (default) is accurate but its time and memory grow steeply with n;"
-        " for n >= ~12\n   use design_eid_mrc(..., solver='SCS'). The result stays protected: "
-        "'LMI eig' is the\n   solver-free recomputation from the returned gains, and a design "
-        "that fails verification\n   is reported 'failed', never 'verified'."
+        "   'LMI eig' is the solver-free recomputation from the returned gains (<= -margin/2 "
+        "= -5e-7 needed);\n   a design that fails verification is reported 'failed', never "
+        "'verified'."
     )
 
 
@@ -243,7 +277,10 @@ def sweeps(points: int) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes and few repeats")
-    ap.add_argument("--solvers", default="CLARABEL,SCS")
+    ap.add_argument("--solvers", default="auto,CLARABEL,SCS")
+    ap.add_argument("--repeats-scaling", type=int, default=1, help="fresh processes per case")
+    ap.add_argument("--clarabel-max", type=int, default=16, help="largest n run with CLARABEL")
+    ap.add_argument("--only-scaling", action="store_true", help="skip parts 1, 2 and 4")
     ap.add_argument("--sizes", default=None, help="comma-separated n for the scaling table")
     ap.add_argument("--child", nargs=2, metavar=("N", "SOLVER"), help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -251,14 +288,15 @@ def main() -> None:
         child(int(args.child[0]), args.child[1])
         return
     sizes = (
-        ([2, 4, 8] if args.quick else [2, 4, 8, 12, 16, 24])
+        ([2, 4, 8] if args.quick else [2, 4, 8, 12, 16, 24, 32])
         if args.sizes is None
         else [int(s) for s in args.sizes.split(",")]
     )
-    f18_designs(3 if args.quick else 15)
-    resolve_ratio(10 if args.quick else 40)
-    sweeps(50)
-    scaling(sizes, args.solvers.split(","))
+    if not args.only_scaling:
+        f18_designs(3 if args.quick else 15)
+        resolve_ratio(10 if args.quick else 40)
+        sweeps(50)
+    scaling(sizes, args.solvers.split(","), args.repeats_scaling, args.clarabel_max)
 
 
 if __name__ == "__main__":

@@ -140,6 +140,7 @@ from typing import Any
 
 import cvxpy as cp
 import numpy as np
+import scipy.sparse as sp
 
 from ..eid import EIDFilter
 from ..errors import InfeasibleDesignError, InputError
@@ -551,7 +552,11 @@ class DesignLMI:
             self.gain_cap = cp.Parameter(3, nonneg=True, value=_caps(gain_bound), name="gain_cap")
             aux += self._gain_blocks(xt_blocks)
         cons.append(_block_diagonal(aux, x, self.gain_cap, v.dense) >> 0)
+        self._aux = aux
         self.constraints = cons
+        #: Solver-reported seconds and iterations of the last :meth:`solve` (``None``: unknown).
+        self.solve_time: float | None = None
+        self.num_iters: int | None = None
         self.problem = cp.Problem(cp.Minimize(0), cons)
 
     def _gain_blocks(self, xt_blocks) -> list:
@@ -619,12 +624,71 @@ class DesignLMI:
 
         cvxpy's "may be inaccurate" warning is silenced: the status says so and
         the caller decides (:func:`~eidmrc_toolbox.design.design_eid_mrc` never
-        returns an inaccurate solve unverified).
+        returns an inaccurate solve unverified). SCS is called directly on the
+        same LMIs (:meth:`_solve_scs`): the affine blocks already are its conic
+        data, and cvxpy's compilation would be a fifth of an n = 32 design.
         """
+        self.solve_time = self.num_iters = None
+        if solver == "SCS":
+            return self._solve_scs(**options)
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
             self.problem.solve(solver=solver, **options)
+        stats = self.problem.solver_stats
+        self.solve_time, self.num_iters = stats.solve_time, stats.num_iters
         return self.problem.status
+
+    def _solve_scs(self, **settings) -> str:
+        """SCS on ``A x + s = b``, ``s`` in one PSD cone per LMI (its ``svec`` format).
+
+        The main LMI is ``-M(x) - margin I >= 0``; each auxiliary block is its
+        own cone (cvxpy hands SCS their block diagonal as one dense cone).
+        """
+        import scs
+
+        cones = [(self._numeric_main, -1.0, self.margin)]
+        cones += [(parts, 1.0, 0.0) for parts in self._aux]
+        A_blocks, b_blocks, sizes = [], [], []
+        for parts, sign, shift in cones:
+            F, c, dim = self._numeric(parts)
+            rows, scale = _svec_rows(dim)
+            G = sp.csr_array(F[rows])
+            G.data *= np.repeat(-sign * scale, np.diff(G.indptr))  # A = -svec(sign F)
+            A_blocks.append(G)
+            b_blocks.append(sign * scale * (c[rows] - sign * shift * np.eye(dim).ravel()[rows]))
+            sizes.append(dim)
+        data = {
+            "A": sp.csc_array(sp.vstack(A_blocks)),
+            "b": np.concatenate(b_blocks),
+            "c": np.zeros(self.x.size),
+        }
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", category=RuntimeWarning)
+            sol = scs.solve(data, {"s": sizes}, **{"verbose": False, **settings})
+        info = sol["info"]
+        status = _SCS_STATUS.get(int(info["status_val"]), "solver_error")
+        self.solve_time = 1e-3 * (float(info["setup_time"]) + float(info["solve_time"]))
+        self.num_iters = int(info["iter"])
+        ok = status in ("optimal", "optimal_inaccurate") and np.all(np.isfinite(sol["x"]))
+        self.x.value = np.asarray(sol["x"], dtype=float) if ok else None
+        return status
+
+    def _numeric(self, parts: list[tuple[Any, Affine]]) -> tuple[Any, np.ndarray, int]:
+        """``(F, c, dim)`` of a sum of parts at the current parameter values (F sparse)."""
+        F: Any = None
+        c: Any = None
+        for key, aff in parts:
+            if key is None:
+                w = 1.0
+            elif isinstance(key, int):  # an index into the gain caps
+                assert self.gain_cap is not None
+                w = float(np.asarray(self.gain_cap.value)[key])
+            else:
+                w = float(np.asarray(key.value))
+            Fi = sp.csr_array(aff.F) if aff.dense else aff.F
+            F = w * Fi if F is None else F + w * Fi
+            c = w * aff.c if c is None else c + w * aff.c
+        return sp.csr_array(F), np.asarray(c), parts[0][1].shape[0]
 
     @property
     def num_variables(self) -> int:
@@ -699,6 +763,29 @@ class DesignLMI:
     def main_lmi_value(self) -> np.ndarray:
         """Solver-side value of the reduced main LMI (should be ``<= -margin I``)."""
         return _evaluate(self._numeric_main, self._x_value())
+
+
+#: SCS's ``status_val`` as cvxpy names it (cvxpy's SCS interface maps them the same way).
+_SCS_STATUS = {
+    1: "optimal",
+    2: "optimal_inaccurate",
+    -1: "unbounded",
+    -6: "unbounded_inaccurate",
+    -2: "infeasible",
+    -7: "infeasible_inaccurate",
+}
+
+
+def _svec_rows(dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of ``vec(M)`` (column-major) in SCS's ``svec`` order and their scale.
+
+    SCS stores a symmetric matrix by its lower triangle, column by column, the
+    off-diagonal entries times ``sqrt(2)``.
+    """
+    j, i = np.triu_indices(dim)  # i >= j: (i, j) runs down each column of the lower part
+    order = np.lexsort((i, j))
+    i, j = i[order], j[order]
+    return i + j * dim, np.where(i == j, 1.0, np.sqrt(2.0))
 
 
 def _block_diagonal(
@@ -945,15 +1032,15 @@ def solve(
             f"solver_options {user} rejected by {name}: {exc}",
             argument="solver_options",
         ) from exc
-    stats = lmi.problem.solver_stats if status != "solver_error" else None
+    solved = status != "solver_error"
     accepted = status in ACCEPTED_STATUSES or (
         status in INACCURATE_STATUSES and options.accept_inaccurate
     )
     return SolveOutcome(
         status=status,
         accepted=bool(accepted),
-        solve_time=None if stats is None else stats.solve_time,
-        num_iters=None if stats is None else stats.num_iters,
+        solve_time=lmi.solve_time if solved else None,
+        num_iters=lmi.num_iters if solved else None,
     )
 
 

@@ -39,8 +39,8 @@ __all__ = [
 
 #: The option value that lets :func:`choose_solver` decide.
 AUTO = "auto"
-#: Largest main-LMI dimension for which ``"auto"`` picks Clarabel (n = 10 of the benchmark).
-AUTO_CLARABEL_MAX_DIMENSION = 70
+#: Largest main-LMI dimension for which ``"auto"`` picks Clarabel (n = 8 of the benchmark).
+AUTO_CLARABEL_MAX_DIMENSION = 56
 #: The toolbox's SCS settings (``solver_options`` override them key by key).
 SCS_SETTINGS: dict[str, Any] = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iters": 5_000}
 
