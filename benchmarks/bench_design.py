@@ -211,6 +211,7 @@ def scaling(sizes, solvers, repeats: int, clarabel_max: int) -> None:
         f"{'solve':>8s} {'(solver)':>9s} {'iters':>5s} {'verify':>7s} {'total':>8s} "
         f"{'peak RSS':>9s} {'(+)':>7s} {'LMI eig':>9s} {'vs CLARABEL':>11s}  status"
     )
+    solvers = sorted(solvers, key=lambda name: name != "CLARABEL")  # the baseline first
     for n in sizes:
         clarabel_total = None
         for solver in solvers:

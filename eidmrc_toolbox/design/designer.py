@@ -67,6 +67,7 @@ from .problem import (
     check_solver,
     minimise_gain_scale,
     raise_unless_accepted,
+    sdp_solvers,
     solve,
     solver_candidates,
 )
@@ -551,13 +552,14 @@ class Designer:
             formulation=options.formulation,
             decay_rate=options.decay_rate,
         )
-        check_solver(options)
+        installed = sdp_solvers()
+        check_solver(options, installed)
         self.plant, self.mrc, self.eid, self.options = plant, mrc, eid, options
         t0 = time.perf_counter()
         self.problem: DesignLMI = build_problem(plant, mrc, eid, options, parametric=parametric)
         self.build_time = time.perf_counter() - t0
         #: The solvers :meth:`design` tries, in order (:func:`solver_candidates`).
-        self.plan: tuple[str, ...] = solver_candidates(self.problem, options)
+        self.plan: tuple[str, ...] = solver_candidates(self.problem, options, installed)
         #: The solver of the next :meth:`solve` (the plan's first).
         self.solver: str = self.plan[0]
         self.cutoff_scale = 1.0

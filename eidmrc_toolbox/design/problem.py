@@ -134,6 +134,7 @@ rebuilt closed loop can tell whether the gains work.
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -480,7 +481,6 @@ class DesignLMI:
         self.vars = v
         nv = v.space.size
         self.x = cp.Variable(nv, name="x")
-        x = self.x
         # main LMI, affine in (s, s e^{alpha P}, alpha): assembled at the corners
         zero = np.zeros_like(d.wm)
         parts: list[tuple[Any, Affine]]
@@ -516,13 +516,8 @@ class DesignLMI:
             self.wm_scale = self.delay_gain = self.decay = None
             self._decay_value = a
         self.main_lmi_dim = base.shape[0]
-        main_expr = _combine(parts, x)
-        self.main_expression = main_expr
-        cons = [-main_expr - margin * np.eye(base.shape[0]) >> 0]
         self._numeric_main = parts
-        # the auxiliary LMIs, each ">= 0", go to cvxpy as one block-diagonal constraint
-        # (the solver splits it again; cvxpy's per-constraint overhead is paid once)
-        aux = []
+        aux = []  # the auxiliary LMIs, each ">= 0"
         xt_blocks = [v["S1"], v["S2"], v["S3"], v["S4"]]
         norm = [v["S1"], v["S3"], v["S4"]]  # normalisation X~ >= I (blockwise)
         if structure == "svd":
@@ -551,13 +546,32 @@ class DesignLMI:
         if bounded:
             self.gain_cap = cp.Parameter(3, nonneg=True, value=_caps(gain_bound), name="gain_cap")
             aux += self._gain_blocks(xt_blocks)
-        cons.append(_block_diagonal(aux, x, self.gain_cap, v.dense) >> 0)
         self._aux = aux
-        self.constraints = cons
         #: Solver-reported seconds and iterations of the last :meth:`solve` (``None``: unknown).
         self.solve_time: float | None = None
         self.num_iters: int | None = None
-        self.problem = cp.Problem(cp.Minimize(0), cons)
+
+    # -- the cvxpy problem, built on first use (SCS's direct path never needs it) -----
+    @functools.cached_property
+    def main_expression(self) -> cp.Expression:
+        """The main LMI's matrix as a cvxpy expression (``<= -margin I`` is imposed)."""
+        return _combine(self._numeric_main, self.x)
+
+    @functools.cached_property
+    def constraints(self) -> list[cp.Constraint]:
+        """``[main LMI, block diagonal of the auxiliary LMIs]`` as cvxpy constraints."""
+        # the auxiliary LMIs, each ">= 0", go to cvxpy as one block-diagonal constraint
+        # (Clarabel splits it again; cvxpy's per-constraint overhead is paid once)
+        eye = np.eye(self.main_lmi_dim)
+        return [
+            -self.main_expression - self.margin * eye >> 0,
+            _block_diagonal(self._aux, self.x, self.gain_cap, self.vars.dense) >> 0,
+        ]
+
+    @functools.cached_property
+    def problem(self) -> cp.Problem:
+        """The feasibility problem as a cvxpy ``Problem``."""
+        return cp.Problem(cp.Minimize(0), self.constraints)
 
     def _gain_blocks(self, xt_blocks) -> list:
         """``||Ko|| <= cap0``, ``||Km|| <= cap1``, ``||L|| <= cap2`` (module docstring).
@@ -868,20 +882,22 @@ def sdp_solvers() -> list[str]:
     return out
 
 
-def check_solver(options: DesignOptions) -> None:
+def check_solver(options: DesignOptions, installed: list[str] | None = None) -> None:
     """Refuse a solver that is not installed or cannot solve SDPs.
 
     Parameters
     ----------
     options : DesignOptions
-        Its ``solver`` is checked.
+        Its ``solver`` is checked (``"auto"`` needs Clarabel or SCS).
+    installed : list of str, optional
+        :func:`sdp_solvers`, if already known.
 
     Raises
     ------
     InputError
         ``argument="solver"``.
     """
-    solvers = sdp_solvers()
+    solvers = sdp_solvers() if installed is None else installed
     if options.solver == AUTO and {"CLARABEL", "SCS"} & set(solvers):
         return
     if options.solver not in solvers:
@@ -892,7 +908,9 @@ def check_solver(options: DesignOptions) -> None:
         )
 
 
-def solver_candidates(lmi: DesignLMI, options: DesignOptions) -> tuple[str, ...]:
+def solver_candidates(
+    lmi: DesignLMI, options: DesignOptions, installed: list[str] | None = None
+) -> tuple[str, ...]:
     """The installed solvers a design tries, in order (:func:`~.solver_choice.solver_plan`).
 
     Parameters
@@ -901,14 +919,16 @@ def solver_candidates(lmi: DesignLMI, options: DesignOptions) -> tuple[str, ...]
         The problem (its main LMI's size decides ``"auto"``).
     options : DesignOptions
         Its ``solver``: ``"auto"`` or an explicit name (checked by :func:`check_solver`).
+    installed : list of str, optional
+        :func:`sdp_solvers`, if already known.
 
     Returns
     -------
     tuple of str
         Never empty for options that passed :func:`check_solver`.
     """
-    installed = set(sdp_solvers())
-    return tuple(s for s in solver_plan(options.solver, lmi.main_lmi_dim) if s in installed)
+    names = set(sdp_solvers() if installed is None else installed)
+    return tuple(s for s in solver_plan(options.solver, lmi.main_lmi_dim) if s in names)
 
 
 def build_problem(
