@@ -164,7 +164,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--objective",
         help="design objective, see design_eid_mrc (default: the file's, else feasibility)",
     )
-    des.add_argument("--solver", help="cvxpy solver name (default: the file's, else CLARABEL)")
+    des.add_argument(
+        "--solver", help="cvxpy solver name or auto (default: the file's, else auto: by size)"
+    )
     _common(des)
 
     sim = sub.add_parser("simulate", help="simulate the loop; write arrays, summary and plots")

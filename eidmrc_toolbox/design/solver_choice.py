@@ -8,20 +8,26 @@ state-tracking plants of ``benchmarks/bench_design.py`` have ``D = 7 n``):
   decades, where SCS stalls) and fast there (F-18, ``D = 13``: 8 ms).
 * larger: **SCS** (first order, a dependency of cvxpy, so always installed).
   Clarabel's time and memory grow about as ``D^6`` (its LDL refactorisations
-  of the decomposed PSD blocks): ``bench_design.py`` measured Clarabel at
-  n = 8 / 12 / 16 in 0.8 / 3.8 / 11.6 s and 2.8 GB at n = 24, where SCS took
-  0.5 / 1.0 / 2.0 s and its results passed the (unchanged) verification.
+  of the decomposed PSD blocks). ``benchmarks/bench_design.py`` (random
+  plants, load 4.6 on 2 cores, design totals Clarabel / SCS): n = 6: 0.51 /
+  0.32 s, n = 8 (``D = 56``): 0.53 / 0.31 s, n = 10: 1.26 / 0.56 s, n = 12:
+  2.61 / 0.84 s; at n = 16 (load 6.5) 23.1 / 3.7 s and 634 / 330 MB; n = 24
+  took Clarabel 135 s and 2.8 GB on a quiet machine. Clarabel is kept while
+  it costs about half a second; every SCS result passed the (unchanged)
+  verification.
 
 With ``solver="auto"`` a result the verification refuses, or a solve that
 fails, is re-solved once with the other solver (:func:`solver_plan`); an
-explicit solver name is used alone. Each solve is recorded as a
-:class:`~eidmrc_toolbox.design.SolveAttempt` in the
+explicit solver name is used alone (a Clarabel re-solve of a large problem
+costs what is quoted above: minutes and gigabytes from n = 24 on). Each solve
+is recorded as a :class:`~eidmrc_toolbox.design.SolveAttempt` in the
 :class:`~eidmrc_toolbox.design.DesignResult`.
 
 SCS runs with :data:`SCS_SETTINGS` unless ``solver_options`` say otherwise:
 with ``eps = 1e-5`` its solutions of the random n = 16 ... 32 problems pass the
-verification by a wide margin (reduced LMI eigenvalue below ``-1`` where
-``-margin / 2 = -5e-7`` is needed).
+verification by a wide margin (reduced LMI eigenvalue -0.7 or lower where
+``-margin / 2 = -5e-7`` is needed). ``max_iters`` caps a stalled solve (these
+problems converge in 125-150 iterations) so that the re-solve comes in time.
 """
 
 from __future__ import annotations
