@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/bench_peers.py --help
-    python benchmarks/bench_peers.py                     # full ladder (about half an hour)
+    python benchmarks/bench_peers.py                     # full ladder (35-40 min at load 7)
     python benchmarks/bench_peers.py --quick             # a short smoke run
     python benchmarks/bench_peers.py --out peers.json    # also write every run as JSON
 
@@ -26,12 +26,14 @@ signals. ``M`` has an eigenvalue near -5.5e4, so explicit schemes need
 ``dt < 3.6e-5``.
 
 The truth. Mean ``m`` and second moment ``X = E[z z']`` obey the linear moment
-ODEs ``m' = M m + Bg g`` and ``X' = M X + X M' + S X S' + Bg g m' + m g' Bg'``,
-solved with Radau at rtol 1e-11 (and again at 1e-9, to show the reference's own
-error). The figure of merit is the worst relative error of the sample variance
-of ``x`` (the two plant states) at ``t = 0.5, 1, 1.98`` over the paths pooled
-from the timed repeats, with its Monte Carlo standard error
-``sqrt((m4 - s^4) / n) / var`` (``m4`` the sample fourth central moment).
+ODEs ``m' = M m + Bg g`` and ``X' = M X + X M' + S X S' + Bg g m' + m g' Bg'``;
+with the sinusoidal inputs written as a linear oscillator they close into one
+linear ODE, solved in closed form with ``expm`` (:func:`exact_moments`;
+``--check-reference`` compares Radau at rtol 1e-10: 7e-6). The figure of merit is
+the worst relative error of the sample variance of ``x`` (the two plant states)
+at ``t = 0.5, 1, 1.98`` over the paths pooled from the timed repeats, with its
+Monte Carlo standard error ``sqrt((m4 - s^4) / n) / var`` (``m4`` the sample
+fourth central moment).
 
 "Equal accuracy". A run meets the target when every one of the six variance
 errors is below ``--tol`` (10 %) with 95 % confidence, ``|error| + 2 SE <= tol``
@@ -41,11 +43,13 @@ solver walks the step ladder from the largest ``dt`` down and stops at its first
 passing step (its fastest); its cost at equal accuracy is the wall time per path
 and simulated second there. The ratio is best peer / toolbox. A solver also
 leaves the ladder when its next cell is projected beyond ``--max-seconds``, and a
-peer when it can no longer beat the best peer found so far.
+peer when it can no longer beat the best peer found so far. When some peer never
+passes, :func:`peer_cost_bound` bounds the best peer's cost from below.
 
-Timing. 1000 paths, medians of 3 repeats, solvers interleaved within each
-repeat; diffrax runs ``jit(vmap(diffeqsolve))`` with float64 on the CPU and
-is timed warm (compile time reported apart); torchsde runs batched in float64.
+Timing. 1000 paths, medians of 3 repeats, solvers interleaved step by step
+(each cell's repeats back to back); diffrax runs ``jit(vmap(diffeqsolve))``
+with float64 on the CPU, compiled ahead of time (compile time reported apart);
+torchsde runs batched in float64.
 Each figure carries the 1-minute load average (``os.getloadavg``).
 """
 
@@ -366,12 +370,12 @@ def toolbox_solvers(problem: PeerProblem) -> list[Solver]:
 
 def diffrax_solvers(problem: PeerProblem) -> list[Solver]:
     """diffrax on jax CPU, float64, ``jit(vmap(diffeqsolve))`` over paths, constant steps."""
-    import jax
+    import jax  # type: ignore[import-not-found]
 
     jax.config.update("jax_enable_x64", True)
     jax.config.update("jax_platforms", "cpu")
-    import diffrax
-    import jax.numpy as jnp
+    import diffrax  # type: ignore[import-not-found]
+    import jax.numpy as jnp  # type: ignore[import-not-found]
 
     M, S, Bg = (jnp.asarray(a) for a in (problem.M, problem.S, problem.Bg))
     # The Stratonovich form of the same SDE: drift M - S^2 / 2 (scalar noise, linear S)
@@ -462,8 +466,8 @@ def diffrax_solvers(problem: PeerProblem) -> list[Solver]:
 
 def torchsde_solvers(problem: PeerProblem) -> list[Solver]:
     """torchsde ``sdeint``, float64, paths as the batch, scalar Itô noise, fixed steps."""
-    import torch
-    import torchsde
+    import torch  # type: ignore[import-not-found]
+    import torchsde  # type: ignore[import-not-found]
 
     M, S, Bg = (torch.tensor(a, dtype=torch.float64) for a in (problem.M, problem.S, problem.Bg))
     z0 = torch.tensor(problem.z0, dtype=torch.float64)
@@ -513,7 +517,7 @@ def torchsde_solvers(problem: PeerProblem) -> list[Solver]:
 
 def library_versions() -> dict:
     """Versions of the libraries involved (``None`` when not installed)."""
-    out = {"python": platform.python_version()}
+    out: dict[str, str | None] = {"python": platform.python_version()}
     for name in (
         "eidmrc_toolbox",
         "numpy",
@@ -608,7 +612,8 @@ def run_ladder(solvers, problem, ladder, n_paths, repeats, tol, max_seconds, log
     (projected from its last rate), or (peers only) when it could no longer beat
     the best cost at equal accuracy found so far among the peers.
     """
-    rows, active, rate = [], list(solvers), {}
+    rows, active = [], list(solvers)
+    rate: dict[tuple[str, str], float] = {}
     best_peer = math.inf
     for dt in ladder:
         for solver in list(active):
@@ -658,15 +663,47 @@ def equal_accuracy(rows) -> dict:
     peers = {k: v for k, v in best.items() if not k.startswith("toolbox/")}
     ours = {k: v for k, v in best.items() if k.startswith("toolbox/")}
     out: dict = {"fastest_passing": {k: _summary(v) for k, v in best.items()}}
-    if peers and ours:
-        peer_key = min(peers, key=lambda k: peers[k]["us_per_path_second"])
+    if ours:
         our_key = min(ours, key=lambda k: ours[k]["us_per_path_second"])
-        out.update(
-            best_peer=peer_key,
-            best_toolbox=our_key,
-            speedup=peers[peer_key]["us_per_path_second"] / ours[our_key]["us_per_path_second"],
-        )
+        out["best_toolbox"] = our_key
+        ours_cost = ours[our_key]["us_per_path_second"]
+        if peers:
+            peer_key = min(peers, key=lambda k: peers[k]["us_per_path_second"])
+            out.update(
+                best_peer=peer_key, speedup=peers[peer_key]["us_per_path_second"] / ours_cost
+            )
+        bound = peer_cost_bound(rows)
+        if bound is not None:
+            out.update(peer_bound=bound, speedup_bound=bound["us_per_path_second"] / ours_cost)
     return out
+
+
+def peer_cost_bound(rows) -> dict | None:
+    """A lower bound on the best peer's cost at equal accuracy when some peer never passed.
+
+    A peer that did not meet the target needs a step below the smallest one it was
+    timed at, and a smaller constant step costs at least as much per simulated
+    second: its cost there bounds its cost at equal accuracy from below. The
+    bound is the least of these over the peers that never passed, and of the
+    passing peers' actual costs.
+    """
+    passed: dict[str, float] = {}
+    last: dict[str, dict] = {}
+    for row in rows:
+        if row["library"] == "toolbox" or "us_per_path_second" not in row:
+            continue
+        key = f"{row['library']}/{row['solver']}"
+        if row["status"] == "ok":
+            passed[key] = min(passed.get(key, math.inf), row["us_per_path_second"])
+        elif key not in last or row["dt"] < last[key]["dt"]:
+            last[key] = row
+    if all(k in passed for k in last):
+        return None
+    costs = {k: v["us_per_path_second"] for k, v in last.items() if k not in passed}
+    costs.update(passed)
+    key = min(costs, key=costs.__getitem__)
+    dt = last[key]["dt"] if key in last and key not in passed else None
+    return {"solver": key, "us_per_path_second": costs[key], "dt": dt}
 
 
 def _summary(row) -> dict:
@@ -752,6 +789,13 @@ def main(argv=None) -> int:
             f"{s['path_steps_per_s']:9.3g} path-steps/s  "
             f"var err {100 * s['worst_var_error']:+.2f} % (SE {100 * s['worst_var_se']:.2f} %)  "
             f"load {s['load']:.1f}"
+        )
+    if "speedup_bound" in summary:
+        b = summary["peer_bound"]
+        print(
+            f"Not every peer met the target: the best peer's cost at equal accuracy is at least "
+            f"{b['us_per_path_second']:.3g} us ({b['solver']} at dt = {b['dt']}), so "
+            f"{summary['best_toolbox']} is at least {summary['speedup_bound']:.3g}x faster"
         )
     if "speedup" in summary:
         print(
