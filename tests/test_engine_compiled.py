@@ -139,9 +139,11 @@ def test_numba_engine_without_numba_names_the_fast_extra(monkeypatch):
     with pytest.raises(InputError, match=r"fast extra") as info:
         select_engine("numba", 1)
     assert info.value.argument == "engine"
+    from eidmrc_toolbox.engines import scan
     from eidmrc_toolbox.engines.loop import advance_block
 
-    assert select_engine("auto", 1) is advance_block  # the fallback
+    assert select_engine("auto", 1) is scan.advance_block  # the NumPy fallback for few paths
+    assert select_engine("auto", scan.MAX_PATHS + 1) is advance_block
 
 
 def test_importing_the_package_does_not_import_numba():
