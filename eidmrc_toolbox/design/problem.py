@@ -134,12 +134,14 @@ rebuilt closed loop can tell whether the gains work.
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass
 from typing import Any
 
 import cvxpy as cp
 import numpy as np
+import scipy.sparse as sp
 
 from ..eid import EIDFilter
 from ..errors import InfeasibleDesignError, InputError
@@ -150,9 +152,11 @@ from ..scenario import check_loop_dimensions, tracking_matrix
 from .affine import Affine, Space, bmat, scalar_eye, sym_blocks, symmetrize
 from .certificate import Certificate, complete_y_tilde, completion_delta
 from .options import FORMULATIONS, STRUCTURES, DesignOptions
+from .solver_choice import AUTO, choose_solver, solver_plan, solver_settings
 
 __all__ = [
     "ACCEPTED_STATUSES",
+    "INACCURATE_STATUSES",
     "DesignLMI",
     "GainSearch",
     "SolveOutcome",
@@ -163,6 +167,7 @@ __all__ = [
     "raise_unless_accepted",
     "sdp_solvers",
     "solve",
+    "solver_candidates",
 ]
 
 # ---------------------------------------------------------------------------
@@ -476,15 +481,14 @@ class DesignLMI:
         self.vars = v
         nv = v.space.size
         self.x = cp.Variable(nv, name="x")
-        x = self.x
         # main LMI, affine in (s, s e^{alpha P}, alpha): assembled at the corners
         zero = np.zeros_like(d.wm)
-        base, lyap0 = _main_lmi(d, v, formulation, zero, zero, 0.0)
         parts: list[tuple[Any, Affine]]
         self.wm_scale: cp.Parameter | None
         self.delay_gain: cp.Parameter | None
         self.decay: cp.Parameter | None
         if parametric:
+            base, lyap0 = _main_lmi(d, v, formulation, zero, zero, 0.0)
             self.wm_scale = cp.Parameter(nonneg=True, value=1.0, name="wm_scale")
             self.delay_gain = cp.Parameter(nonneg=True, value=1.0, name="delay_gain")
             self.decay = cp.Parameter(nonneg=True, value=float(decay_rate), name="decay")
@@ -506,19 +510,14 @@ class DesignLMI:
             self._set(1.0, float(decay_rate))
         else:
             a = float(decay_rate)
-            main, lyap = _main_lmi(d, v, formulation, d.wm, np.exp(a * d.P) * d.wm, a)
-            parts = [(None, main)]
+            base, lyap = _main_lmi(d, v, formulation, d.wm, np.exp(a * d.P) * d.wm, a)
+            parts = [(None, base)]
             self._lyap_parts = [(None, lyap)]
             self.wm_scale = self.delay_gain = self.decay = None
             self._decay_value = a
         self.main_lmi_dim = base.shape[0]
-        main_expr = _combine(parts, x)
-        self.main_expression = main_expr
-        cons = [-main_expr - margin * np.eye(base.shape[0]) >> 0]
         self._numeric_main = parts
-        # the auxiliary LMIs, each ">= 0", go to cvxpy as one block-diagonal constraint
-        # (the solver splits it again; cvxpy's per-constraint overhead is paid once)
-        aux = []
+        aux = []  # the auxiliary LMIs, each ">= 0"
         xt_blocks = [v["S1"], v["S2"], v["S3"], v["S4"]]
         norm = [v["S1"], v["S3"], v["S4"]]  # normalisation X~ >= I (blockwise)
         if structure == "svd":
@@ -547,9 +546,32 @@ class DesignLMI:
         if bounded:
             self.gain_cap = cp.Parameter(3, nonneg=True, value=_caps(gain_bound), name="gain_cap")
             aux += self._gain_blocks(xt_blocks)
-        cons.append(_block_diagonal(aux, x, self.gain_cap, v.dense) >> 0)
-        self.constraints = cons
-        self.problem = cp.Problem(cp.Minimize(0), cons)
+        self._aux = aux
+        #: Solver-reported seconds and iterations of the last :meth:`solve` (``None``: unknown).
+        self.solve_time: float | None = None
+        self.num_iters: int | None = None
+
+    # -- the cvxpy problem, built on first use (SCS's direct path never needs it) -----
+    @functools.cached_property
+    def main_expression(self) -> cp.Expression:
+        """The main LMI's matrix as a cvxpy expression (``<= -margin I`` is imposed)."""
+        return _combine(self._numeric_main, self.x)
+
+    @functools.cached_property
+    def constraints(self) -> list[cp.Constraint]:
+        """``[main LMI, block diagonal of the auxiliary LMIs]`` as cvxpy constraints."""
+        # the auxiliary LMIs, each ">= 0", go to cvxpy as one block-diagonal constraint
+        # (Clarabel splits it again; cvxpy's per-constraint overhead is paid once)
+        eye = np.eye(self.main_lmi_dim)
+        return [
+            -self.main_expression - self.margin * eye >> 0,
+            _block_diagonal(self._aux, self.x, self.gain_cap, self.vars.dense) >> 0,
+        ]
+
+    @functools.cached_property
+    def problem(self) -> cp.Problem:
+        """The feasibility problem as a cvxpy ``Problem``."""
+        return cp.Problem(cp.Minimize(0), self.constraints)
 
     def _gain_blocks(self, xt_blocks) -> list:
         """``||Ko|| <= cap0``, ``||Km|| <= cap1``, ``||L|| <= cap2`` (module docstring).
@@ -616,12 +638,71 @@ class DesignLMI:
 
         cvxpy's "may be inaccurate" warning is silenced: the status says so and
         the caller decides (:func:`~eidmrc_toolbox.design.design_eid_mrc` never
-        returns an inaccurate solve unverified).
+        returns an inaccurate solve unverified). SCS is called directly on the
+        same LMIs (:meth:`_solve_scs`): the affine blocks already are its conic
+        data, and cvxpy's compilation would be a fifth of an n = 32 design.
         """
+        self.solve_time = self.num_iters = None
+        if solver == "SCS":
+            return self._solve_scs(**options)
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
             self.problem.solve(solver=solver, **options)
+        stats = self.problem.solver_stats
+        self.solve_time, self.num_iters = stats.solve_time, stats.num_iters
         return self.problem.status
+
+    def _solve_scs(self, **settings) -> str:
+        """SCS on ``A x + s = b``, ``s`` in one PSD cone per LMI (its ``svec`` format).
+
+        The main LMI is ``-M(x) - margin I >= 0``; each auxiliary block is its
+        own cone (cvxpy hands SCS their block diagonal as one dense cone).
+        """
+        import scs
+
+        cones = [(self._numeric_main, -1.0, self.margin)]
+        cones += [(parts, 1.0, 0.0) for parts in self._aux]
+        A_blocks, b_blocks, sizes = [], [], []
+        for parts, sign, shift in cones:
+            F, c, dim = self._numeric(parts)
+            rows, scale = _svec_rows(dim)
+            G = sp.csr_array(F[rows])
+            G.data *= np.repeat(-sign * scale, np.diff(G.indptr))  # A = -svec(sign F)
+            A_blocks.append(G)
+            b_blocks.append(sign * scale * (c[rows] - sign * shift * np.eye(dim).ravel()[rows]))
+            sizes.append(dim)
+        data = {
+            "A": sp.csc_array(sp.vstack(A_blocks)),
+            "b": np.concatenate(b_blocks),
+            "c": np.zeros(self.x.size),
+        }
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", category=RuntimeWarning)
+            sol = scs.solve(data, {"s": sizes}, **{"verbose": False, **settings})
+        info = sol["info"]
+        status = _SCS_STATUS.get(int(info["status_val"]), "solver_error")
+        self.solve_time = 1e-3 * (float(info["setup_time"]) + float(info["solve_time"]))
+        self.num_iters = int(info["iter"])
+        ok = status in ("optimal", "optimal_inaccurate") and np.all(np.isfinite(sol["x"]))
+        self.x.value = np.asarray(sol["x"], dtype=float) if ok else None
+        return status
+
+    def _numeric(self, parts: list[tuple[Any, Affine]]) -> tuple[Any, np.ndarray, int]:
+        """``(F, c, dim)`` of a sum of parts at the current parameter values (F sparse)."""
+        F: Any = None
+        c: Any = None
+        for key, aff in parts:
+            if key is None:
+                w = 1.0
+            elif isinstance(key, int):  # an index into the gain caps
+                assert self.gain_cap is not None
+                w = float(np.asarray(self.gain_cap.value)[key])
+            else:
+                w = float(np.asarray(key.value))
+            Fi = sp.csr_array(aff.F) if aff.dense else aff.F
+            F = w * Fi if F is None else F + w * Fi
+            c = w * aff.c if c is None else c + w * aff.c
+        return sp.csr_array(F), np.asarray(c), parts[0][1].shape[0]
 
     @property
     def num_variables(self) -> int:
@@ -698,6 +779,29 @@ class DesignLMI:
         return _evaluate(self._numeric_main, self._x_value())
 
 
+#: SCS's ``status_val`` as cvxpy names it (cvxpy's SCS interface maps them the same way).
+_SCS_STATUS = {
+    1: "optimal",
+    2: "optimal_inaccurate",
+    -1: "unbounded",
+    -6: "unbounded_inaccurate",
+    -2: "infeasible",
+    -7: "infeasible_inaccurate",
+}
+
+
+def _svec_rows(dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of ``vec(M)`` (column-major) in SCS's ``svec`` order and their scale.
+
+    SCS stores a symmetric matrix by its lower triangle, column by column, the
+    off-diagonal entries times ``sqrt(2)``.
+    """
+    j, i = np.triu_indices(dim)  # i >= j: (i, j) runs down each column of the lower part
+    order = np.lexsort((i, j))
+    i, j = i[order], j[order]
+    return i + j * dim, np.where(i == j, 1.0, np.sqrt(2.0))
+
+
 def _block_diagonal(
     blocks: list, x: cp.Variable, cap: cp.Parameter | None, dense: bool
 ) -> cp.Expression:
@@ -754,6 +858,9 @@ def _evaluate(parts: list[tuple[Any, Affine]], x: np.ndarray) -> np.ndarray:
 #: cvxpy statuses that hand a solution on to verification (``optimal_inaccurate`` only
 #: with ``accept_inaccurate``).
 ACCEPTED_STATUSES = ("optimal",)
+#: Statuses with a solution that ``accept_inaccurate`` lets verification judge: an
+#: inaccurate solve, or one stopped by an iteration or time limit.
+INACCURATE_STATUSES = ("optimal_inaccurate", "user_limit")
 
 
 def sdp_solvers() -> list[str]:
@@ -775,25 +882,53 @@ def sdp_solvers() -> list[str]:
     return out
 
 
-def check_solver(options: DesignOptions) -> None:
+def check_solver(options: DesignOptions, installed: list[str] | None = None) -> None:
     """Refuse a solver that is not installed or cannot solve SDPs.
 
     Parameters
     ----------
     options : DesignOptions
-        Its ``solver`` is checked.
+        Its ``solver`` is checked (``"auto"`` needs Clarabel or SCS).
+    installed : list of str, optional
+        :func:`sdp_solvers`, if already known.
 
     Raises
     ------
     InputError
         ``argument="solver"``.
     """
-    solvers = sdp_solvers()
+    solvers = sdp_solvers() if installed is None else installed
+    if options.solver == AUTO and {"CLARABEL", "SCS"} & set(solvers):
+        return
     if options.solver not in solvers:
         raise InputError(
-            f"solver must be an installed SDP solver, one of {solvers}; got {options.solver!r}",
+            f"solver must be 'auto' or an installed SDP solver, one of {solvers}; "
+            f"got {options.solver!r}",
             argument="solver",
         )
+
+
+def solver_candidates(
+    lmi: DesignLMI, options: DesignOptions, installed: list[str] | None = None
+) -> tuple[str, ...]:
+    """The installed solvers a design tries, in order (:func:`~.solver_choice.solver_plan`).
+
+    Parameters
+    ----------
+    lmi : DesignLMI
+        The problem (its main LMI's size decides ``"auto"``).
+    options : DesignOptions
+        Its ``solver``: ``"auto"`` or an explicit name (checked by :func:`check_solver`).
+    installed : list of str, optional
+        :func:`sdp_solvers`, if already known.
+
+    Returns
+    -------
+    tuple of str
+        Never empty for options that passed :func:`check_solver`.
+    """
+    names = set(sdp_solvers() if installed is None else installed)
+    return tuple(s for s in solver_plan(options.solver, lmi.main_lmi_dim) if s in names)
 
 
 def build_problem(
@@ -855,7 +990,7 @@ class SolveOutcome:
         cvxpy status, or ``"solver_error"``.
     accepted : bool
         Whether the solution goes on to verification: ``status`` is in
-        :data:`ACCEPTED_STATUSES`, or ``optimal_inaccurate`` with
+        :data:`ACCEPTED_STATUSES`, or in :data:`INACCURATE_STATUSES` with
         ``accept_inaccurate``.
     solve_time : float or None
         Solver-reported time (s).
@@ -869,8 +1004,14 @@ class SolveOutcome:
     num_iters: int | None = None
 
 
-def solve(lmi: DesignLMI, options: DesignOptions) -> SolveOutcome:
-    """Solve once with ``options.solver`` and ``options.solver_options``.
+def solve(
+    lmi: DesignLMI,
+    options: DesignOptions,
+    *,
+    solver: str | None = None,
+    solver_options: dict[str, Any] | None = None,
+) -> SolveOutcome:
+    """Solve once with ``solver`` (default: ``options.solver``, ``"auto"`` resolved by size).
 
     Parameters
     ----------
@@ -878,6 +1019,12 @@ def solve(lmi: DesignLMI, options: DesignOptions) -> SolveOutcome:
         The problem (its parameters already set).
     options : DesignOptions
         Solver, solver options and ``accept_inaccurate``.
+    solver : str, optional
+        The concrete solver (:func:`~eidmrc_toolbox.design.solver_choice.choose_solver`
+        of the main LMI's size when ``None`` and ``options.solver == "auto"``).
+    solver_options : dict, optional
+        The user's options for this solver (default ``options.solver_options``),
+        on top of :func:`~eidmrc_toolbox.design.solver_choice.solver_settings`.
 
     Returns
     -------
@@ -890,26 +1037,30 @@ def solve(lmi: DesignLMI, options: DesignOptions) -> SolveOutcome:
         The solver refuses ``solver_options`` (a ``TypeError``, ``ValueError``
         or ``OverflowError`` while there are solver options).
     """
+    name = solver or options.solver
+    if name == AUTO:
+        name = choose_solver(lmi.main_lmi_dim)
+    user = options.solver_options if solver_options is None else solver_options
     try:
-        status = lmi.solve(options.solver, **(options.solver_options or {}))
+        status = lmi.solve(name, **solver_settings(name, user))
     except cp.error.SolverError:
         status = "solver_error"
     except (TypeError, ValueError, OverflowError) as exc:
-        if not options.solver_options:
+        if not user:
             raise
         raise InputError(
-            f"solver_options {options.solver_options} rejected by {options.solver}: {exc}",
+            f"solver_options {user} rejected by {name}: {exc}",
             argument="solver_options",
         ) from exc
-    stats = lmi.problem.solver_stats if status != "solver_error" else None
+    solved = status != "solver_error"
     accepted = status in ACCEPTED_STATUSES or (
-        status == "optimal_inaccurate" and options.accept_inaccurate
+        status in INACCURATE_STATUSES and options.accept_inaccurate
     )
     return SolveOutcome(
         status=status,
         accepted=bool(accepted),
-        solve_time=None if stats is None else stats.solve_time,
-        num_iters=None if stats is None else stats.num_iters,
+        solve_time=lmi.solve_time if solved else None,
+        num_iters=lmi.num_iters if solved else None,
     )
 
 
@@ -996,7 +1147,13 @@ class GainSearch:
     outcome: SolveOutcome
 
 
-def minimise_gain_scale(lmi: DesignLMI, options: DesignOptions) -> GainSearch:
+def minimise_gain_scale(
+    lmi: DesignLMI,
+    options: DesignOptions,
+    *,
+    solver: str | None = None,
+    solver_options: dict[str, Any] | None = None,
+) -> GainSearch:
     """Smallest ``kappa`` (within ``min_gain_rtol``) with caps ``kappa * w`` feasible.
 
     Feasibility is monotone in ``kappa``; a decade search brackets it, then a
@@ -1009,6 +1166,8 @@ def minimise_gain_scale(lmi: DesignLMI, options: DesignOptions) -> GainSearch:
         Built with gain bounds.
     options : DesignOptions
         ``gain_weights``, ``gain_bound`` (start), ``min_gain_rtol``, solver.
+    solver, solver_options : optional
+        As for :func:`solve`.
 
     Returns
     -------
@@ -1029,7 +1188,8 @@ def minimise_gain_scale(lmi: DesignLMI, options: DesignOptions) -> GainSearch:
         nonlocal solves
         lmi.set_gain_cap(kappa * w)
         solves += 1
-        return solve(lmi, options).status in ACCEPTED_STATUSES
+        outcome = solve(lmi, options, solver=solver, solver_options=solver_options)
+        return outcome.status in ACCEPTED_STATUSES
 
     # bracket
     if feasible(hi):
@@ -1065,7 +1225,7 @@ def minimise_gain_scale(lmi: DesignLMI, options: DesignOptions) -> GainSearch:
         else:
             lo = mid
     lmi.set_gain_cap(best * w)
-    outcome = solve(lmi, options)
+    outcome = solve(lmi, options, solver=solver, solver_options=solver_options)
     solves += 1
     raise_unless_accepted(outcome, options, " at the smallest gain bound found")
     return GainSearch(scale=best, solves=solves, outcome=outcome)
