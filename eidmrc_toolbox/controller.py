@@ -20,8 +20,8 @@ plant states for state tracking; for output tracking the outputs, already among
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from .eid import EIDFilter, eid_estimator
@@ -30,6 +30,9 @@ from .gains import Gains
 from .mrc import DEFAULT_PADE_ORDER, MRC, PADE_TOL
 from .plant import StochasticPlant, as_plant, signal_names
 from .scenario import tracking_matrix
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["ControllerSystem", "controller_system"]
 
@@ -108,6 +111,8 @@ class ControllerSystem:
             Inputs :attr:`reference_inputs` + :attr:`measured_inputs`, outputs
             :attr:`control_outputs`; named, ready for ``control.interconnect``.
         """
+        import control
+
         return control.interconnect(
             [self.lti, self.delay(order, tol=tol)],
             inputs=[*self.reference_inputs, *self.measured_inputs],
@@ -166,6 +171,8 @@ def controller_system(
     >>> ctrl.lti.output_labels
     ['deltaE', 'deltaPTV', 'xm[0]', 'xm[1]']
     """
+    import control
+
     plant = as_plant(plant)
     for key, value, cls in (("mrc", mrc, MRC), ("eid", eid, EIDFilter), ("gains", gains, Gains)):
         if not isinstance(value, cls):

@@ -8,13 +8,16 @@ control (11).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from ._validation import as_matrix, as_vector, check_hurwitz, frozen_array
 from .errors import DimensionError, InputError
 from .plant import StochasticPlant, signal_names
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["EIDFilter", "eid_estimator"]
 
@@ -177,6 +180,8 @@ class EIDFilter:
         >>> fe.input_labels, fe.output_labels
         (['w_hat[0]', 'w_hat[1]'], ['ye[0]', 'ye[1]'])
         """
+        import control
+
         return control.ss(
             self.Ae,
             self.Be,
@@ -191,6 +196,8 @@ class EIDFilter:
 
 def _check_lti(name: str, sys) -> None:
     # a continuous-time, strictly proper StateSpace (shared with MRC.from_lowpass)
+    import control
+
     if not isinstance(sys, control.StateSpace):
         raise InputError(
             f"{name} must be a control.StateSpace; got {type(sys).__name__}", argument=name
@@ -254,6 +261,8 @@ def eid_estimator(plant: StochasticPlant, eid: EIDFilter, L) -> control.StateSpa
     >>> np.round(loop.dcgain(), 12)  # w_hat from (u, d): u is known, d is estimated
     array([[0., 1.]])
     """
+    import control
+
     for key, value, cls in (("plant", plant, StochasticPlant), ("eid", eid, EIDFilter)):
         if not isinstance(value, cls):
             raise InputError(

@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import html
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from ._validation import as_vector, frozen_array
@@ -37,6 +37,9 @@ from .gains import Gains
 from .mrc import MRC, as_omega
 from .plant import StochasticPlant, as_plant, signal_names
 from .scenario import check_loop_dimensions, tracking_matrix
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = [
     "ChannelMargins",
@@ -57,6 +60,8 @@ __all__ = [
 
 
 def _static(D: np.ndarray, inputs: list[str], outputs: list[str], name: str):
+    import control
+
     D = np.atleast_2d(np.asarray(D, dtype=float))
     return control.ss(
         np.zeros((0, 0)),
@@ -132,6 +137,8 @@ def cut_loop(
     >>> sys.ninputs, sys.noutputs, sys.nstates
     (6, 6, 8)
     """
+    import control
+
     k = _check(plant, mrc, eid, gains, tracking)
     for key, flag in (("with_eid", with_eid), ("break_at_input", break_at_input)):
         if not isinstance(flag, (bool, np.bool_)):
@@ -223,6 +230,8 @@ def input_gain_loop(
     InputError, DimensionError
         Bad specifications or ``input_gain`` not ``m`` finite numbers.
     """
+    import control
+
     k = _check(plant, mrc, eid, gains, tracking)
     kappa = as_vector("input_gain", input_gain, size=plant.m)
     sys = cut_loop(
@@ -387,6 +396,8 @@ class LoopResponse:
     @property
     def frd(self) -> control.FrequencyResponseData:
         """All four as one FRD: inputs ``r[i]``, ``wd[i]``; outputs ``e[i]``, ``u[i]``."""
+        import control
+
         top = np.concatenate([self.r_to_e.frdata, self.wd_to_e.frdata], axis=1)
         bottom = np.concatenate([self.r_to_u.frdata, self.wd_to_u.frdata], axis=1)
         return control.frd(
@@ -412,6 +423,8 @@ def _range(w: np.ndarray) -> str:
 
 
 def _frd(data: np.ndarray, omega, inputs, outputs, name):
+    import control
+
     return control.frd(np.moveaxis(data, 0, -1), omega, inputs=inputs, outputs=outputs, name=name)
 
 
@@ -891,6 +904,8 @@ class LoopShape:
         InputError
             ``channel`` out of range or not an integer.
         """
+        import control
+
         m = self.L.ninputs
         if (
             isinstance(channel, bool)

@@ -30,9 +30,8 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
-import control
 import numpy as np
 import numpy.typing as npt
 import scipy.linalg
@@ -48,6 +47,9 @@ from ._validation import (
 )
 from .errors import DimensionError, InputError, PadeRangeWarning
 from .plant import signal_names
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = [
     "DEFAULT_PADE_ORDER",
@@ -284,6 +286,8 @@ class MRC:
         >>> np.diag(sys.dcgain())
         array([1., 1.])
         """
+        import control
+
         k = self.channels
         return control.ss(
             -self.wm,
@@ -348,6 +352,8 @@ class MRC:
         >>> d.nstates, d.input_labels, d.output_labels
         (4, ['xm[0]'], ['xmd[0]'])
         """
+        import control
+
         k = self.channels
         method = _choice("method", method, ("pade", "exact"))
         if method == "exact":
@@ -402,6 +408,8 @@ class MRC:
         >>> bool(np.isclose(abs(g.frdata[0, 0, 0]), abs(1j * w0 + 250.0) / w0))
         True
         """
+        import control
+
         k = self.channels
         method = _choice("method", method, ("exact", "pade"))
         if method == "pade":
@@ -473,6 +481,8 @@ class MRC:
         return frozen_array(np.array(out))
 
     def _pade_delay(self, order: int) -> control.StateSpace:
+        import control
+
         A, B, C, D = _unit_pade_realisation(order)
         k, eye = self.channels, np.eye(self.channels)
         return control.ss(
@@ -585,6 +595,8 @@ def pade_order(omega_max: float, delay: float, tol: float = PADE_TOL) -> int:
 def _unit_pade_error(order: int, x: np.ndarray) -> np.ndarray:
     # R_N(s) = (-1)^N prod (s + r_i) / (s - r_i) over the denominator roots: no large
     # coefficients are evaluated, so this is accurate for every order we allow.
+    import control
+
     roots = np.roots(control.pade(1.0, order)[1])
     s = 1j * np.asarray(x, dtype=float)[..., None]
     approx = (-1.0) ** order * np.prod((s + roots) / (s - roots), axis=-1)
@@ -604,6 +616,8 @@ def _unit_pade_realisation(order: int) -> tuple[np.ndarray, ...]:
     # Companion form of the unit-delay Padé, diagonally balanced: an exact similarity
     # (powers of 2) that keeps the eigenvalue condition number ~4e5 at order 12
     # instead of ~1e16.
+    import control
+
     sys = control.ss(control.tf(*control.pade(1.0, order)))
     A, scale = scipy.linalg.matrix_balance(np.asarray(sys.A), permute=False)
     t = np.diag(scale)

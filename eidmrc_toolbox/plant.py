@@ -8,9 +8,8 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 
 from ._validation import (
@@ -23,6 +22,9 @@ from ._validation import (
     left_pseudo_inverse,
 )
 from .errors import InputError
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["LinearStateCoupling", "StochasticPlant", "as_plant", "signal_names"]
 
@@ -232,11 +234,15 @@ class StochasticPlant:
     @property
     def is_controllable(self) -> bool:
         """Whether ``(A, B1)`` is controllable (rank test on the controllability matrix)."""
+        import control
+
         return _full_rank(control.ctrb(self.A, self.B1))
 
     @property
     def is_observable(self) -> bool:
         """Whether ``(C, A)`` is observable."""
+        import control
+
         return _full_rank(control.obsv(self.A, self.C))
 
     @property
@@ -276,6 +282,8 @@ class StochasticPlant:
         Inputs are :attr:`inputs` then :attr:`disturbances`; outputs
         :attr:`outputs`; states :attr:`states`. The noise and ``Hf`` are not part of it.
         """
+        import control
+
         return control.ss(
             self.A,
             np.hstack([self.B1, self.B2]),
@@ -336,6 +344,8 @@ class StochasticPlant:
         >>> plant.states, plant.inputs, plant.outputs, plant.label("F")
         (('v',), ('F',), ('speed',), 'F [N]')
         """
+        import control
+
         if not isinstance(sys, control.StateSpace):
             raise InputError(
                 f"sys must be a control.StateSpace; got {type(sys).__name__}", argument="sys"
@@ -390,6 +400,8 @@ def as_plant(plant: Any, argument: str = "plant") -> StochasticPlant:
     """
     if isinstance(plant, StochasticPlant):
         return plant
+    import control  # imported on use: the numeric path never needs it
+
     if isinstance(plant, control.StateSpace):
         try:
             return StochasticPlant.from_ss(plant)

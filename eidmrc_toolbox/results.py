@@ -7,12 +7,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar
 
-import control
 import numpy as np
 
 from .errors import InputError
 
 if TYPE_CHECKING:
+    import control
+
     from .plant import StochasticPlant
 
 __all__ = ["RunInfo", "SimulationResult", "TimeSeriesResult", "loop_signal_names"]
@@ -118,6 +119,8 @@ class TimeSeriesResult:
         InputError
             ``path`` is not a path index or ``signals`` names an unrecorded signal.
         """
+        import control
+
         p = _path_index(path, self.n_paths)
         chosen = [s for s in ("x", "e", "u") if s in self.fields] if signals is None else signals
         if isinstance(chosen, str) or not chosen or any(s not in self.fields for s in chosen):

@@ -35,8 +35,8 @@ with a smaller tracking error than the LMI design (``tests/test_riccati.py``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from .._validation import as_matrix, as_positive_scalar
@@ -47,6 +47,9 @@ from ..mrc import MRC
 from ..plant import StochasticPlant
 from ..scenario import check_loop_dimensions, tracking_matrix
 from .options import OBSERVERS
+
+if TYPE_CHECKING:
+    pass
 
 __all__ = ["RiccatiDesign", "riccati_gains"]
 
@@ -150,6 +153,8 @@ def riccati_gains(
     >>> bool(np.all(des.state_poles.real < 0)), des.observer
     (True, 'fast')
     """
+    import control
+
     for key, value, cls in (
         ("plant", plant, StochasticPlant),
         ("mrc", mrc, MRC),
