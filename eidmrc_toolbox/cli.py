@@ -322,9 +322,13 @@ def _read_gains(spec: str, example) -> Gains:
 
 
 def _cmd_reproduce(args) -> int:
-    import matplotlib
+    # files only, drawn in forked processes: the Agg backend, without importing matplotlib here
+    if "matplotlib" in sys.modules:
+        import matplotlib
 
-    matplotlib.use("Agg")  # files only; the figures are drawn in forked processes
+        matplotlib.use("Agg")
+    else:
+        os.environ["MPLBACKEND"] = "Agg"
     from .reproduce import reproduce_f18
 
     out = _Out(args.quiet)

@@ -6,16 +6,27 @@ baseline on the same Wiener paths, writes the figures as PNG and returns (and
 writes) a summary: RMS and peak tracking errors per window, estimation errors
 of EID and SDO, and the stability figures of each gain set. Each thing is
 computed once: a designed gain set's margins come from its verification.
+
+The numeric path (simulations, SDO, delay spectra) needs neither python-control
+nor cvxpy nor matplotlib, and this process never imports them: the designs, the
+margins and the figures run in one forked helper process (:class:`_Helper`)
+that imports them while this one simulates, the figures in children of the
+helper, side by side.
 """
 
 from __future__ import annotations
 
 import contextlib
-import functools
+import importlib
 import json
 import os
+import pickle
+import select
+import shutil
 import signal
+import struct
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -23,21 +34,12 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from .closed_loop import closed_loop
-from .errors import InputError
+from .errors import EidMrcError, InputError
 from .examples import f18
 from .gains import Gains
-from .loop_response import loop_shape
-from .plots.time import (
-    plot_control,
-    plot_disturbance_estimates,
-    plot_estimate_comparison,
-    plot_tracking,
-    plot_tracking_error,
-)
 from .results import TimeSeriesResult
 from .sdo import simulate_sdo
 from .simulate import simulate
@@ -140,7 +142,10 @@ def _stability(ex, gains: Gains, max_nodes: int) -> dict[str, Any]:
 
 
 def _margins(ex, gains: Gains) -> dict[str, Any]:
-    # at the plant input, exact delay, on the loop's own grid (loop_shape)
+    # at the plant input, exact delay, on the loop's own grid (loop_shape builds the loop
+    # with python-control: imported on use)
+    from .loop_response import loop_shape
+
     return loop_shape(ex.plant, ex.mrc, ex.eid, gains, tracking=ex.tracking).margins()
 
 
@@ -150,13 +155,16 @@ def _design(
     """The gains, the design's digest and the margins its verification computed (or None)."""
     from .design.designer import design_eid_mrc  # the designer pulls in cvxpy: import on use
 
+    t0 = time.perf_counter()
     if synthesis == "lmi":
         kwargs = {**ex.paper_parameters.as_kwargs(), **design_kwargs}
     else:  # the margin-aware synthesis has no LMI parameters
         kwargs = {"synthesis": synthesis}
     res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, tracking=ex.tracking, **kwargs)
-    info = {"parameters": {k: v for k, v in kwargs.items() if _jsonable(v)}}
+    info: dict[str, Any] = {"parameters": {k: v for k, v in kwargs.items() if _jsonable(v)}}
     info.update(res.summary() if hasattr(res, "summary") else {})
+    info["source"] = f"design_eid_mrc(synthesis={synthesis!r})"
+    info["wall_time_s"] = time.perf_counter() - t0
     # the verification's margins are input_margins(), i.e. _margins() on the same loop
     margins = None if res.verification is None else res.verification.margins
     return res.gains, info, margins
@@ -176,26 +184,46 @@ class _PhaseClock:
     def __init__(self) -> None:
         self.seconds: dict[str, float] = {}
 
+    def add(self, phase: str, seconds: float) -> None:
+        self.seconds[phase] = self.seconds.get(phase, 0.0) + seconds
+
     @contextlib.contextmanager
     def __call__(self, phase: str) -> Iterator[None]:
         t0 = time.perf_counter()
         try:
             yield
         finally:
-            self.seconds[phase] = self.seconds.get(phase, 0.0) + time.perf_counter() - t0
+            self.add(phase, time.perf_counter() - t0)
+
+
+_DPI = 110
 
 
 def _save(cplt, path: Path, title: str) -> None:
+    import matplotlib.pyplot as plt
+
     fig = cplt.figure
     fig.suptitle(title)
-    # the figure's constrained layout already fits labels, legends and the title:
-    # bbox_inches="tight" would lay it out again (twice) for the same picture
-    fig.savefig(path, dpi=110)
+    # savefig of a figure with a layout engine lays it out in an unrendered draw, then
+    # draws it again; laid out here at the same dpi and detached, one draw remains (the
+    # same pixels). bbox_inches="tight" would lay it out once more.
+    fig.set_dpi(_DPI)
+    fig.get_layout_engine().execute(fig)
+    fig.set_layout_engine(None)
+    fig.savefig(path, dpi=_DPI)
     plt.close(fig)  # the plots are pyplot figures (inline in notebooks)
 
 
 def _figures(folder: Path, runs: dict[str, Any], with_eid, sdo) -> None:
     """The paper's Figs. 2-7 of one gain set, as the PNG files :data:`FIGURES` in ``folder``."""
+    from .plots.time import (
+        plot_control,
+        plot_disturbance_estimates,
+        plot_estimate_comparison,
+        plot_tracking,
+        plot_tracking_error,
+    )
+
     plots = {
         "fig2_tracking_r1.png": lambda: plot_tracking(runs, channels=[0]),
         "fig3_tracking_r2.png": lambda: plot_tracking(runs, channels=[1]),
@@ -208,58 +236,235 @@ def _figures(folder: Path, runs: dict[str, Any], with_eid, sdo) -> None:
         _save(plots[name](), folder / name, title)
 
 
-class _Background:
-    """Run callables in forked child processes and wait for them all at the end.
+#: What the figures import, in the helper before it forks the children that draw them.
+_FIGURE_IMPORTS = ("matplotlib.pyplot", "eidmrc_toolbox.plots.time")
 
-    The figures take a third of the reproduction's time, in one thread of
-    matplotlib: a forked child draws them from the parent's results (inherited,
-    not copied) while the parent simulates and analyses the next gain set. Where
-    ``os.fork`` is missing, or this process runs other threads (a fork copies
-    their locks), a callable runs at once in this process. A child that fails is
-    re-run here, so its error is raised in this process; an interrupted parent
-    ends its children.
+
+class _RemoteTraceback(Exception):
+    """The traceback of an error raised in a child process (the ``__cause__`` raised here)."""
+
+    def __str__(self) -> str:
+        return "\n" + str(self.args[0])
+
+
+_ID = struct.Struct("<i")  # a task number on a pipe: 4 bytes, written and read whole
+
+
+class _Helper:
+    """Run tasks in one forked helper process, their results back here; or here, in turn.
+
+    ``submit`` hands a task (a picklable function and arguments) to the helper,
+    which runs the tasks in the order given; a task submitted with ``fork=True``
+    runs in a child of the helper instead, so several such tasks (the figures)
+    run side by side with the helper's next ones. The helper imports what a task
+    needs (``imports``) before it runs or forks it: python-control, cvxpy and
+    matplotlib are imported once, there, and this process goes on simulating.
+
+    Tasks and results are pickled into files of a private temporary folder; the
+    pipes carry only task numbers (4 bytes: no side ever blocks on a full pipe).
+    ``result(n)`` waits for task ``n`` and returns its value, or raises its error
+    from a :class:`_RemoteTraceback` of the child's traceback (which the child
+    also prints unless it is one of the toolbox's own errors, reported as they
+    are); a helper or child that dies without a result is a ``RuntimeError``
+    with its exit status. Each task's seconds (where it ran) go to ``clock``.
+
+    Where ``os.fork`` is missing, this process runs other threads (a fork copies
+    their locks) or ``enabled`` is false, ``submit`` runs the task here at once.
+    Leaving the ``with`` block on an error or interrupt ends the helper and its
+    children (one process group) and removes the folder.
     """
 
-    def __init__(self, enabled: bool = True) -> None:
-        self.enabled = enabled
-        self._children: list[tuple[int, Callable[[], None]]] = []
-
-    def __enter__(self) -> _Background:
-        return self
-
-    def run(self, task: Callable[[], None]) -> None:
-        if not (self.enabled and hasattr(os, "fork")) or threading.active_count() > 1:
-            task()
+    def __init__(self, clock: _PhaseClock, enabled: bool = True) -> None:
+        self.clock = clock
+        self.forked = enabled and hasattr(os, "fork") and threading.active_count() == 1
+        self._count = 0
+        self._phases: dict[int, str] = {}
+        self._values: dict[int, Any] = {}  # finished tasks' values (serial: all of them)
+        self._arrived: set[int] = set()
+        self._pid: int | None = None
+        if not self.forked:
             return
+        self._folder = tempfile.mkdtemp(prefix="eidmrc-reproduce-")
+        tasks_r, self._tasks_w = os.pipe()
+        self._done_r, done_w = os.pipe()
         sys.stdout.flush()
         sys.stderr.flush()
         pid = os.fork()
-        if pid == 0:  # the child: run the task, never return into the caller
+        if pid == 0:  # the helper: serve the tasks, never return into the caller
             code = 1
             try:
-                task()
+                os.setpgid(0, 0)
+                os.close(self._tasks_w)
+                os.close(self._done_r)
+                _serve(self._folder, tasks_r, done_w)
                 code = 0
             except BaseException:
                 traceback.print_exc()
             finally:
                 os._exit(code)
-        self._children.append((pid, task))
+        with contextlib.suppress(OSError):  # also in the child: no race with killpg
+            os.setpgid(pid, pid)
+        os.close(tasks_r)
+        os.close(done_w)
+        self._pid = pid
 
-    def wait(self) -> None:
-        """Wait for every child; re-run here the task of any that failed."""
-        while self._children:
-            pid, task = self._children.pop(0)
-            _, status = os.waitpid(pid, 0)
-            if os.waitstatus_to_exitcode(status) != 0:
-                task()
+    def __enter__(self) -> _Helper:
+        return self
+
+    def submit(
+        self, phase: str, fn: Callable, *args, fork: bool = False, imports: tuple[str, ...] = ()
+    ) -> int:
+        """Start ``fn(*args)`` (timed as ``phase``); returns its number for :meth:`result`."""
+        n, self._count = self._count, self._count + 1
+        self._phases[n] = phase
+        if not self.forked:
+            with self.clock(phase):
+                self._values[n] = fn(*args)
+            return n
+        with open(os.path.join(self._folder, f"{n}.task"), "wb") as f:
+            pickle.dump((fn, args, fork, imports), f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.write(self._tasks_w, _ID.pack(n))
+        return n
+
+    def result(self, n: int) -> Any:
+        """The value of task ``n`` once it has finished (its error raised here)."""
+        if n in self._values:
+            return self._values[n]
+        while n not in self._arrived:
+            data = os.read(self._done_r, _ID.size)
+            if not data:  # every writer gone: the helper died
+                raise RuntimeError(f"the reproduction's helper process ended {self._reap()}")
+            self._arrived.add(_ID.unpack(data)[0])
+        with open(os.path.join(self._folder, f"{n}.result"), "rb") as f:
+            ok, value, seconds = pickle.load(f)
+        self.clock.add(self._phases[n], seconds)
+        if ok:
+            self._values[n] = value
+            return value
+        error, text = value
+        if error is None:
+            raise RuntimeError(f"a task of the reproduction failed in a child process:\n{text}")
+        raise error from _RemoteTraceback(text)
+
+    def finish(self) -> None:
+        """Wait for every task (raising the first error) and for the helper to end."""
+        if not self.forked or self._pid is None:
+            return
+        self._close_tasks()  # no more tasks: the helper waits for its children and ends
+        for n in range(self._count):
+            self.result(n)
+        status = self._reap()
+        if status:
+            raise RuntimeError(f"the reproduction's helper process ended {status}")
+
+    def _reap(self) -> str:
+        """Wait for the helper; '' if it exited with status 0, else how it ended."""
+        pid, self._pid = self._pid, None
+        if pid is None:
+            return ""
+        _, status = os.waitpid(pid, 0)
+        code = os.waitstatus_to_exitcode(status)
+        return "" if code == 0 else f"with exit status {code}"
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        for pid, _ in self._children:  # only left on an error or interrupt
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGTERM)
+        if not self.forked:
+            return
+        if self._pid is not None:  # only left on an error or interrupt
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(self._pid, signal.SIGTERM)
             with contextlib.suppress(ChildProcessError):
-                os.waitpid(pid, 0)
-        self._children.clear()
+                os.waitpid(self._pid, 0)
+            self._pid = None
+        self._close_tasks()
+        os.close(self._done_r)
+        shutil.rmtree(self._folder, ignore_errors=True)
+
+    def _close_tasks(self) -> None:
+        if self._tasks_w >= 0:
+            os.close(self._tasks_w)
+            self._tasks_w = -1
+
+
+def _read_id(fd: int) -> int | None:
+    data = os.read(fd, _ID.size)
+    return _ID.unpack(data)[0] if data else None
+
+
+def _serve(folder: str, tasks: int, done: int) -> None:
+    """The helper's loop: run each task, forking first the ``fork`` tasks already announced.
+
+    A fork is quick and lets that task (a gain set's figures) run beside the next
+    ones, so it goes before the tasks that run here (in their order). At the end
+    the helper waits for its children.
+    """
+    pending: list[tuple[int, Callable, tuple, bool, tuple[str, ...]]] = []
+    children: dict[int, int] = {}
+    more = True
+    while more or pending:
+        # every task announced so far; wait for one only when there is nothing to do
+        while more and (not pending or select.select([tasks], [], [], 0)[0]):
+            n = _read_id(tasks)
+            if n is None:
+                more = False
+                break
+            with open(os.path.join(folder, f"{n}.task"), "rb") as f:
+                fn, args, fork, imports = pickle.load(f)
+            pending.append((n, fn, args, fork, imports))
+        if not pending:
+            break
+        task = next((t for t in pending if t[3]), pending[0])
+        pending.remove(task)
+        n, fn, args, fork, imports = task
+        for module in imports:
+            importlib.import_module(module)
+        if not fork or threading.active_count() > 1:  # a fork copies other threads' locks
+            _run(folder, n, fn, args, done)
+            continue
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:  # a child of the helper: one task
+            code = 1
+            try:
+                os.close(tasks)
+                _run(folder, n, fn, args, done)
+                code = 0
+            finally:
+                os._exit(code)
+        children[pid] = n
+    for pid, n in children.items():
+        _, status = os.waitpid(pid, 0)
+        if not os.path.exists(os.path.join(folder, f"{n}.result")):  # died without one
+            code = os.waitstatus_to_exitcode(status)
+            reason = f"the child process of task {n} ended with exit status {code}"
+            _write_result(folder, n, (False, (None, reason), 0.0), done)
+
+
+def _run(folder: str, n: int, fn: Callable, args: tuple, done: int) -> None:
+    """Run one task and write its outcome: (True, value, seconds) or (False, (error, text), s)."""
+    t0 = time.perf_counter()
+    try:
+        outcome = (True, fn(*args), 0.0)
+    except BaseException as exc:
+        text = traceback.format_exc()
+        if not isinstance(exc, EidMrcError):  # an unexpected error: show where it happened
+            sys.stderr.write(text)
+            sys.stderr.flush()
+        outcome = (False, (exc, text), 0.0)
+    outcome = (*outcome[:2], time.perf_counter() - t0)
+    try:
+        _write_result(folder, n, outcome, done)
+    except Exception:  # an error (or value) that does not pickle: its text still does
+        text = traceback.format_exc() if outcome[0] else outcome[1][1]
+        _write_result(folder, n, (False, (None, text), outcome[2]), done)
+
+
+def _write_result(folder: str, n: int, outcome: tuple, done: int) -> None:
+    path = os.path.join(folder, f"{n}.result")
+    with open(path + ".part", "wb") as f:
+        pickle.dump(outcome, f, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(path + ".part", path)  # whole before its number is announced
+    os.write(done, _ID.pack(n))
 
 
 def reproduce_f18(
@@ -271,7 +476,7 @@ def reproduce_f18(
     seed: int = 2019,
     design_kwargs: dict[str, Any] | None = None,
     progress: Callable[[str], None] | None = None,
-    parallel_figures: bool = True,
+    parallel: bool = True,
 ) -> dict[str, Any]:
     """Run the F-18 reproduction and write figures and ``summary.json`` to ``out_dir``.
 
@@ -298,11 +503,12 @@ def reproduce_f18(
         (the paper's sigma, rho, gamma, eps, beta are the defaults).
     progress : callable(str), optional
         Receives one line per stage.
-    parallel_figures : bool
-        Draw each gain set's figures in a forked child process while this one
-        goes on with the next set (default), where ``os.fork`` exists and no
-        other thread runs; ``False`` draws them here, one after the other. The
-        files are the same.
+    parallel : bool
+        Run the designs, the margins and the figures in a forked helper process
+        (the figures in its children) while this one simulates (default), where
+        ``os.fork`` exists and no other thread runs; ``False`` runs everything
+        here, one thing after the other. The summary's numbers and the files
+        are the same.
 
     Returns
     -------
@@ -310,9 +516,9 @@ def reproduce_f18(
         The summary that is also written to ``out_dir/summary.json``; its
         ``"wall_time_s"`` gives the seconds per phase (``design``, ``sdo``,
         ``simulations``, ``figures``, ``spectrum``, ``margins``), summed over
-        the gain sets (``benchmarks/bench_reproduce.py`` reads it); with
-        ``parallel_figures`` the figures' time is only what this process spent
-        starting and waiting for them.
+        the gain sets and measured in the process that ran the phase (in
+        parallel they overlap), and ``total``, the reproduction's wall time
+        (``benchmarks/bench_reproduce.py`` reads them).
 
     Raises
     ------
@@ -321,7 +527,10 @@ def reproduce_f18(
     InfeasibleDesignError, VerificationError
         When a toolbox design fails (only if ``gains`` includes ``"design"`` or
         ``"margin"``).
+    RuntimeError
+        A helper process ended without a result (the error says how it ended).
     """
+    t_start = time.perf_counter()
     if gains not in GAIN_SETS:
         raise InputError(f"gains must be one of {GAIN_SETS}; got {gains!r}", argument="gains")
     say = progress or (lambda line: None)
@@ -333,41 +542,47 @@ def reproduce_f18(
     clock = _PhaseClock()
     common: dict[str, Any] = {"dt": dt, "seed": seed, "n_paths": 1}
     est_window, B1 = _clip(ESTIMATION_WINDOW, t_final), ex.plant.B1
-    say(f"simulating the SDO baseline ({t_final:g} s, dt = {dt:g})")
-    with clock("sdo"):
-        sdo = simulate_sdo(ex, ex.sdo, **common)
-    summary: dict[str, Any] = {
-        "scenario": ex.name,
-        "t_final": t_final,
-        "dt": dt,
-        "seed": seed,
-        "windows": [list(w) for w in WINDOWS if w[0] < t_final],
-        "sdo": {
-            "estimation_rms": _estimation_error(sdo, "d_hat", est_window),
-            "state_effect_rms": _estimation_error(sdo, "d_hat", est_window, B1),
-        },
-        "gain_sets": {},
-    }
     syntheses = {
         "design": ("lmi", "Theorem 3.1, exact formulation"),
         "margin": ("riccati", "margin-aware Riccati synthesis"),
     }
-    # The paper's set first: its figures are drawn (in the background where possible)
-    # while the designs run.
-    with _Background(parallel_figures) as background:
-        for label in _SELECTED[gains]:
-            margins: dict[str, Any] | None = None
+    selected = _SELECTED[gains]
+    with _Helper(clock, parallel) as helper:
+        # first what the helper does while this process simulates: the designs (in
+        # the order they are needed), then the paper gains' margins
+        designs = {}
+        for label in selected:
+            if label != "paper":
+                synthesis, what = syntheses[label]
+                say(f"designing gains ({what})")
+                designs[label] = helper.submit(
+                    "design", _design, ex, dict(design_kwargs or {}), synthesis
+                )
+        margin_tasks = {}
+        if "paper" in selected:
+            margin_tasks["paper"] = helper.submit("margins", _margins, ex, ex.paper_gains)
+        say(f"simulating the SDO baseline ({t_final:g} s, dt = {dt:g})")
+        with clock("sdo"):
+            sdo = simulate_sdo(ex, ex.sdo, **common)
+        summary: dict[str, Any] = {
+            "scenario": ex.name,
+            "t_final": t_final,
+            "dt": dt,
+            "seed": seed,
+            "windows": [list(w) for w in WINDOWS if w[0] < t_final],
+            "sdo": {
+                "estimation_rms": _estimation_error(sdo, "d_hat", est_window),
+                "state_effect_rms": _estimation_error(sdo, "d_hat", est_window, B1),
+            },
+            "gain_sets": {},
+        }
+        margins: dict[str, Any] = {}
+        for label in selected:  # the paper's set first: it needs no design
             info: dict[str, Any]
             if label == "paper":
                 g, info = ex.paper_gains, {"source": "printed in Section IV of the paper"}
             else:
-                synthesis, what = syntheses[label]
-                say(f"designing gains ({what})")
-                t0 = time.perf_counter()
-                with clock("design"):
-                    g, info, margins = _design(ex, dict(design_kwargs or {}), synthesis)
-                info["source"] = f"design_eid_mrc(synthesis={synthesis!r})"
-                info["wall_time_s"] = time.perf_counter() - t0
+                g, info, margins[label] = helper.result(designs[label])
             folder = out / label
             folder.mkdir(exist_ok=True)
             say(f"[{label}] simulating with and without EID")
@@ -375,18 +590,26 @@ def reproduce_f18(
                 with_eid = simulate(ex, g, eid=True, **common)
                 without = simulate(ex, g, eid=False, **common)
             runs = {"With EID": with_eid, "Without EID": without}
-            with clock("figures"):
-                background.run(functools.partial(_figures, folder, runs, with_eid, sdo))
+            helper.submit(
+                "figures",
+                _figures,
+                folder,
+                runs,
+                with_eid,
+                sdo,
+                fork=True,
+                imports=_FIGURE_IMPORTS,
+            )
             say(f"[{label}] stability analysis and margins")
             with clock("spectrum"):
                 stability = _stability(ex, g, max_nodes=200 if quick else 1200)
-            with clock("margins"):
-                margins = margins or _margins(ex, g)
+            if margins.get(label) is None and label not in margin_tasks:
+                margin_tasks[label] = helper.submit("margins", _margins, ex, g)
             summary["gain_sets"][label] = {
                 **info,
                 "gains": g.as_dict(),
                 "stability": stability,
-                "margins": margins,
+                "margins": None,  # below, once the helper has them
                 "tracking_error": {
                     "with_eid": window_summary(with_eid, WINDOWS),
                     "without_eid": window_summary(without, WINDOWS),
@@ -401,9 +624,12 @@ def reproduce_f18(
                 },
                 "figures": [f"{label}/{name}" for name in FIGURES],
             }
-        with clock("figures"):
-            background.wait()
-    summary["wall_time_s"] = dict(clock.seconds)
+        for label, n in margin_tasks.items():
+            margins[label] = helper.result(n)
+        for label in selected:
+            summary["gain_sets"][label]["margins"] = margins[label]
+        helper.finish()  # the figures are drawn
+    summary["wall_time_s"] = {**clock.seconds, "total": time.perf_counter() - t_start}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return summary
 

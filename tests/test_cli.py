@@ -122,6 +122,39 @@ def test_reproduce_quick_writes_figures_and_summary(tmp_path):
     assert set(paper["state_effect_rms"]) == {"eid_ye", "eid_w_hat"}
 
 
+def _fail(*args, **kwargs):
+    raise RuntimeError("boom in a figure")
+
+
+def test_reproduce_reports_a_failed_figure_child_with_its_traceback(tmp_path, capfd, monkeypatch):
+    import eidmrc_toolbox.plots.time as time_plots
+
+    # patched before the helper forks: its child drawing the figures fails
+    monkeypatch.setattr(time_plots, "plot_control", _fail)
+    out = tmp_path / "rep"
+    assert main(["reproduce", "f18", "--out", str(out), "--quick", "--gains", "paper"]) == 1
+    err = capfd.readouterr().err
+    assert "Traceback" in err and "boom in a figure" in err  # the child's traceback
+    assert "eidmrc: internal error: RuntimeError: boom in a figure" in err
+    assert not out.exists() and list(tmp_path.iterdir()) == []  # nothing half-written
+
+
+def test_reproduce_reports_a_failed_design_in_the_helper_in_one_line(tmp_path, capfd, monkeypatch):
+    import eidmrc_toolbox.design.designer as designer
+    from eidmrc_toolbox.errors import InfeasibleDesignError
+
+    def infeasible(*args, **kwargs):
+        raise InfeasibleDesignError("no certificate", status="infeasible")
+
+    monkeypatch.setattr(designer, "design_eid_mrc", infeasible)
+    out = tmp_path / "rep"
+    argv = ["reproduce", "f18", "--out", str(out), "--quick", "--gains", "design"]
+    assert main(argv) == EXIT_DESIGN
+    err = capfd.readouterr().err
+    assert err.strip() == "eidmrc: design failed: no certificate"
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(
     "argv_tail, text",
     [

@@ -1,25 +1,31 @@
 """The F-18 reproduction: gain sets side by side, with their margins."""
 
-import functools
 import importlib
 import json
+import math
+import operator
 import os
 import threading
 import time
 
 import pytest
 
+from eidmrc_toolbox._validation import as_positive_scalar
 from eidmrc_toolbox.cli import REPRODUCE_GAIN_SETS
 from eidmrc_toolbox.errors import InputError
-from eidmrc_toolbox.reproduce import GAIN_SETS, _Background, reproduce_f18
+from eidmrc_toolbox.reproduce import (
+    GAIN_SETS,
+    _Helper,
+    _PhaseClock,
+    _RemoteTraceback,
+    reproduce_f18,
+)
 
 
 def _count_calls(monkeypatch) -> dict[str, int]:
     """Count loop_shape calls, layout-engine runs and whole-figure tight-bbox fits."""
     from matplotlib.figure import Figure
     from matplotlib.layout_engine import ConstrainedLayoutEngine
-
-    import eidmrc_toolbox.reproduce as reproduce
 
     # the module, not the package's function of the same name
     loop_response = importlib.import_module("eidmrc_toolbox.loop_response")
@@ -33,9 +39,10 @@ def _count_calls(monkeypatch) -> dict[str, int]:
 
         return wrapper
 
-    loop_shape = counted("loop_shape", loop_response.loop_shape)
-    monkeypatch.setattr(loop_response, "loop_shape", loop_shape)
-    monkeypatch.setattr(reproduce, "loop_shape", loop_shape)
+    # reproduce imports loop_shape from its module on use
+    monkeypatch.setattr(
+        loop_response, "loop_shape", counted("loop_shape", loop_response.loop_shape)
+    )
     monkeypatch.setattr(
         ConstrainedLayoutEngine, "execute", counted("layout", ConstrainedLayoutEngine.execute)
     )
@@ -55,8 +62,8 @@ def test_unknown_gain_set_is_refused(tmp_path):
 def test_margin_aware_design_side_by_side_with_the_paper_gains(tmp_path, monkeypatch):
     calls = _count_calls(monkeypatch)
     lines: list[str] = []
-    # serial figures: the counters see only this process (tests/test_cli.py runs the default)
-    reproduce_f18(tmp_path, gains="all", quick=True, progress=lines.append, parallel_figures=False)
+    # serial: the counters see only this process (tests/test_cli.py runs the default)
+    reproduce_f18(tmp_path, gains="all", quick=True, progress=lines.append, parallel=False)
     # nothing computed twice: one loop_shape per gain set (the designs' verification
     # computes theirs), and each of the 18 figures laid out once, never re-fitted
     assert calls == {"loop_shape": 3, "layout": 18, "figure_tightbbox": 0}
@@ -75,71 +82,151 @@ def test_margin_aware_design_side_by_side_with_the_paper_gains(tmp_path, monkeyp
     for fig in margin["figures"]:
         assert (tmp_path / fig).stat().st_size > 1000
     phases = summary["wall_time_s"]
-    assert set(phases) == {"design", "sdo", "simulations", "figures", "spectrum", "margins"}
+    assert set(phases) == {
+        "design",
+        "sdo",
+        "simulations",
+        "figures",
+        "spectrum",
+        "margins",
+        "total",
+    }
     assert all(t > 0 for t in phases.values())
 
 
 needs_fork = pytest.mark.skipif(not hasattr(os, "fork"), reason="os.fork is not available")
 
+_TIMINGS = ("wall_time_s", "timings", "solve_time", "time")  # the only keys that may differ
 
-def _write_pid(path):
-    path.write_text(str(os.getpid()))
+
+def _numbers(tree, path=""):
+    """Every leaf of a summary but the timings, as {path: value}."""
+    if isinstance(tree, dict):
+        return {
+            k2: v2
+            for k, v in tree.items()
+            if k not in _TIMINGS
+            for k2, v2 in _numbers(v, f"{path}/{k}").items()
+        }
+    if isinstance(tree, list):
+        return {
+            k2: v2 for i, v in enumerate(tree) for k2, v2 in _numbers(v, f"{path}[{i}]").items()
+        }
+    return {path: tree}
 
 
 @needs_fork
-def test_background_tasks_run_in_child_processes(tmp_path):
-    files = [tmp_path / f"{i}.txt" for i in range(3)]
-    with _Background() as background:
-        for f in files:
-            background.run(functools.partial(_write_pid, f))
-        background.wait()
-    pids = {int(f.read_text()) for f in files}
-    assert len(pids) == 3 and os.getpid() not in pids
+def test_the_parallel_and_the_serial_run_give_the_same_summary_and_figures(tmp_path):
+    runs = {}
+    for mode in ("parallel", "serial"):
+        reproduce_f18(tmp_path / mode, gains="all", quick=True, parallel=mode == "parallel")
+        runs[mode] = json.loads((tmp_path / mode / "summary.json").read_text())
+    a, b = _numbers(runs["parallel"]), _numbers(runs["serial"])
+    assert a.keys() == b.keys() and len(a) > 300
+    for key, value in a.items():
+        if isinstance(value, float):
+            assert value == pytest.approx(b[key], rel=1e-12, abs=0), key
+        else:
+            assert value == b[key], key
+    for fig in runs["serial"]["gain_sets"]["margin"]["figures"]:  # the same pixels, byte for byte
+        assert (tmp_path / "parallel" / fig).read_bytes() == (
+            tmp_path / "serial" / fig
+        ).read_bytes()
 
 
 @needs_fork
-def test_a_failed_child_is_rerun_here_and_its_error_raised(tmp_path, capfd):
-    parent, done = os.getpid(), tmp_path / "done.txt"
-
-    def only_here():  # fails in any other process
-        if os.getpid() != parent:
-            raise RuntimeError("not in the child")
-        _write_pid(done)
-
-    def always_fails():
-        raise ValueError("bad figure")
-
-    with _Background() as background:
-        background.run(only_here)
-        background.wait()
-    assert int(done.read_text()) == parent  # the re-run in this process
-    assert "not in the child" in capfd.readouterr().err  # the child's traceback
-    with pytest.raises(ValueError, match="bad figure"), _Background() as background:
-        background.run(always_fails)
-        background.wait()
+def test_helper_runs_tasks_in_another_process_and_forks_the_fork_tasks():
+    clock = _PhaseClock()
+    with _Helper(clock) as helper:
+        assert helper.forked
+        here = helper.submit("a", os.getpid)
+        forked = [helper.submit("b", os.getpid, fork=True) for _ in range(2)]
+        value = helper.submit("a", operator.add, 2, 3)
+        pids = [helper.result(n) for n in (here, *forked)]
+        assert helper.result(value) == 5
+        helper.finish()
+    assert len(set(pids)) == 3 and os.getpid() not in pids
+    assert set(clock.seconds) == {"a", "b"}
 
 
-def test_background_runs_in_place_when_disabled_or_other_threads_run(tmp_path):
+@needs_fork
+def test_a_failing_task_raises_its_error_here_with_the_childs_traceback(tmp_path, capfd):
+    with _Helper(_PhaseClock()) as helper:
+        bad = helper.submit("a", math.sqrt, -1.0)
+        toolbox_error = helper.submit("a", as_positive_scalar, "dt", -1.0)
+        good = helper.submit("a", operator.mul, 6, 7)
+        with pytest.raises(ValueError, match="math domain error") as info:
+            helper.result(bad)
+        assert isinstance(info.value.__cause__, _RemoteTraceback)
+        assert "Traceback" in str(info.value.__cause__)
+        with pytest.raises(InputError, match="dt"):
+            helper.result(toolbox_error)
+        assert helper.result(good) == 42  # the helper goes on after a failed task
+    err = capfd.readouterr().err
+    assert "math domain error" in err  # an unexpected error's traceback, printed by the child
+    assert "as_positive_scalar" not in err  # the toolbox's own errors: reported by the caller
+    with pytest.raises(ValueError), _Helper(_PhaseClock()) as helper:  # finish() raises it too
+        helper.submit("a", math.sqrt, -1.0, fork=True)
+        helper.finish()
+
+
+@needs_fork
+def test_a_process_that_dies_without_a_result_is_an_error_with_its_status():
+    with pytest.raises(RuntimeError, match="exit status 3"), _Helper(_PhaseClock()) as helper:
+        helper.result(helper.submit("a", os._exit, 3))  # the helper itself
+    with pytest.raises(RuntimeError, match="exit status 4"), _Helper(_PhaseClock()) as helper:
+        helper.submit("a", os._exit, 4, fork=True)  # a child of the helper
+        helper.finish()
+
+
+def test_tasks_run_here_when_disabled_or_other_threads_run():
     stop = threading.Event()
     worker = threading.Thread(target=stop.wait)
     worker.start()
     try:
-        with _Background() as background:
-            background.run(functools.partial(_write_pid, tmp_path / "a.txt"))
+        with _Helper(_PhaseClock()) as helper:
+            assert not helper.forked
+            assert helper.result(helper.submit("a", os.getpid, fork=True)) == os.getpid()
     finally:
         stop.set()
         worker.join()
-    with _Background(enabled=False) as background:
-        background.run(functools.partial(_write_pid, tmp_path / "b.txt"))
-    assert int((tmp_path / "a.txt").read_text()) == os.getpid()
-    assert int((tmp_path / "b.txt").read_text()) == os.getpid()
+    clock = _PhaseClock()
+    with _Helper(clock, enabled=False) as helper:
+        n = helper.submit("a", os.getpid)
+        helper.finish()
+        assert helper.result(n) == os.getpid()
+    assert set(clock.seconds) == {"a"}
+
+
+def _live_members(group: int) -> list[int]:
+    """The processes of a process group that have not ended (Linux /proc; zombies excluded)."""
+    live = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[2]) == group and fields[0] != "Z":
+                live.append(int(entry))
+    return live
 
 
 @needs_fork
-def test_an_interrupted_run_ends_its_children():
-    with pytest.raises(KeyboardInterrupt), _Background() as background:
-        background.run(functools.partial(time.sleep, 60))
-        (pid, _), *_ = background._children
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs Linux /proc")
+def test_an_interrupted_run_ends_the_helper_and_its_children():
+    with pytest.raises(KeyboardInterrupt), _Helper(_PhaseClock()) as helper:
+        helper.submit("a", time.sleep, 60, fork=True)
+        helper.submit("a", time.sleep, 60, fork=True)
+        started = helper.submit("a", os.getpid)  # the helper has forked both children
+        group = helper.result(started)
+        assert len(_live_members(group)) == 3
         raise KeyboardInterrupt
-    with pytest.raises(ProcessLookupError):  # ended and reaped
-        os.kill(pid, 0)
+    for _ in range(50):  # SIGTERM is delivered at once; allow the children a moment to end
+        if not _live_members(group):
+            break
+        time.sleep(0.02)
+    assert _live_members(group) == []
+    with pytest.raises(ProcessLookupError):  # the helper is reaped
+        os.kill(group, 0)
