@@ -4,7 +4,7 @@ Usage::
 
     python benchmarks/bench_reproduce.py               # 3 full runs (60 s horizon, dt = 1e-4)
     python benchmarks/bench_reproduce.py --quick       # the 20 s, dt = 1e-3 smoke version
-    python benchmarks/bench_reproduce.py --compare     # also without parallel figures
+    python benchmarks/bench_reproduce.py --compare     # also serial runs (parallel=False)
     python benchmarks/bench_reproduce.py --repeats 5 --json out.json
 
 Each repeat is a fresh interpreter (``sys.executable``) that imports the command
@@ -12,18 +12,20 @@ line and the reproduction (phase ``import``: what ``eidmrc reproduce`` pays
 before it starts), then runs ``reproduce_f18`` into a temporary folder, as
 ``eidmrc reproduce f18 --force`` does (all three gain sets). The other phases are the
 reproduction's own clock, ``summary["wall_time_s"]``, summed over the gain
-sets: ``design`` (the LMI and Riccati designs with their verification), ``sdo``
-(the SDO baseline simulation), ``simulations`` (with and without EID per gain
-set), ``figures`` (drawing and saving the 18 PNGs), ``spectrum`` (delay spectrum
-and delay-independent check), ``margins`` (those the designs did not already
-compute); ``other`` is the rest of the run (summaries, JSON). ``total`` is the
-interpreter's wall time from start to exit, ``cpu`` the user + system time of
-the run and of the children it forked: equal CPU with a smaller total is work
-that overlapped.
+sets and measured in the process that ran them: ``design`` (the LMI and Riccati
+designs with their verification, python-control and cvxpy imports included),
+``sdo`` (the SDO baseline simulation, with the compiled kernel's loading),
+``simulations`` (with and without EID per gain set), ``figures`` (drawing and
+saving the 18 PNGs), ``spectrum`` (delay spectrum and delay-independent check),
+``margins`` (those the designs did not already compute); ``run`` is the
+reproduction's wall time (``wall_time_s["total"]``). By default (``parallel=True``)
+the designs, margins and figures run in a forked helper process and its children
+while the main process simulates, so the phases overlap and add up to more than
+``run``; ``--compare`` alternates serial runs (``parallel=False``, the phases add up)
+and prints the ratio of the totals. ``total`` is the interpreter's wall time from
+start to exit, ``cpu`` the user + system time of the run and of every process it
+forked: equal CPU with a smaller total is work that overlapped.
 
-By default the figures are drawn in forked children (``parallel_figures=True``,
-the figures phase is then only the waiting for them); ``--compare`` alternates
-runs with ``parallel_figures=False`` and prints the ratio of the totals.
 Printed: the median of every phase over the repeats, its share of the total,
 and the 1-minute load average before each repeat (on a loaded machine compare
 shares and ratios, not times). Set ``OPENBLAS_NUM_THREADS=1`` on a shared
@@ -42,7 +44,7 @@ import sys
 import tempfile
 import time
 
-PHASES = ("import", "design", "sdo", "simulations", "figures", "spectrum", "margins", "other")
+PHASES = ("import", "design", "sdo", "simulations", "figures", "spectrum", "margins", "run")
 
 _RUN = """
 import json, sys, time
@@ -50,9 +52,8 @@ t0 = time.perf_counter()
 import eidmrc_toolbox.cli
 from eidmrc_toolbox.reproduce import reproduce_f18
 t1 = time.perf_counter()
-summary = reproduce_f18(
-    sys.argv[1], quick=sys.argv[2] == "quick", parallel_figures=sys.argv[3] == "parallel"
-)
+quick, parallel = sys.argv[2] == "quick", sys.argv[3] == "parallel"
+summary = reproduce_f18(sys.argv[1], quick=quick, parallel=parallel)
 t2 = time.perf_counter()
 print(json.dumps({"import": t1 - t0, "run": t2 - t1, "phases": summary["wall_time_s"]}))
 """
@@ -81,9 +82,9 @@ def one_run(quick: bool, parallel: bool) -> dict[str, float]:
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
     data = json.loads(done.stdout.strip().splitlines()[-1])
     times = {"import": data["import"], **data["phases"]}
-    times["other"] = data["run"] - sum(data["phases"].values())
+    times["run"] = times.pop("total")  # the reproduction's own wall time
     times["total"] = total
-    # user + system time of the run and the children it forked (the figures)
+    # user + system time of the run and of every process it forked (helper, figures)
     times["cpu"] = sum(getattr(after, f) - getattr(before, f) for f in ("ru_utime", "ru_stime"))
     return times
 
@@ -95,13 +96,13 @@ def main(argv=None) -> dict:
     parser.add_argument(
         "--compare",
         action="store_true",
-        help="alternate runs with and without parallel_figures (default: parallel only)",
+        help="alternate parallel and serial runs (parallel=False; default: parallel only)",
     )
     parser.add_argument("--json", help="also write the figures to this file")
     args = parser.parse_args(argv)
-    variants = {"parallel figures": True, "serial figures": False}
+    variants = {"parallel": True, "serial": False}
     if not args.compare:
-        variants.pop("serial figures")
+        variants.pop("serial")
     runs: dict[str, list[dict[str, float]]] = {name: [] for name in variants}
     loads = []
     for _ in range(args.repeats):
@@ -125,7 +126,7 @@ def main(argv=None) -> dict:
         ]
         print(f"  {phase:<12}" + "".join(f"{c:>24}" for c in cells))
     if args.compare:
-        ratio = medians["serial figures"]["total"] / medians["parallel figures"]["total"]
+        ratio = medians["serial"]["total"] / medians["parallel"]["total"]
         print(f"  total serial / parallel: {ratio:.2f}x")
     result = {"mode": mode, "loads": loads, "runs": runs, "medians": medians}
     if args.json:

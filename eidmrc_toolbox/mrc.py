@@ -35,7 +35,6 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 import numpy.typing as npt
 import scipy.linalg
-from scipy.optimize import brentq
 
 from ._validation import (
     as_matrix,
@@ -472,6 +471,8 @@ class MRC:
         top = 1.01 * np.linalg.norm(self.wm, 2) * (1.0 + 1.0 / level)
         grid = np.concatenate([[0.0], np.geomspace(top * 1e-9, top, 1024)])
         sv = np.linalg.svd(self._lowpass_stack(grid), compute_uv=False)
+        from scipy.optimize import brentq  # on use: 0.2 s of imports the simulator never needs
+
         out = []
         for i in range(self.channels):
             j = int(np.argmax(sv[:, i] < level))  # sv = 1 at w = 0, so j >= 1
@@ -608,6 +609,8 @@ def _unit_validity(order: int, tol: float) -> float:
     # The phase of R_N saturates at N pi, so the error reaches 2 > tol before (N + 1) pi.
     x = np.linspace(0.0, (order + 1) * np.pi, 64 * (order + 1))
     j = int(np.argmax(_unit_pade_error(order, x) > tol))
+    from scipy.optimize import brentq
+
     return float(brentq(lambda t: _unit_pade_error(order, t) - tol, x[j - 1], x[j], xtol=1e-12))
 
 
