@@ -214,8 +214,8 @@ def _save(cplt, path: Path, title: str) -> None:
     plt.close(fig)  # the plots are pyplot figures (inline in notebooks)
 
 
-def _figures(folder: Path, runs: dict[str, Any], with_eid, sdo) -> None:
-    """The paper's Figs. 2-7 of one gain set, as the PNG files :data:`FIGURES` in ``folder``."""
+def _figures(folder: Path, runs: dict[str, Any], with_eid, sdo, names=tuple(FIGURES)) -> None:
+    """Figs. 2-7 of one gain set (``names``, of :data:`FIGURES`) as PNG files in ``folder``."""
     from .plots.time import (
         plot_control,
         plot_disturbance_estimates,
@@ -232,12 +232,17 @@ def _figures(folder: Path, runs: dict[str, Any], with_eid, sdo) -> None:
         "fig6_control.png": lambda: plot_control(runs),
         "fig7_eid_vs_sdo.png": lambda: plot_estimate_comparison(with_eid, sdo),
     }
-    for name, title in FIGURES.items():
-        _save(plots[name](), folder / name, title)
+    for name in names:
+        _save(plots[name](), folder / name, FIGURES[name])
 
 
-#: What the figures import, in the helper before it forks the children that draw them.
-_FIGURE_IMPORTS = ("matplotlib.pyplot", "eidmrc_toolbox.plots.time")
+#: What the helper imports first (the figures' children inherit it; the designs need it too).
+_HELPER_IMPORTS = ("matplotlib.pyplot", "eidmrc_toolbox.plots.time")
+#: A gain set's figures in two children: the last set's do not finish on one core alone.
+_FIGURE_BATCHES = (tuple(FIGURES)[:3], tuple(FIGURES)[3:])
+#: The priority the ``fork`` tasks give up (``os.nice``): they fill the cores' idle time
+#: and never slow down the simulations and designs that the next steps wait for.
+_CHILD_NICE = 10
 
 
 class _RemoteTraceback(Exception):
@@ -251,14 +256,16 @@ _ID = struct.Struct("<i")  # a task number on a pipe: 4 bytes, written and read 
 
 
 class _Helper:
-    """Run tasks in one forked helper process, their results back here; or here, in turn.
+    """Run tasks in a forked helper process, their results back here; or here, in turn.
 
-    ``submit`` hands a task (a picklable function and arguments) to the helper,
-    which runs the tasks in the order given; a task submitted with ``fork=True``
-    runs in a child of the helper instead, so several such tasks (the figures)
-    run side by side with the helper's next ones. The helper imports what a task
-    needs (``imports``) before it runs or forks it: python-control, cvxpy and
-    matplotlib are imported once, there, and this process goes on simulating.
+    The helper imports ``imports`` first, then forks a second server, the
+    forker, and both wait for tasks. ``submit`` hands a task (a picklable
+    function and its arguments) to the helper, which runs its tasks in the order
+    given, or with ``fork=True`` to the forker, which runs each in a child of its
+    own, forked at once and at a lower priority: several such tasks (the figures)
+    run side by side, on whatever core the helper and this process leave idle,
+    and inherit the imports. python-control, cvxpy and matplotlib are imported
+    once, there, while this process goes on simulating.
 
     Tasks and results are pickled into files of a private temporary folder; the
     pipes carry only task numbers (4 bytes: no side ever blocks on a full pipe).
@@ -274,7 +281,9 @@ class _Helper:
     children (one process group) and removes the folder.
     """
 
-    def __init__(self, clock: _PhaseClock, enabled: bool = True) -> None:
+    def __init__(
+        self, clock: _PhaseClock, enabled: bool = True, imports: tuple[str, ...] = ()
+    ) -> None:
         self.clock = clock
         self.forked = enabled and hasattr(os, "fork") and threading.active_count() == 1
         self._count = 0
@@ -282,21 +291,22 @@ class _Helper:
         self._values: dict[int, Any] = {}  # finished tasks' values (serial: all of them)
         self._arrived: set[int] = set()
         self._pid: int | None = None
+        self._ended = ""  # how the helper ended, once reaped
         if not self.forked:
             return
         self._folder = tempfile.mkdtemp(prefix="eidmrc-reproduce-")
-        tasks_r, self._tasks_w = os.pipe()
+        run_r, run_w = os.pipe()
+        fork_r, fork_w = os.pipe()
         self._done_r, done_w = os.pipe()
-        sys.stdout.flush()
-        sys.stderr.flush()
-        pid = os.fork()
+        self._tasks = {False: run_w, True: fork_w}  # fork -> the pipe to its server
+        pid = _fork()
         if pid == 0:  # the helper: serve the tasks, never return into the caller
             code = 1
             try:
                 os.setpgid(0, 0)
-                os.close(self._tasks_w)
-                os.close(self._done_r)
-                _serve(self._folder, tasks_r, done_w)
+                for fd in (run_w, fork_w, self._done_r):
+                    os.close(fd)
+                _helper(self._folder, run_r, fork_r, done_w, imports)
                 code = 0
             except BaseException:
                 traceback.print_exc()
@@ -304,16 +314,14 @@ class _Helper:
                 os._exit(code)
         with contextlib.suppress(OSError):  # also in the child: no race with killpg
             os.setpgid(pid, pid)
-        os.close(tasks_r)
-        os.close(done_w)
+        for fd in (run_r, fork_r, done_w):
+            os.close(fd)
         self._pid = pid
 
     def __enter__(self) -> _Helper:
         return self
 
-    def submit(
-        self, phase: str, fn: Callable, *args, fork: bool = False, imports: tuple[str, ...] = ()
-    ) -> int:
+    def submit(self, phase: str, fn: Callable, *args, fork: bool = False) -> int:
         """Start ``fn(*args)`` (timed as ``phase``); returns its number for :meth:`result`."""
         n, self._count = self._count, self._count + 1
         self._phases[n] = phase
@@ -322,8 +330,8 @@ class _Helper:
                 self._values[n] = fn(*args)
             return n
         with open(os.path.join(self._folder, f"{n}.task"), "wb") as f:
-            pickle.dump((fn, args, fork, imports), f, protocol=pickle.HIGHEST_PROTOCOL)
-        os.write(self._tasks_w, _ID.pack(n))
+            pickle.dump((fn, args), f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.write(self._tasks[fork], _ID.pack(n))
         return n
 
     def result(self, n: int) -> Any:
@@ -331,10 +339,19 @@ class _Helper:
         if n in self._values:
             return self._values[n]
         while n not in self._arrived:
-            data = os.read(self._done_r, _ID.size)
-            if not data:  # every writer gone: the helper died
-                raise RuntimeError(f"the reproduction's helper process ended {self._reap()}")
-            self._arrived.add(_ID.unpack(data)[0])
+            if select.select([self._done_r], [], [], 0.25)[0]:
+                data = os.read(self._done_r, _ID.size)
+                if data:
+                    self._arrived.add(_ID.unpack(data)[0])
+                    continue
+                ended = self._reap()  # every writer gone: the helper has ended
+            else:  # nothing yet: has the helper ended (its forker may be left)?
+                ended = self._reap(wait=False)
+            if ended is not None:
+                raise RuntimeError(
+                    f"the reproduction's helper process ended {ended or 'with exit status 0'} "
+                    f"before task {n} had a result"
+                )
         with open(os.path.join(self._folder, f"{n}.result"), "rb") as f:
             ok, value, seconds = pickle.load(f)
         self.clock.add(self._phases[n], seconds)
@@ -350,21 +367,32 @@ class _Helper:
         """Wait for every task (raising the first error) and for the helper to end."""
         if not self.forked or self._pid is None:
             return
-        self._close_tasks()  # no more tasks: the helper waits for its children and ends
+        self._close_tasks()  # no more tasks: the servers wait for their children and end
         for n in range(self._count):
             self.result(n)
         status = self._reap()
         if status:
             raise RuntimeError(f"the reproduction's helper process ended {status}")
 
-    def _reap(self) -> str:
-        """Wait for the helper; '' if it exited with status 0, else how it ended."""
-        pid, self._pid = self._pid, None
-        if pid is None:
-            return ""
-        _, status = os.waitpid(pid, 0)
-        code = os.waitstatus_to_exitcode(status)
-        return "" if code == 0 else f"with exit status {code}"
+    def _reap(self, wait: bool = True) -> str | None:
+        """How the helper ended ('' for exit status 0), reaped; None while it runs (``wait=False``).
+
+        What it leaves of its process group (the forker and its children) is ended.
+        """
+        if self._pid is not None:
+            pid, status = os.waitpid(self._pid, 0 if wait else os.WNOHANG)
+            if pid == 0:
+                return None
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(pid, signal.SIGTERM)
+            code = os.waitstatus_to_exitcode(status)
+            self._pid, self._ended = None, "" if code == 0 else f"with exit status {code}"
+        return self._ended
+
+    def _close_tasks(self) -> None:
+        for fork, fd in list(self._tasks.items()):
+            os.close(fd)
+            del self._tasks[fork]
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if not self.forked:
@@ -379,64 +407,67 @@ class _Helper:
         os.close(self._done_r)
         shutil.rmtree(self._folder, ignore_errors=True)
 
-    def _close_tasks(self) -> None:
-        if self._tasks_w >= 0:
-            os.close(self._tasks_w)
-            self._tasks_w = -1
+
+def _fork() -> int:
+    sys.stdout.flush()
+    sys.stderr.flush()
+    return os.fork()
 
 
-def _read_id(fd: int) -> int | None:
-    data = os.read(fd, _ID.size)
-    return _ID.unpack(data)[0] if data else None
+def _ended(pid: int) -> str:
+    """Wait for a child; '' if it exited with status 0, else how it ended."""
+    _, status = os.waitpid(pid, 0)
+    code = os.waitstatus_to_exitcode(status)
+    return "" if code == 0 else f"with exit status {code}"
 
 
-def _serve(folder: str, tasks: int, done: int) -> None:
-    """The helper's loop: run each task, forking first the ``fork`` tasks already announced.
+def _helper(folder: str, run: int, fork: int, done: int, imports: tuple[str, ...]) -> None:
+    """The helper: the imports, then the forker (a child), then its own tasks."""
+    for module in imports:
+        importlib.import_module(module)
+    pid = _fork()
+    if pid == 0:  # the forker
+        code = 1
+        try:
+            os.close(run)
+            _serve(folder, fork, done, fork=True)
+            code = 0
+        except BaseException:
+            traceback.print_exc()
+        finally:
+            os._exit(code)
+    os.close(fork)
+    _serve(folder, run, done, fork=False)
+    status = _ended(pid)
+    if status:  # its tasks' results may be missing: end so that the caller stops waiting
+        raise RuntimeError(f"the reproduction's forker process ended {status}")
 
-    A fork is quick and lets that task (a gain set's figures) run beside the next
-    ones, so it goes before the tasks that run here (in their order). At the end
-    the helper waits for its children.
-    """
-    pending: list[tuple[int, Callable, tuple, bool, tuple[str, ...]]] = []
+
+def _serve(folder: str, tasks: int, done: int, fork: bool) -> None:
+    """Run each task as it arrives, here or (``fork``) in a child; then wait for the children."""
     children: dict[int, int] = {}
-    more = True
-    while more or pending:
-        # every task announced so far; wait for one only when there is nothing to do
-        while more and (not pending or select.select([tasks], [], [], 0)[0]):
-            n = _read_id(tasks)
-            if n is None:
-                more = False
-                break
-            with open(os.path.join(folder, f"{n}.task"), "rb") as f:
-                fn, args, fork, imports = pickle.load(f)
-            pending.append((n, fn, args, fork, imports))
-        if not pending:
-            break
-        task = next((t for t in pending if t[3]), pending[0])
-        pending.remove(task)
-        n, fn, args, fork, imports = task
-        for module in imports:
-            importlib.import_module(module)
+    while data := os.read(tasks, _ID.size):
+        (n,) = _ID.unpack(data)
+        with open(os.path.join(folder, f"{n}.task"), "rb") as f:
+            fn, args = pickle.load(f)
         if not fork or threading.active_count() > 1:  # a fork copies other threads' locks
             _run(folder, n, fn, args, done)
             continue
-        sys.stdout.flush()
-        sys.stderr.flush()
-        pid = os.fork()
-        if pid == 0:  # a child of the helper: one task
+        pid = _fork()
+        if pid == 0:  # one task, at a lower priority
             code = 1
             try:
                 os.close(tasks)
+                os.nice(_CHILD_NICE)
                 _run(folder, n, fn, args, done)
                 code = 0
             finally:
                 os._exit(code)
         children[pid] = n
     for pid, n in children.items():
-        _, status = os.waitpid(pid, 0)
+        status = _ended(pid)
         if not os.path.exists(os.path.join(folder, f"{n}.result")):  # died without one
-            code = os.waitstatus_to_exitcode(status)
-            reason = f"the child process of task {n} ended with exit status {code}"
+            reason = f"the child process of task {n} ended {status}"
             _write_result(folder, n, (False, (None, reason), 0.0), done)
 
 
@@ -547,7 +578,7 @@ def reproduce_f18(
         "margin": ("riccati", "margin-aware Riccati synthesis"),
     }
     selected = _SELECTED[gains]
-    with _Helper(clock, parallel) as helper:
+    with _Helper(clock, parallel, imports=_HELPER_IMPORTS) as helper:
         # first what the helper does while this process simulates: the designs (in
         # the order they are needed), then the paper gains' margins
         designs = {}
@@ -590,16 +621,17 @@ def reproduce_f18(
                 with_eid = simulate(ex, g, eid=True, **common)
                 without = simulate(ex, g, eid=False, **common)
             runs = {"With EID": with_eid, "Without EID": without}
-            helper.submit(
-                "figures",
-                _figures,
-                folder,
-                runs,
-                with_eid,
-                sdo,
-                fork=True,
-                imports=_FIGURE_IMPORTS,
-            )
+            for names in _FIGURE_BATCHES:
+                helper.submit(
+                    "figures",
+                    _figures,
+                    folder,
+                    runs,
+                    with_eid,
+                    sdo,
+                    names,
+                    fork=True,
+                )
             say(f"[{label}] stability analysis and margins")
             with clock("spectrum"):
                 stability = _stability(ex, g, max_nodes=200 if quick else 1200)

@@ -219,9 +219,12 @@ def test_an_interrupted_run_ends_the_helper_and_its_children():
     with pytest.raises(KeyboardInterrupt), _Helper(_PhaseClock()) as helper:
         helper.submit("a", time.sleep, 60, fork=True)
         helper.submit("a", time.sleep, 60, fork=True)
-        started = helper.submit("a", os.getpid)  # the helper has forked both children
-        group = helper.result(started)
-        assert len(_live_members(group)) == 3
+        group = helper.result(helper.submit("a", os.getpid))
+        for _ in range(250):  # the helper, its forker and the forker's two children
+            if len(_live_members(group)) == 4:
+                break
+            time.sleep(0.02)
+        assert len(_live_members(group)) == 4
         raise KeyboardInterrupt
     for _ in range(50):  # SIGTERM is delivered at once; allow the children a moment to end
         if not _live_members(group):
