@@ -84,6 +84,7 @@ class EIDFilter:
 
         Examples
         --------
+        >>> import control
         >>> fe = EIDFilter.from_ss(control.ss([[-11.0]], [[10.0]], [[1.0]], 0))
         >>> np.round(fe.dc_gain, 4)
         array([[0.9091]])
@@ -253,6 +254,7 @@ def eid_estimator(plant: StochasticPlant, eid: EIDFilter, L) -> control.StateSpa
     A constant input disturbance ``d`` is estimated exactly in steady state when
     ``Fe(0) = I``:
 
+    >>> import control
     >>> plant = StochasticPlant(A=[[-1.0]], B1=[[1.0]], C=[[1.0]])
     >>> est = eid_estimator(plant, EIDFilter.first_order(10.0, leak=0.0), L=[[4.0]])
     >>> loop = control.interconnect(

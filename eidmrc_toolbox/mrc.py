@@ -160,6 +160,7 @@ class MRC:
 
         Examples
         --------
+        >>> import control
         >>> mrc = MRC.from_lowpass(2.0, control.ss([[-5.0]], [[5.0]], [[1.0]], 0))
         >>> float(mrc.wm[0, 0])
         5.0

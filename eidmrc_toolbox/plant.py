@@ -338,6 +338,7 @@ class StochasticPlant:
 
         Examples
         --------
+        >>> import control
         >>> sys = control.ss([[-1.0]], [[1.0]], [[2.0]], 0, states=["v"], inputs=["F"],
         ...                  outputs=["speed"], name="cart")
         >>> plant = StochasticPlant.from_ss(sys, units={"F": "N"})

@@ -109,7 +109,22 @@ def _heavy_modules_after(code: str) -> list[str]:
 def test_import_loads_no_heavy_module():
     assert _heavy_modules_after("import eidmrc_toolbox") == []  # not even numpy
     # and the first use of a name does load what it needs (the check can see a module)
-    assert "control" in _heavy_modules_after("import eidmrc_toolbox; eidmrc_toolbox.closed_loop")
+    code = "import eidmrc_toolbox; from eidmrc_toolbox.examples import f18; f18().mrc.lowpass()"
+    assert "control" in _heavy_modules_after(code)  # a control system: python-control
+
+
+def test_the_numeric_path_loads_neither_control_nor_cvxpy_nor_matplotlib():
+    # what `eidmrc reproduce` simulates and analyses in its main process (issue 13g)
+    code = (
+        "from eidmrc_toolbox.examples import f18\n"
+        "from eidmrc_toolbox import closed_loop, delay_spectrum, simulate, simulate_sdo\n"
+        "import eidmrc_toolbox.cli, eidmrc_toolbox.reproduce\n"
+        "ex = f18(t_final=0.5)\n"
+        "simulate(ex, ex.paper_gains, dt=1e-3, n_paths=1, seed=1, engine='loop')\n"
+        "simulate_sdo(ex, ex.sdo, dt=1e-3, n_paths=1, seed=1, engine='loop')\n"
+        "delay_spectrum(closed_loop(ex.plant, ex.mrc, ex.eid, ex.paper_gains), count=2)\n"
+    )
+    assert _heavy_modules_after(code) == ["numpy"]
 
 
 def test_command_line_help_and_version_load_no_heavy_module():
