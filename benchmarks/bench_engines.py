@@ -62,7 +62,7 @@ def time_simulation(ex, engine: str, t_final: float, n_paths: int = 1) -> tuple[
 
     timed = _Timed(engine, n_paths)
     original = integrators.select_engine
-    setattr(integrators, "select_engine", lambda name, paths: timed)  # noqa: B010
+    setattr(integrators, "select_engine", lambda name, paths, threads=None: timed)  # noqa: B010
     try:
         t0 = time.perf_counter()
         simulate(ex, ex.paper_gains, seed=1, t_final=t_final, n_paths=n_paths)

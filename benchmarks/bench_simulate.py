@@ -24,8 +24,11 @@ Usage::
    compiled kernel of the ``fast`` extra): one path x 60 s at dt = 1e-4 (the
    paper's run, ``simulate(ex, ex.paper_gains, seed=1)``), first call in a
    fresh process (the kernel loaded from numba's cache, or compiled) and warm;
-   and path-steps per second at 1000 paths (one chunk), with the noise rank
-   ``r`` (normals per step and path) and the cost of drawing them alone.
+   and path-steps per second at 1000 paths (one chunk): the loop engine, the
+   compiled one on one thread (``OMP_NUM_THREADS=1``) and on its default
+   threads; with the noise rank ``r`` (normals per step and path) and the
+   cost of drawing them alone (both samplers of :mod:`eidmrc_toolbox.normals`,
+   and NumPy's ``Generator.standard_normal`` for comparison).
 
 Reported: medians over repeats and the ratios.
 """
@@ -222,8 +225,10 @@ def engine_first_call_child(engine: str) -> None:
 
 def engines(quick: bool) -> dict:
     """Section 4: loop vs numba, one path x 60 s and 1000 paths (see the module docstring)."""
-    from eidmrc_toolbox.engines import _compiled_engine
-    from eidmrc_toolbox.integrators import _Noise, discretise
+    from eidmrc_toolbox.engines import _compiled_engine, path_threads
+    from eidmrc_toolbox.integrators import discretise
+    from eidmrc_toolbox.normals import PathNormals
+    from eidmrc_toolbox.seeding import PathSeeds
     from eidmrc_toolbox.simulate import eid_mrc_system
 
     if _compiled_engine() is None:
@@ -246,31 +251,56 @@ def engines(quick: bool) -> dict:
         )
     n_paths, horizon = (200, 0.05) if quick else (1000, 0.5)
     steps = round(horizon / 1e-4)
-    for engine in ("loop", "numba"):
-        wall = _median_time(
-            lambda e=engine: simulate(
-                ex,
-                ex.paper_gains,
-                t_final=horizon,
-                n_paths=n_paths,
-                seed=1,
-                record_every=100,
-                chunk_size=n_paths,
-                engine=e,
-            ),
-            repeats,
-        )
-        out[f"ensemble_{engine}_path_steps_per_s"] = n_paths * steps / wall
+    threads = path_threads(n_paths)
+    for label, engine, limit in (
+        ("loop", "loop", None),
+        ("numba_1_thread", "numba", "1"),
+        ("numba", "numba", None),
+    ):
+        saved = os.environ.get("OMP_NUM_THREADS")
+        if limit is not None:
+            os.environ["OMP_NUM_THREADS"] = limit  # path_threads honours it
+        try:
+            wall = _median_time(
+                lambda e=engine: simulate(
+                    ex,
+                    ex.paper_gains,
+                    t_final=horizon,
+                    n_paths=n_paths,
+                    seed=1,
+                    record_every=100,
+                    chunk_size=n_paths,
+                    engine=e,
+                ),
+                repeats,
+            )
+        finally:
+            if limit is not None:
+                if saved is None:
+                    del os.environ["OMP_NUM_THREADS"]
+                else:
+                    os.environ["OMP_NUM_THREADS"] = saved
+        out[f"ensemble_{label}_path_steps_per_s"] = n_paths * steps / wall
     disc = discretise(eid_mrc_system(ex, ex.paper_gains), 1e-4, "exponential")
     rank = disc.noise_rank
-    noise = _Noise([np.random.SeedSequence(1, spawn_key=(i,)) for i in range(n_paths)], rank)
+    seeds = PathSeeds(1, (), 0, n_paths)
     eta = np.empty((49, rank, n_paths))
     blocks = max(1, steps // 49)
-    normals = _median_time(lambda: [noise.take(eta) for _ in range(blocks)], repeats)
+    per_path_step = blocks * 49 * n_paths / 1e9
+    for label, compiled in (("numpy", False), ("compiled", True)):
+        noise = PathNormals(seeds, rank, compiled=compiled)
+        t = _median_time(lambda n=noise: [n.take(eta) for _ in range(blocks)], repeats)
+        out[f"normals_{label}_ns_per_path_step"] = t / per_path_step
+    gens = [np.random.default_rng(s) for s in seeds]
+    row = np.empty(49 * rank)
+    t = _median_time(
+        lambda: [[g.standard_normal(out=row) for g in gens] for _ in range(blocks)], repeats
+    )
     out.update(
         n_paths=n_paths,
         rank=rank,
-        normals_ns_per_path_step=normals / (blocks * 49 * n_paths) * 1e9,
+        threads=threads,
+        normals_generator_ns_per_path_step=t / per_path_step,
     )
     return out
 
@@ -399,9 +429,15 @@ def _print_engines(e: dict) -> None:
         print(f"   {engine:>5}: first {first:.3f} s, warm {warm:.3f} s")
     print(f"   ratio loop / numba (warm): {e['single_loop_s'] / e['single_numba_s']:.1f}")
     print(
-        f"   {e['n_paths']} paths: loop {e['ensemble_loop_path_steps_per_s']:.3e}, numba "
-        f"{e['ensemble_numba_path_steps_per_s']:.3e} path-steps/s; noise rank r = {e['rank']}, "
-        f"drawing the normals alone {e['normals_ns_per_path_step']:.1f} ns per path-step"
+        f"   {e['n_paths']} paths (path-steps/s): loop {e['ensemble_loop_path_steps_per_s']:.3e}, "
+        f"numba on 1 thread {e['ensemble_numba_1_thread_path_steps_per_s']:.3e}, numba on "
+        f"{e['threads']} threads {e['ensemble_numba_path_steps_per_s']:.3e}"
+    )
+    ns = {k: e[f"normals_{k}_ns_per_path_step"] for k in ("numpy", "compiled", "generator")}
+    print(
+        f"   noise rank r = {e['rank']}; drawing the normals alone, ns per path-step: "
+        f"NumPy sampler {ns['numpy']:.1f}, compiled {ns['compiled']:.1f}, "
+        f"numpy Generator.standard_normal {ns['generator']:.1f}"
     )
 
 

@@ -33,6 +33,7 @@ from .divergence import check_block
 from .engines import check_engine
 from .errors import InputError
 from .integrators import METHODS, Discretisation, LinearDelaySDE, integrate_blocks
+from .seeding import PathSeeds
 from .workload import check_step_count, check_workload, simulation_workload
 
 __all__ = [
@@ -370,11 +371,8 @@ class _Job:
     engine: str = "auto"
 
 
-def _path_seeds(job: _Job, start: int, stop: int) -> list[np.random.SeedSequence]:
-    return [
-        np.random.SeedSequence(job.entropy, spawn_key=(*job.spawn_key, i), pool_size=job.pool_size)
-        for i in range(start, stop)
-    ]
+def _path_seeds(job: _Job, start: int, stop: int) -> PathSeeds:
+    return PathSeeds(job.entropy, tuple(job.spawn_key), start, stop, job.pool_size)
 
 
 def _output(job: _Job, name: str, Z: np.ndarray, g: np.ndarray) -> np.ndarray:

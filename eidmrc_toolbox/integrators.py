@@ -42,8 +42,10 @@ Methods (``dt = Δ``, ``t_n = n Δ``, ``Φ = e^{MΔ}``):
     independent standard normals ``η`` per step and path. Hence
     ``J S z = Σ_j Ψ_j z η_j`` with fixed matrices ``Ψ_j`` and
     ``ΔW = f' η`` (``Discretisation.wiener_weights``). ``r = 4`` for the F-18
-    loop at Δ = 1e-4: four normals per step instead of one, which makes
-    drawing them the dominant cost of a step. A coarser truncation was
+    loop at Δ = 1e-4: four normals per step instead of one. Drawn with
+    NumPy's ``Generator`` they were the dominant cost of a step; the
+    samplers of :mod:`eidmrc_toolbox.normals` draw them in about 3 ns each
+    (compiled). A coarser truncation was
     measured and not taken: what matters is the variance each entry of
     ``X`` loses, and with ``r = 3`` some entry of ``J`` loses 1.1e-4 of its
     variance at Δ = 1e-4 (``r = 4``: 3.7e-9; ``r = 2``: 7.6e-2), an error
@@ -82,16 +84,18 @@ uses the left limit 0. ``P / Δ`` need not be an integer: between grid points
 first-order accurate locally. At least two steps per delay (``P / Δ >= 2``)
 are required.
 
-Random numbers: path ``i`` draws its normals from its own generator seeded
-with ``SeedSequence(entropy, spawn_key=(i,))``, so a path's noise depends
-neither on how paths are chunked nor on which worker integrates them.
+Random numbers: path ``i``'s normals are a fixed function of its seed
+``SeedSequence(entropy, spawn_key=(i,))`` and their index
+(:mod:`eidmrc_toolbox.normals`), so a path's noise depends neither on how
+paths are chunked, nor on the engine, nor on which worker or thread
+integrates them.
 """
 
 from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,9 +103,11 @@ import scipy.linalg
 
 from ._blas import single_blas_thread
 from ._validation import frozen_array
-from .engines import select_engine
+from .engines import PathThreads, compiled_available, path_threads, select_engine
 from .errors import DimensionError, InputError, StepSizeWarning
+from .normals import PathNormals
 from .plant import LinearStateCoupling
+from .seeding import PathSeeds
 from .signals import Signal, evaluate, evaluate_limit
 
 __all__ = [
@@ -118,8 +124,6 @@ __all__ = [
 METHODS = ("exponential", "exponential-euler", "euler")
 _BLOCK_ELEMENTS = 1 << 20  # 8 MB of float64 per block of step slots (cache-sized)
 _STEP_MATRIX_ELEMENTS = 1 << 17  # 1 MB of step matrices per block: read every step, keep in L2
-_NOISE_STEPS = 128  # least steps of normals drawn per path and generator call
-_NOISE_ELEMENTS = 1 << 16  # normals buffered per chunk when that allows more steps (512 kB)
 _INTEGER_TOL = 1e-9
 _RANK_TOL = 1e-13  # eigenvalues of the noise covariance below this x the largest are rounding
 _DOUBLING_NORM = 0.25  # ||A|| h at which Van Loan's exponential starts the doublings
@@ -578,39 +582,6 @@ class _DelayLine:
                 slots[np.abs(rel[1:]) <= _INTEGER_TOL * self.D, kd:] = 0.0
 
 
-class _Noise:
-    """Standard normals, ``rank`` per step, path ``i`` from its own generator, in blocks of steps.
-
-    Each path's normals are drawn at least ``_NOISE_STEPS`` steps at a time
-    (more for few paths: few generator calls); a generator's consecutive calls
-    continue one stream, so a path's normals depend neither on how steps are
-    blocked nor on the buffer's length.
-    """
-
-    def __init__(self, seeds: list[np.random.SeedSequence], rank: int):
-        self.gens = [np.random.default_rng(s) for s in seeds]
-        self.rank = rank
-        # few paths: more steps per call (a call costs about a microsecond)
-        self.steps = max(_NOISE_STEPS, _NOISE_ELEMENTS // (rank * len(seeds)))
-        self.buf = np.empty((len(seeds), self.steps * rank))
-        self.pos = self.steps
-
-    def take(self, out: np.ndarray) -> None:
-        """Fill ``out`` (b, rank, paths) with the next ``b`` steps of normals of every path."""
-        done, b, r = 0, out.shape[0], self.rank
-        while done < b:
-            if self.pos == self.steps:
-                for row, gen in zip(self.buf, self.gens, strict=True):
-                    gen.standard_normal(out=row)
-                self.pos = 0
-            k = min(b - done, self.steps - self.pos)
-            # read the buffer contiguously, write strided (the faster order)
-            piece = self.buf[:, self.pos * r : (self.pos + k) * r]
-            np.copyto(out[done : done + k].reshape(k * r, -1).T, piece)
-            self.pos += k
-            done += k
-
-
 def _rows_times(a: np.ndarray, m: np.ndarray, out: np.ndarray) -> np.ndarray:
     """``out[:] = a @ m`` for a tall ``a`` (rows, k) and a small ``m`` (k, d), one BLAS thread.
 
@@ -652,7 +623,7 @@ def integrate_blocks(
     system: LinearDelaySDE,
     disc: Discretisation,
     n_steps: int,
-    seeds: list[np.random.SeedSequence],
+    seeds: Sequence[np.random.SeedSequence] | PathSeeds,
     *,
     engine: str = "auto",
     on_block: Callable[[int], None] | None = None,
@@ -681,10 +652,11 @@ def integrate_blocks(
         Its step matrices from :func:`discretise`.
     n_steps : int
         Number of steps from ``t = 0``.
-    seeds : list of numpy.random.SeedSequence
-        One seed per path of the chunk; path ``i`` draws its normals
-        from a generator seeded by ``seeds[i]``. ``len(seeds)`` is the number
-        of paths.
+    seeds : sequence of numpy.random.SeedSequence, or PathSeeds
+        One seed per path of the chunk; path ``i``'s normals are
+        :mod:`eidmrc_toolbox.normals`' function of ``seeds[i]``.
+        ``len(seeds)`` is the number of paths; a
+        :class:`~eidmrc_toolbox.seeding.PathSeeds` range is hashed at once.
     engine : str
         Block engine (:data:`~eidmrc_toolbox.engines.ENGINES`); ``"auto"``
         picks the fastest available one.
@@ -707,17 +679,44 @@ def integrate_blocks(
         The nonlinearity returns an array of the wrong shape for a batch of
         states.
     """
-    n_paths, N, dt = len(seeds), system.order, disc.dt
-    cols = disc.noise_cols
-    rank = disc.noise_rank
-    nw = disc.noise_rows
+    n_paths, N = len(seeds), system.order
     delay = _DelayLine(system, disc, n_paths, n_steps) if system.delay is not None else None
     nd = 0 if delay is None else delay.rows
-    K = N + nw + 1 + nd  # slot rows: state, noise products, a row of ones, delayed values
+    K = N + disc.noise_rows + 1 + nd  # slots: state, noise products, a row of ones, delayed values
     block = _BLOCK_ELEMENTS // max(1, n_paths * K)
     block = max(1, min(n_steps, max(16, block), disc.max_block or n_steps))
     # the step matrices of a sub-block are read every step: keep them cache-sized
     sub = max(1, min(block, _STEP_MATRIX_ELEMENTS // (N * K)))
+    compiled = compiled_available(engine)
+    # a Python nonlinearity steps the loop engine one step at a time: no threads
+    n_threads = path_threads(n_paths) if compiled and system.nonlinearity is None else 1
+    threads = PathThreads(n_paths, n_threads) if n_threads > 1 else None
+    try:
+        yield from _advance_blocks(
+            system, disc, n_steps, seeds, engine, on_block, compiled, threads, block, sub, delay
+        )
+    finally:
+        if threads is not None:
+            threads.close()
+
+
+def _advance_blocks(
+    system: LinearDelaySDE,
+    disc: Discretisation,
+    n_steps: int,
+    seeds: Sequence[np.random.SeedSequence] | PathSeeds,
+    engine: str,
+    on_block: Callable[[int], None] | None,
+    compiled: bool,
+    threads: PathThreads | None,
+    block: int,
+    sub: int,
+    delay: _DelayLine | None,
+) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """The block loop of :func:`integrate_blocks` (which owns the threads)."""
+    n_paths, N, dt = len(seeds), system.order, disc.dt
+    cols, rank, nw = disc.noise_cols, disc.noise_rank, disc.noise_rows
+    K = N + nw + 1 + (0 if delay is None else delay.rows)
     Z = np.zeros((block + 1, K, n_paths))
     Z[:, N + nw] = 1.0
     Z[0, :N] = system.z0[:, None]
@@ -738,7 +737,7 @@ def integrate_blocks(
             start_hold = np.hstack([disc.D0_start, disc.D1_start])
     eta: np.ndarray | None = None
     if nw:
-        noise = _Noise(seeds, rank)
+        noise = PathNormals(seeds, rank, compiled=compiled, threads=threads)
         eta = np.empty((block, rank, n_paths))
     G0T, G1T = disc.G0.T, disc.G1.T
     held = np.empty((block, N))  # c_s: the held inputs' contribution of each step
@@ -751,7 +750,7 @@ def integrate_blocks(
         hbuf = np.empty((N, n_paths))
         advance = select_engine("loop", n_paths)  # h(t, z) is Python: step by step
     else:
-        advance = select_engine(engine, n_paths)
+        advance = select_engine(engine, n_paths, threads)
     for n0 in range(0, n_steps, block):
         b = min(block, n_steps - n0)
         t = (n0 + np.arange(b + 1)) * dt

@@ -102,6 +102,7 @@ class _Estimate(NamedTuple):
     problems: list[str]
 
 
+_AXIS_TOL = 1e-10  # relative distance from the axis below which a root counts as on it
 _REPR_ROOTS = 4  # roots spelled out in a repr
 
 
@@ -160,8 +161,14 @@ class DelaySpectrum:
 
     @property
     def is_stable(self) -> bool:
-        """``abscissa < 0``."""
-        return bool(self.abscissa < 0)
+        """``abscissa < -1e-10 max(1, |λ_rightmost|)``: a root on the axis is not stable.
+
+        The roots are accurate to about 1e-13 of their size (backward errors
+        ~1e-15), so a rightmost root at ``-4e-17`` (``x' = -20 x + 20 x(t - 2)``,
+        a root at exactly 0) is marginal stability, which is not stability.
+        """
+        scale = max(1.0, float(np.abs(self.roots[0]))) if self.roots.size else 1.0
+        return bool(self.abscissa < -_AXIS_TOL * scale)
 
     def __repr__(self) -> str:
         shown = ", ".join(f"{z:.4g}" for z in self.roots[:_REPR_ROOTS])

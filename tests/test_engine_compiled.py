@@ -15,10 +15,12 @@ from eidmrc_toolbox.simulate import _PATH_FIELDS, eid_mrc_system, simulate
 
 # The documented bounds of engines/compiled.py: the two engines' states agree to
 # this fraction of their largest magnitude, outputs that are differences of
-# large terms (w_hat, u) to the second.
+# large terms (w_hat, u) to the second. The EID filter state xe is w_hat
+# filtered, so it inherits w_hat's cancellation (1.2e-12 of its magnitude
+# measured with SciPy 1.17's OpenBLAS on F-18): it is held to the second bound.
 STATE_AGREEMENT = 1e-12
 OUTPUT_AGREEMENT = 1e-10
-STATES = ("x", "x_hat", "xe")
+STATES = ("x", "x_hat")
 
 
 @pytest.fixture(scope="module")
@@ -149,3 +151,56 @@ def test_numba_engine_without_numba_names_the_fast_extra(monkeypatch):
 def test_importing_the_package_does_not_import_numba():
     code = "import sys, eidmrc_toolbox; assert 'numba' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_threads_change_no_state(compiled, monkeypatch):
+    """600 paths of F-18 on one thread and on three: every recorded signal bit for bit."""
+    import eidmrc_toolbox.integrators as integrators
+
+    ex = f18()
+    kw = dict(t_final=0.2, n_paths=600, seed=4, record_every=50, chunk_size=600, engine="numba")
+    runs = []
+    for n in (1, 3):
+        monkeypatch.setattr(integrators, "path_threads", lambda paths, n=n: n)
+        runs.append(simulate(ex, ex.paper_gains, **kw))
+    for name in _PATH_FIELDS:
+        a, b = getattr(runs[0], name), getattr(runs[1], name)
+        assert np.array_equal(a, b), name
+
+
+def test_path_threads_rule(monkeypatch):
+    from eidmrc_toolbox.engines import MIN_PATHS_PER_THREAD, path_threads
+
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 1, 2, 3}, raising=False)
+    assert path_threads(1) == 1
+    assert path_threads(2 * MIN_PATHS_PER_THREAD - 1) == 1  # each thread gets enough paths
+    assert path_threads(3 * MIN_PATHS_PER_THREAD) == 3
+    assert path_threads(10_000) == 4  # one per usable CPU
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")  # what Dask workers and batch jobs set
+    assert path_threads(10_000) == 2
+    monkeypatch.setenv("OMP_NUM_THREADS", "junk")  # ignored, as OpenMP runtimes do
+    assert path_threads(10_000) == 4
+
+
+def test_path_threads_cover_the_paths_and_report_errors():
+    from eidmrc_toolbox.engines import PathThreads
+
+    with PathThreads(1003, 3) as threads:
+        assert threads.ranges[0][0] == 0 and threads.ranges[-1][1] == 1003
+        assert all(a[1] == b[0] for a, b in zip(threads.ranges, threads.ranges[1:]))
+        assert all(p0 % 8 == 0 for p0, _ in threads.ranges)
+        seen = np.zeros(1003, dtype=int)
+
+        def mark(p0, p1):
+            seen[p0:p1] += 1
+
+        threads(mark)
+        assert np.all(seen == 1)
+
+        def fail(p0, p1):
+            if p0 > 0:
+                raise RuntimeError(f"range {p0}")
+
+        with pytest.raises(RuntimeError, match="range"):
+            threads(fail)

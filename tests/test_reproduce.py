@@ -7,10 +7,14 @@ import os
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from eidmrc_toolbox.cli import REPRODUCE_GAIN_SETS
 from eidmrc_toolbox.errors import InputError
+from eidmrc_toolbox.examples import f18
+from eidmrc_toolbox.gains import Gains
+from eidmrc_toolbox.loop_response import loop_shape_grid
 from eidmrc_toolbox.reproduce import GAIN_SETS, _Background, reproduce_f18
 
 
@@ -53,6 +57,7 @@ def test_unknown_gain_set_is_refused(tmp_path):
 
 
 def test_margin_aware_design_side_by_side_with_the_paper_gains(tmp_path, monkeypatch):
+    loop_response = importlib.import_module("eidmrc_toolbox.loop_response")
     calls = _count_calls(monkeypatch)
     lines: list[str] = []
     # serial figures: the counters see only this process (tests/test_cli.py runs the default)
@@ -65,9 +70,17 @@ def test_margin_aware_design_side_by_side_with_the_paper_gains(tmp_path, monkeyp
     assert list(sets) == ["paper", "design", "margin"]
     assert any("margin-aware" in line for line in lines)
     # Issue 9 measured these independently (loop broken at the plant input, grid to 1e10):
-    # the paper's gains have disk margin 0.0020, the LMI design 0.0015.
+    # the paper's gains have disk margin 0.0020, the LMI design 0.0015. The LMI design's
+    # gains follow the solver's last digits (0.0014 with Clarabel 0.11.1, SciPy 1.17.1), so
+    # its margin is checked on a grid that knows nothing of the loop, for the gains it got.
     assert sets["paper"]["margins"]["disk_margin"] == pytest.approx(0.0020, rel=0.05)
-    assert sets["design"]["margins"]["disk_margin"] == pytest.approx(0.0015, rel=0.05)
+    design = sets["design"]["margins"]["disk_margin"]
+    assert design == pytest.approx(0.0015, rel=0.15)
+    ex = f18()
+    wide = np.unique(np.r_[np.geomspace(1e-3, 1e10, 16000), loop_shape_grid(ex.mrc)])
+    gains = Gains.from_json(sets["design"]["gains"])
+    truth = loop_response.loop_shape(ex.plant, ex.mrc, ex.eid, gains, omega=wide).disk_margin
+    assert design == pytest.approx(truth, rel=0.05)
     margin = sets["margin"]
     assert margin["margins"]["disk_margin"] >= 1.0  # the issue's target
     assert margin["stability"]["stable_for_all_delays"] is True

@@ -124,28 +124,34 @@ def _ms_matrix(cl, P, Q):
     return np.block([[top, off], [off.T, -Q]])
 
 
-def test_high_gain_riccati_design_is_certified_through_balancing(f18_example):
-    """wc = 2000, wo = 1e6: Clarabel fails on the raw mean-square LMI; the balanced one gives
-    a certificate that holds in the original coordinates, and SCS agrees on feasibility."""
-    import cvxpy as cp
+def test_high_gain_riccati_design_is_certified_through_balancing(f18_example, monkeypatch):
+    """wc = 2000, wo = 1e6: a certificate that holds in the original coordinates, also when
+    it has to come from the balanced LMI.
 
-    from eidmrc_toolbox.design import design_eid_mrc
-    from eidmrc_toolbox.design.mean_square import balancing_scaling, mean_square_lmi
+    Clarabel failed on this raw mean-square LMI when the test was written (2026-12-15);
+    Clarabel 0.11.1 solves it. So the fallback is exercised by refusing the raw attempt,
+    not by relying on a solver version.
+    """
+    from eidmrc_toolbox.design import design_eid_mrc, mean_square
+    from eidmrc_toolbox.design.certificate import AnalysisCertificate
+    from eidmrc_toolbox.design.mean_square import balancing_scaling
 
     ex = f18_example
-    res = design_eid_mrc(
-        ex.plant, ex.mrc, ex.eid, synthesis="riccati", bandwidth=2000.0, observer_speed=1e6
-    )
+    kw = dict(synthesis="riccati", bandwidth=2000.0, observer_speed=1e6)
+    res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, **kw)
+    assert res.success and res.verification.mean_square_certified
+    solve = mean_square._solve_analysis
+
+    def raw_fails(cl, options, t, solver):
+        if t is None:
+            return AnalysisCertificate(status="solver_error")
+        return solve(cl, options, t, solver)
+
+    monkeypatch.setattr(mean_square, "_solve_analysis", raw_fails)
+    res = design_eid_mrc(ex.plant, ex.mrc, ex.eid, **kw)
     assert res.success and res.verification.mean_square_certified
     assert res.certificate.status.endswith("(balanced)")
     cl = res.closed_loop
-    raw, _, _ = mean_square_lmi(cl)
-    try:
-        raw.solve(solver="CLARABEL")
-        raw_status = raw.status
-    except cp.error.SolverError:
-        raw_status = "solver_error"
-    assert raw_status not in ("optimal",)  # why the balancing is needed
     P, Q = res.certificate.P_bar, res.certificate.Q_m
     assert _scaled_max_eig(_ms_matrix(cl, P, Q)) < 0
     assert np.linalg.eigvalsh(P)[0] > 0 and np.linalg.eigvalsh(Q)[0] > 0

@@ -327,9 +327,15 @@ def test_f18_moments_before_the_delay_line_fills_match_the_moment_ode(dt, times,
         assert np.abs(z_mean).max() < 4.5 and np.abs(z_cov).max() < 4.5, (t, z_mean, z_cov)
 
 
-@pytest.mark.parametrize("dt", [1e-3, 1e-2])
+@pytest.mark.parametrize("dt", [1e-3, 2.5e-3])
 def test_large_noise_nonsquare_loop_moments_match_the_moment_ode(dt, moments):
-    """AS = 1.5 I on the n = 3, m = 1, q = 2 loop, before t = P = 1: all of x's moments."""
+    """AS = 1.5 I on the n = 3, m = 1, q = 2 loop, before t = P = 1: all of x's moments.
+
+    With this much multiplicative noise the frozen noise coefficient's weak
+    first-order bias is -1 % (dt = 1e-3) and -2.2 % (2.5e-3) of x2's variance,
+    about -0.3 and -0.6 standard errors at 6000 paths; at dt = 1e-2 it is
+    -9.4 % (next test), which 6000 paths resolve.
+    """
     sc, gains = three_state_case()
     sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, AS=1.5 * np.eye(3)))
     times = (0.3, 0.6, 0.98)
@@ -341,6 +347,32 @@ def test_large_noise_nonsquare_loop_moments_match_the_moment_ode(dt, moments):
         j = int(np.argmin(np.abs(res.t - t)))
         z_mean, z_cov = moments.moment_z_scores(res.x[j], m[:3], C[:3, :3])
         assert np.abs(z_mean).max() < 4.5 and np.abs(z_cov).max() < 4.5, (t, z_mean, z_cov)
+
+
+def test_large_noise_variance_bias_is_first_order_in_dt(moments):
+    """The documented weak order 1 with multiplicative noise: halving dt halves the bias.
+
+    n = 3 loop, AS = 1.5 I, t = 0.3, 400 000 paths. Measured: x2's variance
+    is 18.2 % low at dt = 0.02 and 9.4 % low at 0.01 (ratio 1.93); the
+    relative standard error of each is about 0.4 % of the variance (x2's
+    kurtosis is about 5), so the ratio is known to about 5 %. The mean of a
+    linear SDE is exact at any step.
+    """
+    sc, gains = three_state_case()
+    sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, AS=1.5 * np.eye(3)))
+    mean, cov = moments.exact_moments(eid_mrc_system(sc, gains), (0.3,))
+    errors = []
+    for dt in (0.02, 0.01):
+        res = simulate(
+            sc, gains, dt=dt, t_final=0.3, n_paths=400_000, seed=2, record_every=round(0.3 / dt)
+        )
+        x = res.x[-1]
+        z_mean, _ = moments.moment_z_scores(x, mean[0][:3], cov[0][:3, :3])
+        assert np.abs(z_mean).max() < 4.5, (dt, z_mean)
+        dev = x[:, 1] - mean[0][1]
+        errors.append(np.mean(dev * dev) / cov[0][1, 1] - 1.0)
+    assert errors[0] < errors[1] < 0.0, errors
+    assert 1.6 < errors[0] / errors[1] < 2.4, errors
 
 
 def test_non_integer_delay_steps_interpolate_the_delay_line():

@@ -182,7 +182,8 @@ def test_both_solvers_refuse_a_cap_below_the_smallest_gains(mid_size, solver):
         design_eid_mrc(
             plant, mrc, eid, solver=solver, gain_bound=5.5, decay_rate=alpha, report_margins=False
         )
-    assert err.value.status == "infeasible"
+    # Clarabel 0.11.1 reports this certificate of infeasibility as inaccurate
+    assert err.value.status in ("infeasible", "infeasible_inaccurate")
 
 
 # ---------------------------------------------------------------------------

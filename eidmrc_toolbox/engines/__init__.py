@@ -27,9 +27,9 @@ Engines
 ``"numba"``
     :mod:`~eidmrc_toolbox.engines.compiled`: the whole block as one compiled
     kernel (needs the ``fast`` extra, ``pip install eidmrc_toolbox[fast]``):
-    about 7x faster than the loop for one path; chunks of more than
-    :data:`~eidmrc_toolbox.engines.compiled.KERNEL_MAX_PATHS` paths use the
-    loop's ``dgemm``, faster there.
+    about 14x faster than the loop for one path. Chunks of many paths are
+    split over threads (:class:`PathThreads`, :func:`path_threads`); the
+    kernel releases the GIL.
 ``"auto"``
     The fastest engine available for the run (:func:`select_engine`): the
     compiled one when numba imports; else scan for chunks of up to
@@ -38,13 +38,30 @@ Engines
 
 from __future__ import annotations
 
+import functools
+import os
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["ENGINES", "BlockAdvance", "check_engine", "select_engine"]
+__all__ = [
+    "ENGINES",
+    "MIN_PATHS_PER_THREAD",
+    "BlockAdvance",
+    "PathThreads",
+    "check_engine",
+    "compiled_available",
+    "path_threads",
+    "select_engine",
+]
+
+#: Fewest paths a thread gets: below this a block's work is shorter than
+#: handing it to a thread (measured on F-18: 128 paths x 49 steps take 0.2 ms).
+MIN_PATHS_PER_THREAD = 128
+_ALIGN = 8  # range bounds are multiples of this: each thread writes whole cache lines
 
 #: ``advance(Z, W, eta, b, N, cols, rank)``; ``eta`` is ``None`` without noise.
 BlockAdvance = Callable[[np.ndarray, np.ndarray, "np.ndarray | None", int, int, slice, int], None]
@@ -52,13 +69,93 @@ BlockAdvance = Callable[[np.ndarray, np.ndarray, "np.ndarray | None", int, int, 
 ENGINES = ("auto", "loop", "scan", "numba")
 
 
-def _compiled_engine() -> BlockAdvance | None:
+def _compiled_engine() -> Callable[..., None] | None:
     """The numba kernel, or ``None`` when numba is not installed (imported lazily)."""
     try:
         from .compiled import advance_block
     except ImportError:
         return None
     return advance_block
+
+
+def compiled_available(engine: str) -> bool:
+    """Whether ``engine`` resolves to the compiled kernel (numba installed and wanted).
+
+    Parameters
+    ----------
+    engine : str
+        One of :data:`ENGINES`.
+
+    Returns
+    -------
+    bool
+        ``True`` for ``"auto"`` or ``"numba"`` when numba imports.
+    """
+    return engine in ("auto", "numba") and _compiled_engine() is not None
+
+
+def path_threads(n_paths: int) -> int:
+    """Threads the compiled engine uses for a chunk of ``n_paths`` paths.
+
+    One per usable CPU (``os.sched_getaffinity``), at most ``OMP_NUM_THREADS``
+    when that is set (Dask workers and batch schedulers set it to share a
+    machine), and at least :data:`MIN_PATHS_PER_THREAD` paths each. The
+    threads change no result: every path is computed alone, in the same order.
+
+    Parameters
+    ----------
+    n_paths : int
+        Paths of the chunk.
+
+    Returns
+    -------
+    int
+        At least 1.
+    """
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    limit = os.environ.get("OMP_NUM_THREADS", "")
+    if limit.isdigit() and int(limit) > 0:
+        cpus = min(cpus or 1, int(limit))
+    return max(1, min(cpus or 1, n_paths // MIN_PATHS_PER_THREAD))
+
+
+class PathThreads:
+    """Runs ``task(p0, p1)`` over contiguous ranges of a chunk's paths on threads.
+
+    The calling thread takes the first range, a pool the others; a call
+    returns when all are done and re-raises the first error. Close it (or use
+    it as a context manager) to stop the pool.
+
+    Parameters
+    ----------
+    n_paths : int
+        Paths of the chunk.
+    threads : int
+        Number of ranges (and threads, the caller's included), at least 2.
+    """
+
+    def __init__(self, n_paths: int, threads: int):
+        edges = [round(i * n_paths / threads / _ALIGN) * _ALIGN for i in range(threads)]
+        self.ranges = list(zip(edges, [*edges[1:], n_paths], strict=True))
+        self._pool = ThreadPoolExecutor(threads - 1, thread_name_prefix="eidmrc-paths")
+
+    def __call__(self, task: Callable[[int, int], None]) -> None:
+        futures = [self._pool.submit(task, p0, p1) for p0, p1 in self.ranges[1:]]
+        try:
+            task(*self.ranges[0])
+        finally:
+            for f in futures:
+                f.result()
+
+    def close(self) -> None:
+        """Stop the pool's threads."""
+        self._pool.shutdown(wait=True)
+
+    def __enter__(self) -> PathThreads:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def check_engine(engine: str) -> str:
@@ -84,7 +181,7 @@ def check_engine(engine: str) -> str:
     return engine
 
 
-def select_engine(engine: str, n_paths: int) -> BlockAdvance:
+def select_engine(engine: str, n_paths: int, threads: PathThreads | None = None) -> BlockAdvance:
     """The block-advance function of ``engine`` for a chunk of ``n_paths`` paths.
 
     Parameters
@@ -93,6 +190,9 @@ def select_engine(engine: str, n_paths: int) -> BlockAdvance:
         One of :data:`ENGINES`; ``"auto"`` picks the fastest available.
     n_paths : int
         Paths integrated together.
+    threads : PathThreads, optional
+        Threads that share the chunk's paths (compiled engine only; the
+        NumPy engines ignore it).
 
     Returns
     -------
@@ -108,7 +208,9 @@ def select_engine(engine: str, n_paths: int) -> BlockAdvance:
     if engine in ("auto", "numba"):
         compiled = _compiled_engine()
         if compiled is not None:
-            return compiled
+            if threads is None:
+                return compiled
+            return functools.partial(compiled, threads=threads)
         if engine == "numba":
             raise InputError(
                 "engine='numba' needs numba: install the fast extra "

@@ -16,15 +16,17 @@ do not grow. Measured on the F-18 loop with the paper's gains, one path, 60 s
 at ``dt = 1e-4`` (600 000 steps, ramps and delay line active): states differ
 by at most 8e-14 of their largest magnitude (x: 6e-15), outputs likewise.
 Documented bound, checked by ``tests/test_engine_compiled.py``: ``1e-12``
-of the largest magnitude for the states, ``1e-10`` for outputs that are
-differences of large terms (``w_hat``). Compiled with ``fastmath`` off, so no
+of the largest magnitude for the plant and observer states, ``1e-10`` for
+outputs that are differences of large terms (``w_hat``) and for the EID
+filter state, which filters ``w_hat``. Compiled with ``fastmath`` off, so no
 reassociation or fused multiply-add changes the arithmetic; the sum order
-does not depend on the number of paths, so a path's states are bitwise the
-same whichever chunk (of up to :data:`KERNEL_MAX_PATHS` paths) it is in.
+depends neither on the number of paths nor on the threads, so a path's
+states are bitwise the same whichever chunk it is in and whichever thread
+advances it.
 
-Chunks wider than :data:`KERNEL_MAX_PATHS` paths go to the loop engine's
-``dgemm``: measured on F-18, it is faster there, and its interpreter cost
-per step is shared by the paths.
+Chunks of many paths are split into contiguous ranges, one per thread
+(:class:`~eidmrc_toolbox.engines.PathThreads`): the kernel releases the GIL,
+and each range is a separate call on the same arrays.
 
 numba is imported only when this module is, which happens when the engine is
 first selected (``import eidmrc_toolbox`` does not import it). The kernel is
@@ -34,17 +36,15 @@ load it instead of compiling.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numba import njit, uint64
 
-from .loop import advance_block as _loop_advance
+if TYPE_CHECKING:
+    from . import PathThreads
 
-__all__ = ["KERNEL_MAX_PATHS", "advance_block"]
-
-#: Widest chunk the kernel advances; wider chunks use the loop engine's BLAS
-#: ``dgemm`` per step, faster there (measured crossover 128-256 paths on F-18)
-#: while the interpreter's cost per step is shared by many paths.
-KERNEL_MAX_PATHS = 128
+__all__ = ["advance_block"]
 
 _TILE = 128  # paths per tile: a tile of a slot (K x 128 floats) stays in L1/L2
 
@@ -81,15 +81,14 @@ def _advance_one(Z, W, eta, b, N, c0, nc, rank):  # pragma: no cover - compiled
 
 
 @njit(cache=True, fastmath=False, nogil=True)
-def _advance_many(Z, W, eta, b, N, c0, nc, rank):  # pragma: no cover - compiled
-    """Several paths: each output row accumulated over ``k``, vectorised over a tile of paths."""
+def _advance_many(Z, W, eta, b, N, c0, nc, rank, first, last):  # pragma: no cover - compiled
+    """Paths ``first .. last-1``: each output row accumulated over ``k``, vectorised over tiles."""
     K = Z.shape[1]
-    n_paths = Z.shape[2]
     for s in range(b):
         Zs, Zn = Z[s], Z[s + 1]
-        for t0 in range(0, n_paths, _TILE):
+        for t0 in range(first, last, _TILE):
             # unsigned bounds: the indices need no negative-index wrapping, so the loops vectorise
-            p0, p1 = uint64(t0), uint64(min(t0 + _TILE, n_paths))
+            p0, p1 = uint64(t0), uint64(min(t0 + _TILE, last))
             for j in range(rank):
                 for c in range(nc):
                     row = N + j * nc + c
@@ -99,14 +98,31 @@ def _advance_many(Z, W, eta, b, N, c0, nc, rank):  # pragma: no cover - compiled
                 w = W[s, i, 0]
                 for p in range(p0, p1):
                     Zn[i, p] = w * Zs[0, p]
-                for k in range(1, K):
+                # four terms per pass, added left to right: the rounding of the
+                # one-at-a-time sum, with a quarter of the loads and stores of Zn
+                k = 1
+                while k + 4 <= K:
+                    w0, w1, w2, w3 = W[s, i, k], W[s, i, k + 1], W[s, i, k + 2], W[s, i, k + 3]
+                    z0, z1, z2, z3 = Zs[k], Zs[k + 1], Zs[k + 2], Zs[k + 3]
+                    for p in range(p0, p1):
+                        Zn[i, p] = Zn[i, p] + w0 * z0[p] + w1 * z1[p] + w2 * z2[p] + w3 * z3[p]
+                    k += 4
+                while k < K:
                     w = W[s, i, k]
                     for p in range(p0, p1):
                         Zn[i, p] += w * Zs[k, p]
+                    k += 1
 
 
 def advance_block(
-    Z: np.ndarray, W: np.ndarray, eta: np.ndarray | None, b: int, N: int, cols: slice, rank: int
+    Z: np.ndarray,
+    W: np.ndarray,
+    eta: np.ndarray | None,
+    b: int,
+    N: int,
+    cols: slice,
+    rank: int,
+    threads: PathThreads | None = None,
 ) -> None:
     """Advance ``b`` steps: ``Z[s+1, :N] = W[s] @ Z[s]`` (see :mod:`eidmrc_toolbox.engines`).
 
@@ -127,16 +143,19 @@ def advance_block(
         Columns of the state that the noise multiplies.
     rank : int
         Normals per step and path.
+    threads : PathThreads, optional
+        Threads that share the paths; ``None`` advances them in this thread.
     """
     nc = cols.stop - cols.start
     n_paths = Z.shape[2]
-    if n_paths > KERNEL_MAX_PATHS:  # BLAS is faster there and the interpreter cost is shared
-        _loop_advance(Z, W, eta, b, N, cols, rank)
-        return
     if eta is None or rank * nc == 0:
         eta, rank = _NO_NOISE, 0
-    kernel = _advance_one if n_paths == 1 else _advance_many
-    kernel(Z, W, eta, b, N, cols.start, nc, rank)
+    if n_paths == 1:
+        _advance_one(Z, W, eta, b, N, cols.start, nc, rank)
+    elif threads is None:
+        _advance_many(Z, W, eta, b, N, cols.start, nc, rank, 0, n_paths)
+    else:
+        threads(lambda p0, p1: _advance_many(Z, W, eta, b, N, cols.start, nc, rank, p0, p1))
 
 
 _NO_NOISE = np.zeros((0, 0, 0))

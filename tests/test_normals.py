@@ -1,0 +1,178 @@
+"""The per-path normals: NumPy's bit generators, exact tables, two equal samplers, statistics."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate, special, stats
+
+from eidmrc_toolbox import normals
+from eidmrc_toolbox.normals import PathNormals, philox4x64, sfc64_states, ziggurat_tables
+from eidmrc_toolbox.seeding import PathSeeds
+
+
+def seeds(n, entropy=11):
+    return [np.random.SeedSequence(entropy, spawn_key=(i,)) for i in range(n)]
+
+
+@pytest.fixture(scope="module")
+def compiled_sampler():
+    """Skip without numba (the NumPy sampler is tested either way)."""
+    pytest.importorskip("numba")
+
+
+def test_layers_have_equal_area_and_the_top_one_closes():
+    """Each layer's area from the exact density; the base layer's tail by quadrature."""
+    z = ziggurat_tables()
+    x, f = z.edges, lambda t: math.exp(-0.5 * t * t)
+    tail, _ = integrate.quad(f, z.r, np.inf, epsabs=1e-15, epsrel=1e-14)
+    assert z.area == pytest.approx(z.r * f(z.r) + tail, rel=1e-12)
+    assert x[0] * f(z.r) == pytest.approx(z.area, rel=1e-13)  # base layer: rectangle + tail
+    tops = [1.0] + [f(t) for t in x[1:-1]]  # layer i spans y in [f(x_i), f(x_{i-1})], f(x_0) := 1
+    for i in range(1, normals.LAYERS):
+        assert x[i] * (tops[i - 1] - f(x[i])) == pytest.approx(z.area, rel=1e-11), i
+    assert z.r == pytest.approx(3.6541528853610088, rel=1e-14)  # Marsaglia and Tsang's value
+    # fast acceptance: a candidate below k[i] lies left of the layer above's edge
+    scale = 2.0**52
+    assert np.all(z.k[2:] / scale <= x[1:-1] / x[2:]) and z.k[1] == 0
+    assert z.k[0] / scale <= z.r / x[0]
+
+
+def test_philox_is_numpys_philox():
+    rng = np.random.default_rng(3)
+    key = rng.integers(0, 2**64, size=(5, 2), dtype=np.uint64)
+    ctr = rng.integers(1, 2**63, size=(5, 4), dtype=np.uint64)
+    ours = philox4x64(ctr, key)
+    for k, c, row in zip(key, ctr, ours, strict=True):
+        ref = np.random.Philox(key=k, counter=c - np.array([1, 0, 0, 0], np.uint64)).random_raw(4)
+        assert np.array_equal(row, ref)
+
+
+def test_sfc64_seeding_is_numpys():
+    s = seeds(20)
+    words = np.array([q.generate_state(3, np.uint64) for q in s])
+    states = sfc64_states(words)
+    for q, st in zip(s, states, strict=True):
+        assert np.array_equal(st, np.random.SFC64(q).state["state"]["state"])
+
+
+def fast_path_reference(raw):
+    """The ziggurat's fast path written out from the module docstring, on NumPy's raw bits."""
+    z = ziggurat_tables()
+    layer = (raw & np.uint64(255)).astype(np.int64)
+    a = raw >> np.uint64(12)
+    x = a.astype(np.float64) * z.w[layer]
+    x[((raw >> np.uint64(8)) & np.uint64(1)) == 1] *= -1.0
+    return x, a < z.k[layer], layer
+
+
+def test_fast_path_uses_numpys_sfc64_bits():
+    s = seeds(3)
+    n = PathNormals(s, 2)
+    out = np.empty((5000, 2, 3))
+    n.take(out)
+    for p, q in enumerate(s):
+        raw = np.random.SFC64(q).random_raw(10000)
+        x, ok, _ = fast_path_reference(raw)
+        got = out[:, :, p].ravel()
+        assert np.array_equal(got[ok], x[ok])
+        assert ok.mean() == pytest.approx(0.985, abs=0.01) and not ok.all()
+
+
+@pytest.mark.parametrize("threads", [None, 2])
+def test_compiled_and_numpy_samplers_agree_bit_for_bit(compiled_sampler, threads):
+    """2.4e6 normals with and without threads; then blocks of odd sizes."""
+    s = seeds(300, entropy=2024)
+    pool = None
+    if threads:
+        from eidmrc_toolbox.engines import PathThreads
+
+        pool = PathThreads(300, threads)
+    a, b = PathNormals(s, 4), PathNormals(s, 4, compiled=True, threads=pool)
+    oa, ob = np.empty((2000, 4, 300)), np.empty((2000, 4, 300))
+    a.take(oa)
+    b.take(ob)
+    if pool is not None:
+        pool.close()
+    assert np.array_equal(oa.view(np.uint64), ob.view(np.uint64))  # -0.0 and 0.0 told apart
+    assert (np.abs(oa) > ziggurat_tables().r).sum() > 300  # tail draws (expected about 640)
+    # blocks of odd sizes continue the same streams
+    a2, b2 = PathNormals(s[:7], 3), PathNormals(s[:7], 3, compiled=True)
+    pieces_a, pieces_b = [], []
+    for steps in (1, 5, 2, 13):
+        pa, pb = np.empty((steps, 3, 7)), np.empty((steps, 3, 7))
+        a2.take(pa)
+        b2.take(pb)
+        pieces_a.append(pa)
+        pieces_b.append(pb)
+    whole = np.empty((21, 3, 7))
+    PathNormals(s[:7], 3).take(whole)
+    assert np.array_equal(np.concatenate(pieces_a), whole)
+    assert np.array_equal(np.concatenate(pieces_b), whole)
+
+
+def test_slow_path_cases_agree_bit_for_bit(compiled_sampler):
+    """Every candidate that misses the fast path, both samplers, counted by case."""
+    s = seeds(40, entropy=99)
+    a, b = PathNormals(s, 1), PathNormals(s, 1, compiled=True)
+    oa, ob = np.empty((50_000, 1, 40)), np.empty((50_000, 1, 40))
+    a.take(oa)
+    b.take(ob)
+    assert np.array_equal(oa, ob)
+    raw = np.stack([np.random.SFC64(q).random_raw(50_000) for q in s])
+    x, ok, layer = fast_path_reference(raw)
+    slow = ~ok
+    assert slow.sum() > 20_000
+    assert (slow & (layer == 0)).sum() > 50  # tail
+    got = oa[:, 0, :].T
+    # refused wedges: the returned value differs from the first candidate
+    assert (slow & (layer > 0) & (got != x)).sum() > 100
+    assert (slow & (layer > 0) & (got == x)).sum() > 100  # accepted wedges
+
+
+def test_chunks_and_seed_ranges_give_each_path_its_own_stream():
+    ps = PathSeeds(5, (), 0, 30)
+    whole = np.empty((10, 2, 30))
+    PathNormals(ps, 2).take(whole)
+    part = np.empty((10, 2, 10))
+    PathNormals(PathSeeds(5, (), 10, 20), 2).take(part)
+    assert np.array_equal(whole[:, :, 10:20], part)
+    listed = np.empty((10, 2, 30))
+    PathNormals(list(ps), 2).take(listed)
+    assert np.array_equal(whole, listed)
+
+
+def test_normals_are_standard_normal():
+    """2e6 draws, fixed seed: moments, KS, fine-binned chi-square and tails, honest z-scores."""
+    out = np.empty((100_000, 4, 5))
+    PathNormals(seeds(5, entropy=7), 4).take(out)
+    a = out.ravel()
+    n = a.size
+    assert abs(a.mean()) * math.sqrt(n) < 4.5
+    assert abs(a.var() - 1.0) / math.sqrt(2.0 / n) < 4.5
+    assert abs(np.mean(a**4) - 3.0) / math.sqrt(96.0 / n) < 4.5
+    assert stats.kstest(a, "norm").pvalue > 1e-4
+    edges = np.concatenate([np.linspace(0.0, 4.0, 801), [np.inf]])
+    counts, _ = np.histogram(np.abs(a), edges)
+    p = np.diff(special.erf(edges / math.sqrt(2.0)))
+    chi2 = np.sum((counts - n * p) ** 2 / (n * p))
+    assert stats.chi2.sf(chi2, len(p) - 1) > 1e-4
+    for level in (ziggurat_tables().r, 4.0, 4.5):
+        q = math.erfc(level / math.sqrt(2.0))
+        k = np.sum(np.abs(a) > level)
+        assert abs(k - n * q) / math.sqrt(n * q * (1 - q)) < 4.5, level
+
+
+def test_normals_are_uncorrelated_across_draws_steps_and_paths():
+    out = np.empty((200_000, 4, 3))
+    PathNormals(seeds(3, entropy=8), 4).take(out)
+    pairs = [
+        (out[:, 0, 0], out[:, 1, 0]),  # two normals of one step
+        (out[:, 0, 0], out[:, 3, 0]),
+        (out[1:, 0, 0], out[:-1, 3, 0]),  # consecutive steps
+        (out[:, 0, 0], out[:, 0, 1]),  # two paths
+        (out[:, 2, 1], out[:, 2, 2]),
+    ]
+    for u, v in pairs:
+        assert abs(np.corrcoef(u, v)[0, 1]) * math.sqrt(u.size) < 4.5
+        assert abs(np.corrcoef(u * u, v * v)[0, 1]) * math.sqrt(u.size) < 4.5
