@@ -124,6 +124,7 @@ __all__ = [
 METHODS = ("exponential", "exponential-euler", "euler")
 _BLOCK_ELEMENTS = 1 << 20  # 8 MB of float64 per block of step slots (cache-sized)
 _STEP_MATRIX_ELEMENTS = 1 << 17  # 1 MB of step matrices per block: read every step, keep in L2
+_INPUT_STEPS = 4096  # steps of inputs evaluated together (blocks of many paths are short)
 _INTEGER_TOL = 1e-9
 _RANK_TOL = 1e-13  # eigenvalues of the noise covariance below this x the largest are rounding
 _DOUBLING_NORM = 0.25  # ||A|| h at which Van Loan's exponential starts the doublings
@@ -593,6 +594,39 @@ def _rows_times(a: np.ndarray, m: np.ndarray, out: np.ndarray) -> np.ndarray:
         return np.matmul(a, m, out=out)
 
 
+class _HeldInputs:
+    """The inputs ``g(t_n)`` and the held-input terms ``c_n`` of the steps, by stretches.
+
+    ``c_n = G0 g(t_n+) + G1 g(t_{n+1}-)``: the first-order hold between the
+    one-sided limits. Evaluated for :data:`_INPUT_STEPS` steps (or a block, if
+    longer) at a time, so a block of few steps (many paths) does not pay the
+    signals' Python overhead on its own; every value is computed elementwise,
+    the same whatever the stretch.
+    """
+
+    def __init__(self, system: LinearDelaySDE, disc: Discretisation, n_steps: int, block: int):
+        self.signal, self.dt, self.n_steps = system.inputs, disc.dt, n_steps
+        self.G0T, self.G1T = disc.G0.T, disc.G1.T
+        self.length = max(block, _INPUT_STEPS)
+        self.start, self.stop = 0, -1  # the cached steps [start, stop)
+
+    def block(self, n0: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(t, g, c)`` of steps ``n0 .. n0+b``: ``t``, ``g`` at b+1 points, ``c`` at b."""
+        if not (self.start <= n0 and n0 + b <= self.stop):
+            self._evaluate(n0, min(self.length, self.n_steps - n0))
+        k = n0 - self.start
+        return self.t[k : k + b + 1], self.g[k : k + b + 1], self.c[k : k + b]
+
+    def _evaluate(self, n0: int, length: int) -> None:
+        t = (n0 + np.arange(length + 1)) * self.dt
+        right = evaluate_limit(self.signal, t, "right")
+        left = evaluate_limit(self.signal, t, "left")
+        self.g = _values_from_limits(self.signal, t, left, right)
+        self.c = _rows_times(right[:-1], self.G0T, np.empty((length, self.G0T.shape[1])))
+        self.c += _rows_times(left[1:], self.G1T, np.empty_like(self.c))
+        self.t, self.start, self.stop = t, n0, n0 + length
+
+
 def _values_from_limits(
     signal: Signal, t: np.ndarray, left: np.ndarray, right: np.ndarray
 ) -> np.ndarray:
@@ -714,7 +748,7 @@ def _advance_blocks(
     delay: _DelayLine | None,
 ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
     """The block loop of :func:`integrate_blocks` (which owns the threads)."""
-    n_paths, N, dt = len(seeds), system.order, disc.dt
+    n_paths, N = len(seeds), system.order
     cols, rank, nw = disc.noise_cols, disc.noise_rank, disc.noise_rows
     K = N + nw + 1 + (0 if delay is None else delay.rows)
     Z = np.zeros((block + 1, K, n_paths))
@@ -739,9 +773,7 @@ def _advance_blocks(
     if nw:
         noise = PathNormals(seeds, rank, compiled=compiled, threads=threads)
         eta = np.empty((block, rank, n_paths))
-    G0T, G1T = disc.G0.T, disc.G1.T
-    held = np.empty((block, N))  # c_s: the held inputs' contribution of each step
-    held_end = np.empty((block, N))
+    inputs = _HeldInputs(system, disc, n_steps, block)
     nl = system.nonlinearity
     if nl is not None:
         assert system.Bh is not None and disc.H0 is not None
@@ -753,14 +785,7 @@ def _advance_blocks(
         advance = select_engine(engine, n_paths, threads)
     for n0 in range(0, n_steps, block):
         b = min(block, n_steps - n0)
-        t = (n0 + np.arange(b + 1)) * dt
-        # first-order hold between the one-sided limits g(t_n+) and g(t_n+1-)
-        g_right = evaluate_limit(system.inputs, t, "right")
-        g_left = evaluate_limit(system.inputs, t, "left")
-        g = _values_from_limits(system.inputs, t, g_left, g_right)
-        _rows_times(g_right[:-1], G0T, held[:b])
-        _rows_times(g_left[1:], G1T, held_end[:b])
-        held[:b] += held_end[:b]
+        t, g, held = inputs.block(n0, b)
         if delay is not None:
             delay.fill(n0, b, Z[:b, N + nw + 1 :])
         if eta is not None:

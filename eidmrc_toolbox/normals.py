@@ -80,6 +80,8 @@ _U53 = 2.0**-53
 _EXP52 = _U64(0x4330000000000000)  # the bits of 2^52: (2^52 | a) as a double is 2^52 + a
 _TWO52 = 2.0**52
 _SIGN = _U64(1 << 63)
+_RAW_WORDS = 4096  # raw bits read ahead per path (NumPy sampler)
+_RAW_ELEMENTS = 1 << 21  # at most this many buffered over a chunk's paths (16 MB)
 
 
 @dataclass(frozen=True)
@@ -231,6 +233,35 @@ def sfc64_states(words: np.ndarray) -> np.ndarray:
         b = c + (c << _U64(3))
         c = ((c << _U64(24)) | (c >> _U64(40))) + u
     return np.stack([a, b, c, w], axis=1)
+
+
+class _RawBits:
+    """Each path's SFC64 stream (NumPy's own generator), read ahead in long runs.
+
+    A ``random_raw`` call costs about a microsecond besides its bits, as much
+    as 200 bits: a block of many paths and few steps would pay it per path
+    and block, so each path's next bits are drawn :data:`_RAW_WORDS` at a time.
+    """
+
+    def __init__(self, words: np.ndarray):
+        self.streams = [np.random.SFC64(_Words(w)) for w in words]  # type: ignore[arg-type]
+        self.length = max(1, min(_RAW_WORDS, _RAW_ELEMENTS // max(1, len(self.streams))))
+        self.buf = np.empty((len(self.streams), 0), dtype=np.uint64)
+        self.pos = 0
+
+    def take(self, out: np.ndarray) -> None:
+        """Fill ``out`` (paths, count) with every path's next ``count`` bits."""
+        count = out.shape[1]
+        left = self.buf.shape[1] - self.pos
+        if left < count:
+            fresh = max(self.length, count) - left
+            buf = np.empty((len(self.streams), left + fresh), dtype=np.uint64)
+            buf[:, :left] = self.buf[:, self.pos :]
+            for row, stream in zip(buf, self.streams, strict=True):
+                row[left:] = stream.random_raw(fresh)
+            self.buf, self.pos = buf, 0
+        out[:] = self.buf[:, self.pos : self.pos + count]
+        self.pos += count
 
 
 class _Words(ISeedSequence):
@@ -391,7 +422,7 @@ class PathNormals:
             self._threads = threads
         else:
             # NumPy takes any ISeedSequence; its stubs name only SeedSequence
-            self._streams = [np.random.SFC64(_Words(w)) for w in words]  # type: ignore[arg-type]
+            self._bits = _RawBits(words)
             self._scratch = _Scratch()
 
     def take(self, out: np.ndarray) -> None:
@@ -412,8 +443,7 @@ class PathNormals:
             return
         z = ziggurat_tables()
         u = self._scratch.views((n_paths, count))[0]
-        for row, stream in zip(u, self._streams, strict=True):
-            row[:] = stream.random_raw(count)
+        self._bits.take(u)
         values, layer, ok = _fast_path(u, z, self._scratch)
         rejected = np.flatnonzero(~ok.ravel())
         if rejected.size:

@@ -188,7 +188,9 @@ def test_path_threads_cover_the_paths_and_report_errors():
 
     with PathThreads(1003, 3) as threads:
         assert threads.ranges[0][0] == 0 and threads.ranges[-1][1] == 1003
-        assert all(a[1] == b[0] for a, b in zip(threads.ranges, threads.ranges[1:]))
+        assert all(
+            a[1] == b[0] for a, b in zip(threads.ranges[:-1], threads.ranges[1:], strict=True)
+        )
         assert all(p0 % 8 == 0 for p0, _ in threads.ranges)
         seen = np.zeros(1003, dtype=int)
 

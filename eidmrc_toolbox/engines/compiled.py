@@ -2,10 +2,12 @@
 
 The kernel evaluates the contract of :mod:`eidmrc_toolbox.engines` for any
 state dimension, slot size, noise rank and number of paths: per step, the
-noise products ``Z[s, N + j w + c] = Z[s, cols][c] η[s, j]``, then
+noise products ``Z[s, cols][c] η[s, j]``, then
 ``Z[s+1, i] = Σ_k W[s, i, k] Z[s, k]`` summed in the order ``k = 0 .. K-1``
-for every path (one path: four rows' sums interleaved; several: vectorised
-over tiles of paths). The whole block runs without returning to Python,
+for every path (one path: four rows' sums interleaved, the products written
+to the slot; several: vectorised over tiles of paths, four terms per pass,
+the products in a tile-sized scratch, so the slot's noise rows stay
+unwritten). The whole block runs without returning to Python,
 which is what a single path needs (the NumPy loop engine spends about 3 us
 of interpreter time per step).
 
@@ -82,36 +84,70 @@ def _advance_one(Z, W, eta, b, N, c0, nc, rank):  # pragma: no cover - compiled
 
 @njit(cache=True, fastmath=False, nogil=True)
 def _advance_many(Z, W, eta, b, N, c0, nc, rank, first, last):  # pragma: no cover - compiled
-    """Paths ``first .. last-1``: each output row accumulated over ``k``, vectorised over tiles."""
+    """Paths ``first .. last-1``: each output row accumulated over ``k``, vectorised over tiles.
+
+    The sum runs over ``k = 0 .. K-1`` left to right, four terms per pass (the
+    rounding of one term at a time, with a quarter of the loads and stores of
+    the output row). The noise products go to a tile-sized scratch instead of
+    the slot, and the row of ones adds its weight: the slot's memory traffic
+    is what a step of many paths waits for.
+    """
     K = Z.shape[1]
+    nw = rank * nc
+    scratch = np.empty((max(nw, 1), _TILE))
     for s in range(b):
         Zs, Zn = Z[s], Z[s + 1]
         for t0 in range(first, last, _TILE):
             # unsigned bounds: the indices need no negative-index wrapping, so the loops vectorise
             p0, p1 = uint64(t0), uint64(min(t0 + _TILE, last))
+            width = p1 - p0
             for j in range(rank):
+                e = eta[s, j]
                 for c in range(nc):
-                    row = N + j * nc + c
-                    for p in range(p0, p1):
-                        Zs[row, p] = Zs[c0 + c, p] * eta[s, j, p]
+                    zc, sc = Zs[c0 + c], scratch[j * nc + c]
+                    for q in range(width):
+                        sc[q] = zc[p0 + q] * e[p0 + q]
             for i in range(N):
-                w = W[s, i, 0]
+                acc, w = Zn[i], W[s, i]
+                z = Zs[0]
                 for p in range(p0, p1):
-                    Zn[i, p] = w * Zs[0, p]
-                # four terms per pass, added left to right: the rounding of the
-                # one-at-a-time sum, with a quarter of the loads and stores of Zn
-                k = 1
-                while k + 4 <= K:
-                    w0, w1, w2, w3 = W[s, i, k], W[s, i, k + 1], W[s, i, k + 2], W[s, i, k + 3]
-                    z0, z1, z2, z3 = Zs[k], Zs[k + 1], Zs[k + 2], Zs[k + 3]
-                    for p in range(p0, p1):
-                        Zn[i, p] = Zn[i, p] + w0 * z0[p] + w1 * z1[p] + w2 * z2[p] + w3 * z3[p]
+                    acc[p] = w[0] * z[p]
+                _add_rows(acc, w, Zs, 1, N, p0, p1)
+                # the noise products, from the scratch tile (its column q is path p0 + q)
+                k = 0
+                while k + 4 <= nw:
+                    w0, w1, w2, w3 = w[N + k], w[N + k + 1], w[N + k + 2], w[N + k + 3]
+                    z0, z1, z2, z3 = scratch[k], scratch[k + 1], scratch[k + 2], scratch[k + 3]
+                    for q in range(width):
+                        p = p0 + q
+                        acc[p] = acc[p] + w0 * z0[q] + w1 * z1[q] + w2 * z2[q] + w3 * z3[q]
                     k += 4
-                while k < K:
-                    w = W[s, i, k]
-                    for p in range(p0, p1):
-                        Zn[i, p] += w * Zs[k, p]
+                while k < nw:
+                    w0, z0 = w[N + k], scratch[k]
+                    for q in range(width):
+                        acc[p0 + q] += w0 * z0[q]
                     k += 1
+                w0 = w[N + nw]  # the row of ones: w0 * 1.0 is w0
+                for p in range(p0, p1):
+                    acc[p] += w0
+                _add_rows(acc, w, Zs, N + nw + 1, K, p0, p1)
+
+
+@njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _add_rows(acc, w, Zs, k0, k1, p0, p1):  # pragma: no cover - compiled
+    """``acc[p] += w[k] Zs[k, p]`` for ``k = k0 .. k1-1`` in order, four terms per pass."""
+    k = k0
+    while k + 4 <= k1:
+        w0, w1, w2, w3 = w[k], w[k + 1], w[k + 2], w[k + 3]
+        z0, z1, z2, z3 = Zs[k], Zs[k + 1], Zs[k + 2], Zs[k + 3]
+        for p in range(p0, p1):
+            acc[p] = acc[p] + w0 * z0[p] + w1 * z1[p] + w2 * z2[p] + w3 * z3[p]
+        k += 4
+    while k < k1:
+        w0, z0 = w[k], Zs[k]
+        for p in range(p0, p1):
+            acc[p] += w0 * z0[p]
+        k += 1
 
 
 def advance_block(
