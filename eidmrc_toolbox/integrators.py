@@ -108,7 +108,7 @@ from .errors import DimensionError, InputError, StepSizeWarning
 from .normals import PathNormals
 from .plant import LinearStateCoupling
 from .seeding import PathSeeds
-from .signals import Signal, evaluate, evaluate_limit
+from .signals import Signal, evaluate, evaluate_limits
 
 __all__ = [
     "METHODS",
@@ -619,8 +619,7 @@ class _HeldInputs:
 
     def _evaluate(self, n0: int, length: int) -> None:
         t = (n0 + np.arange(length + 1)) * self.dt
-        right = evaluate_limit(self.signal, t, "right")
-        left = evaluate_limit(self.signal, t, "left")
+        left, right = evaluate_limits(self.signal, t)
         self.g = _values_from_limits(self.signal, t, left, right)
         self.c = _rows_times(right[:-1], self.G0T, np.empty((length, self.G0T.shape[1])))
         self.c += _rows_times(left[1:], self.G1T, np.empty_like(self.c))

@@ -30,6 +30,7 @@ __all__ = [
     "as_signal",
     "evaluate",
     "evaluate_limit",
+    "evaluate_limits",
 ]
 
 
@@ -51,6 +52,17 @@ class Signal:
 
     def _evaluate_right(self, t: np.ndarray) -> np.ndarray:  # g(t+)
         return self._evaluate(t)
+
+    def _evaluate_limits(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(g(t-), g(t+))``; one evaluation for a signal without jumps."""
+        cls = type(self)
+        if (
+            cls._evaluate_left is Signal._evaluate_left
+            and cls._evaluate_right is Signal._evaluate_right
+        ):
+            values = self._evaluate(t)
+            return values, values
+        return self._evaluate_left(t), self._evaluate_right(t)
 
 
 def _times(t) -> np.ndarray:
@@ -256,6 +268,10 @@ class Stack(Signal):
     def _evaluate_right(self, t):
         return np.hstack([c._evaluate_right(t) for c in self.channels])
 
+    def _evaluate_limits(self, t):
+        limits = [c._evaluate_limits(t) for c in self.channels]
+        return np.hstack([lo for lo, _ in limits]), np.hstack([hi for _, hi in limits])
+
 
 @dataclass(frozen=True, eq=False)
 class _Callable(Signal):
@@ -375,6 +391,30 @@ def evaluate(signal: Signal, timepts) -> np.ndarray:
     """
     t = _times(timepts).reshape(-1)
     return signal._evaluate(t)
+
+
+def evaluate_limits(signal: Signal, timepts) -> tuple[np.ndarray, np.ndarray]:
+    """Both one-sided limits ``(g(t-), g(t+))`` on ``timepts``, each channel evaluated once
+    where it has no jumps.
+
+    Parameters
+    ----------
+    signal : Signal
+        The signal to evaluate.
+    timepts : array_like
+        Times (s), flattened to (N,).
+
+    Returns
+    -------
+    left, right : numpy.ndarray
+        Values of shape (N, dim) (the same array when the signal has no jumps: read only).
+
+    Raises
+    ------
+    InputError
+        ``timepts`` is not finite.
+    """
+    return signal._evaluate_limits(_times(timepts).reshape(-1))
 
 
 def evaluate_limit(signal: Signal, timepts, side: str) -> np.ndarray:

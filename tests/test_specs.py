@@ -325,3 +325,19 @@ def test_a_constant_signal_must_be_real():
     with pytest.raises(InputError) as info:
         as_signal("reference", lambda t: [1.0, 1j * t], 2)
     assert info.value.argument == "reference"
+
+
+def test_one_sided_limits_at_the_jumps_of_a_stack():
+    """evaluate_limits: both limits from the definitions, a continuous channel evaluated once."""
+    from eidmrc_toolbox.signals import evaluate_limits
+
+    s = Stack((Ramp(2.0, 1.0, 3.0), Sinusoid(0.5, 2.0), Constant(0.25)))
+    t = np.array([0.5, 1.0, 2.0, 3.0, 3.5])
+    left, right = evaluate_limits(s, t)
+    ramp_left = np.where((t > 1.0) & (t <= 3.0), 2.0 * t, 0.0)  # g(t-): on (1, 3]
+    ramp_right = np.where((t >= 1.0) & (t < 3.0), 2.0 * t, 0.0)  # g(t+): on [1, 3)
+    wave = 0.5 * np.sin(2.0 * t)
+    np.testing.assert_array_equal(left, np.c_[ramp_left, wave, np.full(5, 0.25)])
+    np.testing.assert_array_equal(right, np.c_[ramp_right, wave, np.full(5, 0.25)])
+    wave_left, wave_right = evaluate_limits(Sinusoid(0.5, 2.0), t)
+    assert wave_left is wave_right  # no jumps: one evaluation
