@@ -176,3 +176,21 @@ def test_normals_are_uncorrelated_across_draws_steps_and_paths():
     for u, v in pairs:
         assert abs(np.corrcoef(u, v)[0, 1]) * math.sqrt(u.size) < 4.5
         assert abs(np.corrcoef(u * u, v * v)[0, 1]) * math.sqrt(u.size) < 4.5
+
+
+def test_numpy_sampler_refills_its_read_ahead_in_the_middle_of_a_block(monkeypatch):
+    """Takes that straddle the read-ahead buffer's end continue every stream exactly."""
+    monkeypatch.setattr(normals, "_RAW_WORDS", 700)
+    s = seeds(6, entropy=3)
+    pieces = []
+    sampler = PathNormals(s, 1)
+    for steps in (500, 650, 1, 900):
+        piece = np.empty((steps, 1, 6))
+        sampler.take(piece)
+        pieces.append(piece)
+    whole = np.empty((2051, 1, 6))
+    PathNormals(s, 1).take(whole)
+    assert np.array_equal(np.concatenate(pieces), whole)
+    raw = np.random.SFC64(s[2]).random_raw(2051)
+    x, ok, _ = fast_path_reference(raw)
+    assert np.array_equal(whole[ok, 0, 2], x[ok])
