@@ -2,10 +2,12 @@
 
 The kernel evaluates the contract of :mod:`eidmrc_toolbox.engines` for any
 state dimension, slot size, noise rank and number of paths: per step, the
-noise products ``Z[s, N + j w + c] = Z[s, cols][c] η[s, j]``, then
+noise products ``Z[s, cols][c] η[s, j]``, then
 ``Z[s+1, i] = Σ_k W[s, i, k] Z[s, k]`` summed in the order ``k = 0 .. K-1``
-for every path (one path: four rows' sums interleaved; several: vectorised
-over tiles of paths). The whole block runs without returning to Python,
+for every path (one path: four rows' sums interleaved, the products written
+to the slot; several: vectorised over tiles of paths, four terms per pass,
+the products in a tile-sized scratch, so the slot's noise rows stay
+unwritten). The whole block runs without returning to Python,
 which is what a single path needs (the NumPy loop engine spends about 3 us
 of interpreter time per step).
 
@@ -16,15 +18,17 @@ do not grow. Measured on the F-18 loop with the paper's gains, one path, 60 s
 at ``dt = 1e-4`` (600 000 steps, ramps and delay line active): states differ
 by at most 8e-14 of their largest magnitude (x: 6e-15), outputs likewise.
 Documented bound, checked by ``tests/test_engine_compiled.py``: ``1e-12``
-of the largest magnitude for the states, ``1e-10`` for outputs that are
-differences of large terms (``w_hat``). Compiled with ``fastmath`` off, so no
+of the largest magnitude for the plant and observer states, ``1e-10`` for
+outputs that are differences of large terms (``w_hat``) and for the EID
+filter state, which filters ``w_hat``. Compiled with ``fastmath`` off, so no
 reassociation or fused multiply-add changes the arithmetic; the sum order
-does not depend on the number of paths, so a path's states are bitwise the
-same whichever chunk (of up to :data:`KERNEL_MAX_PATHS` paths) it is in.
+depends neither on the number of paths nor on the threads, so a path's
+states are bitwise the same whichever chunk it is in and whichever thread
+advances it.
 
-Chunks wider than :data:`KERNEL_MAX_PATHS` paths go to the loop engine's
-``dgemm``: measured on F-18, it is faster there, and its interpreter cost
-per step is shared by the paths.
+Chunks of many paths are split into contiguous ranges, one per thread
+(:class:`~eidmrc_toolbox.engines.PathThreads`): the kernel releases the GIL,
+and each range is a separate call on the same arrays.
 
 numba is imported only when this module is, which happens when the engine is
 first selected (``import eidmrc_toolbox`` does not import it). The kernel is
@@ -34,17 +38,15 @@ load it instead of compiling.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numba import njit, uint64
 
-from .loop import advance_block as _loop_advance
+if TYPE_CHECKING:
+    from . import PathThreads
 
-__all__ = ["KERNEL_MAX_PATHS", "advance_block"]
-
-#: Widest chunk the kernel advances; wider chunks use the loop engine's BLAS
-#: ``dgemm`` per step, faster there (measured crossover 128-256 paths on F-18)
-#: while the interpreter's cost per step is shared by many paths.
-KERNEL_MAX_PATHS = 128
+__all__ = ["advance_block"]
 
 _TILE = 128  # paths per tile: a tile of a slot (K x 128 floats) stays in L1/L2
 
@@ -81,32 +83,82 @@ def _advance_one(Z, W, eta, b, N, c0, nc, rank):  # pragma: no cover - compiled
 
 
 @njit(cache=True, fastmath=False, nogil=True)
-def _advance_many(Z, W, eta, b, N, c0, nc, rank):  # pragma: no cover - compiled
-    """Several paths: each output row accumulated over ``k``, vectorised over a tile of paths."""
+def _advance_many(Z, W, eta, b, N, c0, nc, rank, first, last):  # pragma: no cover - compiled
+    """Paths ``first .. last-1``: each output row accumulated over ``k``, vectorised over tiles.
+
+    The sum runs over ``k = 0 .. K-1`` left to right, four terms per pass (the
+    rounding of one term at a time, with a quarter of the loads and stores of
+    the output row). The noise products go to a tile-sized scratch instead of
+    the slot, and the row of ones adds its weight: the slot's memory traffic
+    is what a step of many paths waits for.
+    """
     K = Z.shape[1]
-    n_paths = Z.shape[2]
+    nw = rank * nc
+    scratch = np.empty((max(nw, 1), _TILE))
     for s in range(b):
         Zs, Zn = Z[s], Z[s + 1]
-        for t0 in range(0, n_paths, _TILE):
+        for t0 in range(first, last, _TILE):
             # unsigned bounds: the indices need no negative-index wrapping, so the loops vectorise
-            p0, p1 = uint64(t0), uint64(min(t0 + _TILE, n_paths))
+            p0, p1 = uint64(t0), uint64(min(t0 + _TILE, last))
+            width = p1 - p0
             for j in range(rank):
+                e = eta[s, j]
                 for c in range(nc):
-                    row = N + j * nc + c
-                    for p in range(p0, p1):
-                        Zs[row, p] = Zs[c0 + c, p] * eta[s, j, p]
+                    zc, sc = Zs[c0 + c], scratch[j * nc + c]
+                    for q in range(width):
+                        sc[q] = zc[p0 + q] * e[p0 + q]
             for i in range(N):
-                w = W[s, i, 0]
+                acc, w = Zn[i], W[s, i]
+                z = Zs[0]
                 for p in range(p0, p1):
-                    Zn[i, p] = w * Zs[0, p]
-                for k in range(1, K):
-                    w = W[s, i, k]
-                    for p in range(p0, p1):
-                        Zn[i, p] += w * Zs[k, p]
+                    acc[p] = w[0] * z[p]
+                _add_rows(acc, w, Zs, 1, N, p0, p1)
+                # the noise products, from the scratch tile (its column q is path p0 + q)
+                k = 0
+                while k + 4 <= nw:
+                    w0, w1, w2, w3 = w[N + k], w[N + k + 1], w[N + k + 2], w[N + k + 3]
+                    z0, z1, z2, z3 = scratch[k], scratch[k + 1], scratch[k + 2], scratch[k + 3]
+                    for q in range(width):
+                        p = p0 + q
+                        acc[p] = acc[p] + w0 * z0[q] + w1 * z1[q] + w2 * z2[q] + w3 * z3[q]
+                    k += 4
+                while k < nw:
+                    w0, z0 = w[N + k], scratch[k]
+                    for q in range(width):
+                        acc[p0 + q] += w0 * z0[q]
+                    k += 1
+                w0 = w[N + nw]  # the row of ones: w0 * 1.0 is w0
+                for p in range(p0, p1):
+                    acc[p] += w0
+                _add_rows(acc, w, Zs, N + nw + 1, K, p0, p1)
+
+
+@njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _add_rows(acc, w, Zs, k0, k1, p0, p1):  # pragma: no cover - compiled
+    """``acc[p] += w[k] Zs[k, p]`` for ``k = k0 .. k1-1`` in order, four terms per pass."""
+    k = k0
+    while k + 4 <= k1:
+        w0, w1, w2, w3 = w[k], w[k + 1], w[k + 2], w[k + 3]
+        z0, z1, z2, z3 = Zs[k], Zs[k + 1], Zs[k + 2], Zs[k + 3]
+        for p in range(p0, p1):
+            acc[p] = acc[p] + w0 * z0[p] + w1 * z1[p] + w2 * z2[p] + w3 * z3[p]
+        k += 4
+    while k < k1:
+        w0, z0 = w[k], Zs[k]
+        for p in range(p0, p1):
+            acc[p] += w0 * z0[p]
+        k += 1
 
 
 def advance_block(
-    Z: np.ndarray, W: np.ndarray, eta: np.ndarray | None, b: int, N: int, cols: slice, rank: int
+    Z: np.ndarray,
+    W: np.ndarray,
+    eta: np.ndarray | None,
+    b: int,
+    N: int,
+    cols: slice,
+    rank: int,
+    threads: PathThreads | None = None,
 ) -> None:
     """Advance ``b`` steps: ``Z[s+1, :N] = W[s] @ Z[s]`` (see :mod:`eidmrc_toolbox.engines`).
 
@@ -127,16 +179,19 @@ def advance_block(
         Columns of the state that the noise multiplies.
     rank : int
         Normals per step and path.
+    threads : PathThreads, optional
+        Threads that share the paths; ``None`` advances them in this thread.
     """
     nc = cols.stop - cols.start
     n_paths = Z.shape[2]
-    if n_paths > KERNEL_MAX_PATHS:  # BLAS is faster there and the interpreter cost is shared
-        _loop_advance(Z, W, eta, b, N, cols, rank)
-        return
     if eta is None or rank * nc == 0:
         eta, rank = _NO_NOISE, 0
-    kernel = _advance_one if n_paths == 1 else _advance_many
-    kernel(Z, W, eta, b, N, cols.start, nc, rank)
+    if n_paths == 1:
+        _advance_one(Z, W, eta, b, N, cols.start, nc, rank)
+    elif threads is None:
+        _advance_many(Z, W, eta, b, N, cols.start, nc, rank, 0, n_paths)
+    else:
+        threads(lambda p0, p1: _advance_many(Z, W, eta, b, N, cols.start, nc, rank, p0, p1))
 
 
 _NO_NOISE = np.zeros((0, 0, 0))
