@@ -33,18 +33,22 @@ normal has streams of its own), and uniforms ``U(v) = (v >> 11) 2^-53``:
   ``y = -log1p(-U(v1))``; accept ``±(r + ξ)`` if ``2 y > ξ^2``, else the next
   attempt samples the tail again.
 
-Exactness: the layers have equal area to rounding (``r`` is solved so that the
-top layer closes at ``x = 0``), so the accepted points are uniform under the
-density and the result is standard normal to float64 rounding of the tables.
+Exactness: the layers have equal area to about 1e-13 of it (``r`` is solved
+so that the top layer closes at ``x = 0``; one ulp of ``r`` moves the top
+layer's area by 2.5e-13), so the accepted points are uniform under the density
+and the result is standard normal to that rounding of the tables (about
+1e-15 of probability).
 The two implementations agree bit for bit: the fast path is one integer
 comparison and exact float multiplications, and the rare slow path calls the C
 library's ``exp`` and ``log1p`` in both (``math`` here, the same libm calls in
-numba's kernel).
+numba's kernel). So ``N`` is fixed for a given C math library; on another
+platform's library a tail or wedge value (about 1.5 % of draws go there)
+could differ in its last bit.
 
 Cost: the NumPy sampler takes each path's raw bits from NumPy's own SFC64 (C
 speed) and sends only the 1.5 % of rejected candidates through the vectorised
-slow path; the compiled sampler inlines all of it (about 4 ns a normal here,
-against 13 ns for ``Generator.standard_normal``).
+slow path (about 28 ns a normal here); the compiled sampler inlines all of it
+(about 3 ns a normal, against 13 ns for ``Generator.standard_normal``).
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.random.bit_generator import ISeedSequence
 
+from .errors import DimensionError
 from .seeding import PathSeeds, path_words
 
 __all__ = [
@@ -154,7 +159,7 @@ def ziggurat_tables() -> ZigguratTables:
             lo = mid
         else:
             hi = mid
-    r = hi
+    r = lo if abs(_edges(lo)[1]) < abs(_edges(hi)[1]) else hi  # the closer end of the bracket
     x, _ = _edges(r)
     scale = 2.0**_BITS
     k = np.zeros(LAYERS, dtype=np.uint64)
@@ -426,7 +431,32 @@ class PathNormals:
             self._scratch = _Scratch()
 
     def take(self, out: np.ndarray) -> None:
-        """Fill ``out`` (b, rank, paths) with the next ``b`` steps of every path's normals."""
+        """Fill ``out`` (b, rank, paths) with the next ``b`` steps of every path's normals.
+
+        Parameters
+        ----------
+        out : numpy.ndarray
+            float64, C-contiguous, shape (b, rank, paths) with this sampler's
+            ``rank`` and number of paths.
+
+        Raises
+        ------
+        DimensionError
+            ``out`` has another shape, dtype or layout (the compiled sampler
+            does not check bounds: a wrong ``out`` would corrupt memory).
+        """
+        n = len(self.keys)
+        if (
+            out.ndim != 3
+            or out.shape[1:] != (self.rank, n)
+            or out.dtype != np.float64
+            or not out.flags.c_contiguous
+        ):
+            raise DimensionError(
+                f"out must be a C-contiguous float64 array of shape (steps, {self.rank}, {n}); "
+                f"got {out.dtype} {out.shape}",
+                argument="out",
+            )
         b, rank, n_paths = out.shape
         count = b * rank
         if self._fill is not None:

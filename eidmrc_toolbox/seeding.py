@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["PathSeeds", "path_words", "seed_words"]
 
 _U32 = np.uint32
@@ -29,6 +31,15 @@ _INIT_A, _MULT_A = 0x43B0D7E5, 0x931E8875
 _INIT_B, _MULT_B = 0x8B51F9DD, 0x58F38DED
 _MIX_L, _MIX_R = 0xCA01F9DD, 0x4973F715
 _SHIFT = 16
+
+
+def _flat_ints(value) -> bool:
+    """An int or a flat sequence of ints (the entropy this module hashes itself)."""
+    if isinstance(value, int | np.integer):
+        return True
+    return isinstance(value, Sequence | np.ndarray) and all(
+        isinstance(v, int | np.integer) for v in value
+    )
 
 
 def _words32(value: int | Sequence[int]) -> list[int]:
@@ -131,7 +142,12 @@ class PathSeeds:
     start, stop : int
         The range of path indices.
     pool_size : int
-        The seed sequences' pool size (NumPy's default is 4).
+        The seed sequences' pool size (NumPy's default and minimum is 4).
+
+    Raises
+    ------
+    InputError
+        No entropy, a pool below 4 words, or not ``0 <= start <= stop``.
     """
 
     entropy: int | Sequence[int]
@@ -139,6 +155,19 @@ class PathSeeds:
     start: int
     stop: int
     pool_size: int = 4
+
+    def __post_init__(self) -> None:
+        if self.entropy is None:
+            raise InputError("entropy must be given (a run's seed entropy)", argument="entropy")
+        if self.pool_size < 4:  # NumPy's minimum
+            raise InputError(
+                f"pool_size must be at least 4; got {self.pool_size}", argument="pool_size"
+            )
+        if not 0 <= self.start <= self.stop:
+            raise InputError(
+                f"need 0 <= start <= stop; got start={self.start}, stop={self.stop}",
+                argument="stop",
+            )
 
     def __len__(self) -> int:
         return self.stop - self.start
@@ -168,7 +197,7 @@ class PathSeeds:
         """
         if self.stop <= self.start:
             return np.empty((0, n_words), dtype=np.uint64)
-        if self.stop > 2**32:  # a multi-word index: NumPy's own objects
+        if self.stop > 2**32 or not _flat_ints(self.entropy):  # NumPy's own objects
             return np.array([seed_words(s, n_words) for s in self]).reshape(len(self), n_words)
         run = _words32(self.entropy)
         if len(run) < self.pool_size:  # NumPy pads the run entropy when there is a spawn key

@@ -30,8 +30,10 @@ def test_layers_have_equal_area_and_the_top_one_closes():
     assert x[0] * f(z.r) == pytest.approx(z.area, rel=1e-13)  # base layer: rectangle + tail
     tops = [1.0] + [f(t) for t in x[1:-1]]  # layer i spans y in [f(x_i), f(x_{i-1})], f(x_0) := 1
     for i in range(1, normals.LAYERS):
-        assert x[i] * (tops[i - 1] - f(x[i])) == pytest.approx(z.area, rel=1e-11), i
-    assert z.r == pytest.approx(3.6541528853610088, rel=1e-14)  # Marsaglia and Tsang's value
+        assert x[i] * (tops[i - 1] - f(x[i])) == pytest.approx(z.area, rel=1e-12), i
+    assert z.r == 3.6541528853610088  # Marsaglia and Tsang's value, the correctly rounded root
+    np.testing.assert_array_equal(z.f[1:], [f(t) for t in x[1:]])
+    assert z.f[0] == 1.0
     # fast acceptance: a candidate below k[i] lies left of the layer above's edge
     scale = 2.0**52
     assert np.all(z.k[2:] / scale <= x[1:-1] / x[2:]) and z.k[1] == 0
@@ -194,3 +196,106 @@ def test_numpy_sampler_refills_its_read_ahead_in_the_middle_of_a_block(monkeypat
     raw = np.random.SFC64(s[2]).random_raw(2051)
     x, ok, _ = fast_path_reference(raw)
     assert np.array_equal(whole[ok, 0, 2], x[ok])
+
+
+def _philox_block(key, m, attempt):
+    """NumPy's own Philox at counter (m, attempt, 1, 0): the slow path's four words."""
+    ctr = np.array([m, attempt, 1, 0], dtype=np.uint64) - np.array([1, 0, 0, 0], np.uint64)
+    if m == 0:  # borrow: (0, t, 1, 0) - 1 = (2^64 - 1, t - 1, 1, 0), or (.., 0, 0) when t = 0
+        ctr = np.array(
+            [2**64 - 1, attempt - 1 if attempt else 2**64 - 1, 1 if attempt else 0, 0], np.uint64
+        )
+    return [int(v) for v in np.random.Philox(key=key, counter=ctr).random_raw(4)]
+
+
+def _normal_reference(u, key, m):
+    """N(seed, m) for a candidate u that misses the fast path, scalar, from the module docstring."""
+    z = ziggurat_tables()
+
+    def split(bits):
+        layer, negative, a = bits & 255, (bits >> 8) & 1, bits >> 12
+        return layer, negative, a, float(a) * float(z.w[layer])
+
+    def uniform(v):
+        return (v >> 11) * 2.0**-53
+
+    layer, negative, a, x = split(u)
+    attempt = 0
+    while True:
+        v0, v1, _, v3 = _philox_block(key, m, attempt)
+        attempt += 1
+        if layer == 0:  # the tail beyond r
+            xi = -math.log1p(-uniform(v0)) / z.r
+            if 2.0 * -math.log1p(-uniform(v1)) > xi * xi:
+                x = z.r + xi
+                break
+            continue
+        lo, hi = float(z.f[layer]), float(z.f[layer - 1])
+        if lo + uniform(v0) * (hi - lo) < math.exp(-0.5 * x * x):
+            break
+        layer, negative, a, x = split(v3)
+        if a < int(z.k[layer]):
+            break
+    return -x if negative else x
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_every_slow_case_matches_a_scalar_reference(compiled, request):
+    """Both samplers against N written out from the docstring on NumPy's own SFC64 and Philox.
+
+    16 paths x 40 000 normals: about 9600 slow cases (tail, tail retried, wedge accepted,
+    wedge refused and a fresh candidate), each compared bit for bit.
+    """
+    if compiled:
+        request.getfixturevalue("compiled_sampler")
+    ps = PathSeeds(31337, (2, 9), 1000, 1016)
+    out = np.empty((10_000, 4, 16))
+    PathNormals(ps, 4, compiled=compiled).take(out)
+    slow = 0
+    for p, seed in enumerate(ps):
+        key = np.asarray(seed.generate_state(5, np.uint64)[3:], dtype=np.uint64)
+        raw = np.random.SFC64(seed).random_raw(40_000)
+        got = out[:, :, p].ravel()
+        x, ok, _ = fast_path_reference(raw)
+        assert np.array_equal(got[ok].view(np.uint64), x[ok].view(np.uint64))
+        for m in np.flatnonzero(~ok):
+            ref = _normal_reference(int(raw[m]), key, int(m))
+            assert np.float64(ref).view(np.uint64) == got[m].view(np.uint64), (p, m)
+            slow += 1
+    assert slow > 8000
+
+
+def test_tail_draws_follow_the_normal_tail():
+    """Base-layer candidates past the core go to the tail: KS against the tail beyond r, signs."""
+    z = ziggurat_tables()
+    rng = np.random.default_rng(12)
+    n = 100_000
+    a = rng.integers(int(z.k[0]), 2**52, n, dtype=np.uint64)
+    sign = rng.integers(0, 2, n, dtype=np.uint64)
+    u = (a << np.uint64(12)) | (sign << np.uint64(8))  # layer 0
+    keys = rng.integers(0, 2**64, (n, 2), dtype=np.uint64)
+    index = rng.integers(0, 2**40, n, dtype=np.uint64)
+    layer, negative, x, _ = normals._candidates(u, z)
+    out = normals._slow_path(keys, index, layer, negative, x, z)
+    tail = special.erfc(z.r / math.sqrt(2.0))
+
+    def tail_cdf(s):
+        return 1.0 - special.erfc(s / math.sqrt(2.0)) / tail
+
+    assert stats.kstest(np.abs(out), tail_cdf).pvalue > 1e-4
+    assert np.abs(out).min() > z.r
+    assert np.array_equal(np.signbit(out), sign == 1)
+
+
+def test_take_refuses_an_out_it_cannot_fill():
+    from eidmrc_toolbox.errors import DimensionError
+
+    sampler = PathNormals(seeds(3), 2)
+    for bad in (
+        np.empty((4, 2, 5)),  # more paths than seeds
+        np.empty((4, 3, 3)),  # another rank
+        np.empty((4, 2, 6))[:, :, ::2],  # not contiguous
+        np.empty((4, 2, 3), dtype=np.float32),
+    ):
+        with pytest.raises(DimensionError, match="out"):
+            sampler.take(bad)

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from eidmrc_toolbox.errors import InputError
 from eidmrc_toolbox.seeding import PathSeeds, path_words
 
 
@@ -41,3 +42,26 @@ def test_indices_past_one_word_and_empty_ranges():
     assert len(ps) == 4 and ps[1].spawn_key == (2**32 - 1,)
     with pytest.raises(IndexError):
         ps[4]
+
+
+def test_array_and_nested_entropy_and_bad_ranges():
+    arr = np.array([1, 2, 3], dtype=np.uint32)
+    ps = PathSeeds(arr, (), 0, 3)
+    ref = [
+        np.random.SeedSequence(arr, spawn_key=(i,)).generate_state(2, np.uint64) for i in range(3)
+    ]
+    assert np.array_equal(ps.words(2), ref)
+    nested = PathSeeds([[1, 2], [3]], (), 0, 2)  # NumPy's own objects hash what they accept
+    ref = [
+        np.random.SeedSequence([[1, 2], [3]], spawn_key=(i,)).generate_state(2, np.uint64)
+        for i in range(2)
+    ]
+    assert np.array_equal(nested.words(2), ref)
+    for kwargs, name in (
+        (dict(entropy=None), "entropy"),
+        (dict(pool_size=3), "pool_size"),
+        (dict(start=5, stop=4), "stop"),
+    ):
+        args = dict(entropy=1, spawn_key=(), start=0, stop=3) | kwargs
+        with pytest.raises(InputError, match=name):
+            PathSeeds(**args)

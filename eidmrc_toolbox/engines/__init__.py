@@ -39,6 +39,7 @@ Engines
 from __future__ import annotations
 
 import functools
+import itertools
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -131,13 +132,27 @@ class PathThreads:
     n_paths : int
         Paths of the chunk.
     threads : int
-        Number of ranges (and threads, the caller's included), at least 2.
+        Number of ranges (and threads, the caller's included); fewer when the
+        paths do not fill them (ranges start at multiples of 8 paths).
+
+    Raises
+    ------
+    InputError
+        No paths or no threads.
     """
 
     def __init__(self, n_paths: int, threads: int):
-        edges = [round(i * n_paths / threads / _ALIGN) * _ALIGN for i in range(threads)]
-        self.ranges = list(zip(edges, [*edges[1:], n_paths], strict=True))
-        self._pool = ThreadPoolExecutor(threads - 1, thread_name_prefix="eidmrc-paths")
+        if n_paths < 1 or threads < 1:
+            raise InputError(
+                f"need at least one path and one thread; got {n_paths} paths, {threads} threads",
+                argument="threads",
+            )
+        step = n_paths / threads / _ALIGN
+        edges = sorted({min(n_paths, round(i * step) * _ALIGN) for i in range(threads)} | {n_paths})
+        self.ranges = list(itertools.pairwise(edges))  # non-empty, in order
+        self._pool = ThreadPoolExecutor(
+            max(1, len(self.ranges) - 1), thread_name_prefix="eidmrc-paths"
+        )
 
     def __call__(self, task: Callable[[int, int], None]) -> None:
         futures = [self._pool.submit(task, p0, p1) for p0, p1 in self.ranges[1:]]
