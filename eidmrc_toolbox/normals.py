@@ -174,6 +174,17 @@ def ziggurat_tables() -> ZigguratTables:
     return ZigguratTables(k=k, w=w, f=f, r=r, area=_layer_area(r), edges=x)
 
 
+def _uint64_rows(name: str, value, width: int) -> np.ndarray:
+    """``value`` as a uint64 array of shape (n, >= width), else a DimensionError naming it."""
+    arr = np.asarray(value)
+    if arr.dtype != np.uint64 or arr.ndim != 2 or arr.shape[1] < width:
+        raise DimensionError(
+            f"{name} must be a uint64 array of shape (n, {width}); got {arr.dtype} {arr.shape}",
+            argument=name,
+        )
+    return arr
+
+
 def _mulhilo(a: np.ndarray, b: np.uint64) -> tuple[np.ndarray, np.ndarray]:
     """High and low 64 bits of ``a * b`` (uint64 arrays, 32-bit halves)."""
     lo = a * b
@@ -200,7 +211,18 @@ def philox4x64(counter: np.ndarray, key: np.ndarray) -> np.ndarray:
     numpy.ndarray
         uint64 (n, 4): ``numpy.random.Philox(key=key, counter=c - 1)``'s first
         four raw outputs for counter ``c``.
+
+    Raises
+    ------
+    DimensionError
+        ``counter`` or ``key`` is not a uint64 array of that shape, or their rows differ.
     """
+    counter, key = _uint64_rows("counter", counter, 4), _uint64_rows("key", key, 2)
+    if len(counter) != len(key):
+        raise DimensionError(
+            f"counter and key need one row each per block; got {len(counter)} and {len(key)}",
+            argument="key",
+        )
     c0, c1, c2, c3 = (np.array(counter[:, i], dtype=np.uint64) for i in range(4))
     k0, k1 = (np.array(key[:, i], dtype=np.uint64) for i in range(2))
     with np.errstate(over="ignore"):
@@ -228,7 +250,13 @@ def sfc64_states(words: np.ndarray) -> np.ndarray:
     -------
     numpy.ndarray
         uint64 (paths, 4): ``(a, b, c, counter)``.
+
+    Raises
+    ------
+    DimensionError
+        ``words`` is not a uint64 array of shape (paths, >= 3).
     """
+    words = _uint64_rows("words", words, 3)
     a, b, c = (np.array(words[:, i], dtype=np.uint64) for i in range(3))
     w = np.ones_like(a)
     for _ in range(12):

@@ -299,3 +299,17 @@ def test_take_refuses_an_out_it_cannot_fill():
     ):
         with pytest.raises(DimensionError, match="out"):
             sampler.take(bad)
+
+
+def test_philox_and_seeding_refuse_arrays_of_the_wrong_kind():
+    from eidmrc_toolbox.errors import DimensionError
+
+    key = np.ones((2, 2), dtype=np.uint64)
+    with pytest.raises(DimensionError, match="counter"):
+        philox4x64(np.ones((2, 3), dtype=np.uint64), key)
+    with pytest.raises(DimensionError, match="key"):
+        philox4x64(np.ones((2, 4), dtype=np.uint64), np.ones((2, 2)))  # float keys
+    with pytest.raises(DimensionError, match="one row each"):
+        philox4x64(np.ones((3, 4), dtype=np.uint64), key)
+    with pytest.raises(DimensionError, match="words"):
+        sfc64_states(np.ones((4, 2), dtype=np.uint64))
