@@ -19,3 +19,12 @@ def test_every_listed_engine_resolves_to_a_block_function():
     for name in ENGINES:
         assert check_engine(name) == name
         assert callable(select_engine(name, 1))
+
+
+def test_compiled_available_names_a_bad_engine():
+    from eidmrc_toolbox.engines import _compiled_engine, compiled_available
+
+    assert compiled_available("loop") is False and compiled_available("scan") is False
+    assert compiled_available("auto") is (_compiled_engine() is not None)
+    with pytest.raises(InputError, match="engine"):
+        compiled_available("fortran")

@@ -91,8 +91,13 @@ def compiled_available(engine: str) -> bool:
     -------
     bool
         ``True`` for ``"auto"`` or ``"numba"`` when numba imports.
+
+    Raises
+    ------
+    InputError
+        ``engine`` is not a known engine name.
     """
-    return engine in ("auto", "numba") and _compiled_engine() is not None
+    return check_engine(engine) in ("auto", "numba") and _compiled_engine() is not None
 
 
 def path_threads(n_paths: int) -> int:

@@ -50,8 +50,8 @@ _mulhilo: Any = _mulhilo_intrinsic  # called in kernels: typed by numba, not by 
 @njit(cache=True, nogil=True, inline="always")
 def _philox(c0, c1, c2, c3, k0, k1):  # pragma: no cover - compiled
     for _ in range(10):
-        hi0, lo0 = _mulhilo(c0 * uint64(1), _M0)
-        hi1, lo1 = _mulhilo(c2 * uint64(1), _M1)
+        hi0, lo0 = _mulhilo(c0, _M0)
+        hi1, lo1 = _mulhilo(c2, _M1)
         c0, c1, c2, c3 = hi1 ^ c1 ^ k0, lo1, hi0 ^ c3 ^ k1, lo0
         k0 = k0 + _W0
         k1 = k1 + _W1
