@@ -108,7 +108,7 @@ from .errors import DimensionError, InputError, StepSizeWarning
 from .normals import PathNormals
 from .plant import LinearStateCoupling
 from .seeding import PathSeeds
-from .signals import Signal, evaluate, evaluate_limits
+from .signals import Signal, evaluate
 
 __all__ = [
     "METHODS",
@@ -601,13 +601,18 @@ class _HeldInputs:
     one-sided limits. Evaluated for :data:`_INPUT_STEPS` steps (or a block, if
     longer) at a time, so a block of few steps (many paths) does not pay the
     signals' Python overhead on its own; every value is computed elementwise,
-    the same whatever the stretch.
+    the same whatever the stretch. The signal writes its channels into
+    preallocated arrays (``Signal._evaluate_into`` / ``_limits_into``), ``g``
+    itself receives ``g(t_n+)`` and is corrected at the jumps only.
     """
 
     def __init__(self, system: LinearDelaySDE, disc: Discretisation, n_steps: int, block: int):
         self.signal, self.dt, self.n_steps = system.inputs, disc.dt, n_steps
         self.G0T, self.G1T = disc.G0.T, disc.G1.T
         self.length = max(block, _INPUT_STEPS)
+        self.jumps = self.signal._has_jumps()  # else g(t-) = g(t+) = g(t): one evaluation
+        # scratch of the first (longest) stretch: g(t-) and the second product of c
+        self._left = self._second = np.empty((0, 0))
         self.start, self.stop = 0, -1  # the cached steps [start, stop)
 
     def block(self, n0: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -618,27 +623,39 @@ class _HeldInputs:
         return self.t[k : k + b + 1], self.g[k : k + b + 1], self.c[k : k + b]
 
     def _evaluate(self, n0: int, length: int) -> None:
-        t = (n0 + np.arange(length + 1)) * self.dt
-        left, right = evaluate_limits(self.signal, t)
-        self.g = _values_from_limits(self.signal, t, left, right)
-        self.c = _rows_times(right[:-1], self.G0T, np.empty((length, self.G0T.shape[1])))
-        self.c += _rows_times(left[1:], self.G1T, np.empty_like(self.c))
-        self.t, self.start, self.stop = t, n0, n0 + length
+        t = np.arange(n0, n0 + length + 1) * self.dt
+        ng, d = self.G0T.shape
+        if self._second.shape[0] < length:
+            self._second = np.empty((length, d))
+            self._left = np.empty((length + 1, ng)) if self.jumps else self._left
+        g = np.empty((length + 1, ng))  # g(t+) until the jumps are corrected below
+        if self.jumps:
+            left = self._left[: length + 1]
+            self.signal._limits_into(t, left, g)
+        else:
+            self.signal._evaluate_into(t, g)
+            left = g
+        self.c = _rows_times(g[:-1], self.G0T, np.empty((length, d)))
+        self.c += _rows_times(left[1:], self.G1T, self._second[:length])
+        if self.jumps:
+            _values_from_limits(self.signal, t, left, g)
+        self.t, self.g, self.start, self.stop = t, g, n0, n0 + length
 
 
 def _values_from_limits(
     signal: Signal, t: np.ndarray, left: np.ndarray, right: np.ndarray
 ) -> np.ndarray:
-    """``g(t)`` from its one-sided limits: equal to both except where the signal jumps.
+    """``g(t)`` from its one-sided limits, in place of ``right``: equal to both except where
+    the signal jumps.
 
     Evaluates ``g`` itself only at the (few) jump times, a third of the cost
-    of evaluating it everywhere.
+    of evaluating it everywhere. Returns ``right``, now holding ``g(t)``.
     """
-    g = right.copy()
-    jumps = np.flatnonzero(np.any(left != right, axis=1))
-    if jumps.size:
-        g[jumps] = evaluate(signal, t[jumps])
-    return g
+    differ = np.flatnonzero(np.not_equal(left, right).reshape(-1))
+    if differ.size:
+        jumps = np.unique(differ // right.shape[1])
+        right[jumps] = evaluate(signal, t[jumps])
+    return right
 
 
 def _check_nonlinearity_output(h: np.ndarray, shape: tuple[int, int]) -> np.ndarray:

@@ -12,7 +12,7 @@ them with :class:`Stack` for vector signals.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,7 +35,13 @@ __all__ = [
 
 
 class Signal:
-    """Base class: a vector signal of time. Subclasses define ``_evaluate``."""
+    """Base class: a vector signal of time. Subclasses define ``_evaluate``.
+
+    A subclass may also define the one-sided limits ``_evaluate_left`` (``g(t-)``)
+    and ``_evaluate_right`` (``g(t+)``) where it jumps, and, to spare the
+    simulator a copy, ``_evaluate_into`` / ``_limits_into``, which write the
+    same values into given arrays (the built-in signals do).
+    """
 
     dim: int
 
@@ -53,6 +59,15 @@ class Signal:
     def _evaluate_right(self, t: np.ndarray) -> np.ndarray:  # g(t+)
         return self._evaluate(t)
 
+    def _has_jumps(self) -> bool:
+        """Whether ``g(t-)`` and ``g(t+)`` may differ (the class defines either limit itself)."""
+        cls = type(self)
+        return not (
+            cls._evaluate_left is Signal._evaluate_left
+            and cls._evaluate_right is Signal._evaluate_right
+            and cls._evaluate_limits is Signal._evaluate_limits
+        )
+
     def _evaluate_limits(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(g(t-), g(t+))``; one evaluation for a signal without jumps."""
         cls = type(self)
@@ -63,6 +78,26 @@ class Signal:
             values = self._evaluate(t)
             return values, values
         return self._evaluate_left(t), self._evaluate_right(t)
+
+    def _evaluate_into(self, t: np.ndarray, out: np.ndarray) -> None:
+        """Write ``g(t)`` into ``out`` (N, dim), which may be a view with strided rows.
+
+        The values are those of ``_evaluate``, bit for bit.
+        """
+        out[...] = self._evaluate(t)
+
+    def _limits_into(self, t: np.ndarray, left: np.ndarray, right: np.ndarray) -> None:
+        """Write ``g(t-)`` into ``left`` and ``g(t+)`` into ``right`` (N, dim views).
+
+        The values are those of ``_evaluate_limits``, bit for bit.
+        """
+        if self._has_jumps():
+            lo, hi = self._evaluate_limits(t)
+            left[...] = lo
+            right[...] = hi
+        else:
+            self._evaluate_into(t, right)
+            left[...] = right
 
 
 def _times(t) -> np.ndarray:
@@ -108,6 +143,9 @@ class Zero(Signal):
     def _evaluate(self, t):
         return np.zeros((t.size, self.dim))
 
+    def _evaluate_into(self, t, out):
+        out[...] = 0.0
+
 
 @dataclass(frozen=True)
 class Constant(Signal):
@@ -130,6 +168,9 @@ class Constant(Signal):
 
     def _evaluate(self, t):
         return np.full((t.size, 1), self.value)
+
+    def _evaluate_into(self, t, out):
+        out[...] = self.value
 
 
 @dataclass(frozen=True)
@@ -172,7 +213,18 @@ class Sinusoid(Signal):
         return np.inf if self.omega == 0 else 2 * np.pi / abs(self.omega)
 
     def _evaluate(self, t):
-        return (self.amplitude * np.sin(self.omega * t + self.phase) + self.offset)[:, None]
+        out = np.empty((t.size, 1))
+        self._evaluate_into(t, out)
+        return out
+
+    def _evaluate_into(self, t, out):
+        # amplitude sin(omega t + phase) + offset, in this order of operations, with one
+        # contiguous temporary (np.sin on it as on any contiguous array)
+        phase = np.multiply(t, self.omega)
+        phase += self.phase
+        np.sin(phase, out=phase)
+        phase *= self.amplitude
+        np.add(phase, self.offset, out=out[:, 0])
 
 
 @dataclass(frozen=True)
@@ -214,13 +266,44 @@ class Ramp(Signal):
         object.__setattr__(self, "stop", stop)
         object.__setattr__(self, "dim", _scalar_dim(self.dim))
 
-    def _evaluate(self, t):
-        on = (t > self.start) & (t <= self.stop)  # also the left limit
-        return np.where(on, self.slope * t + self.offset, 0.0)[:, None]
+    def _evaluate(self, t):  # also the left limit g(t-): on (start, stop]
+        out = np.empty((t.size, 1))
+        self._window_into(t, self._line(t), out[:, 0], left=True)
+        return out
 
-    def _evaluate_right(self, t):
-        on = (t >= self.start) & (t < self.stop)
-        return np.where(on, self.slope * t + self.offset, 0.0)[:, None]
+    def _evaluate_right(self, t):  # g(t+): on [start, stop)
+        out = np.empty((t.size, 1))
+        self._window_into(t, self._line(t), out[:, 0], left=False)
+        return out
+
+    def _evaluate_limits(self, t):
+        left, right = np.empty((t.size, 1)), np.empty((t.size, 1))
+        self._limits_into(t, left, right)
+        return left, right
+
+    def _evaluate_into(self, t, out):
+        self._window_into(t, self._line(t), out[:, 0], left=True)
+
+    def _limits_into(self, t, left, right):
+        line = self._line(t)  # shared by both limits
+        self._window_into(t, line, left[:, 0], left=True)
+        self._window_into(t, line, right[:, 0], left=False)
+
+    def _line(self, t):
+        line = np.multiply(t, self.slope)
+        line += self.offset
+        return line
+
+    def _window_into(self, t, line, out, *, left: bool) -> None:
+        """``out = line`` inside the window, ``+0.0`` outside (as ``np.where(on, line, 0.0)``)."""
+        if left:
+            on = np.greater(t, self.start)
+            on &= np.less_equal(t, self.stop)
+        else:
+            on = np.greater_equal(t, self.start)
+            on &= np.less(t, self.stop)
+        out[...] = 0.0
+        np.copyto(out, line, where=on)
 
 
 @dataclass(frozen=True)
@@ -259,18 +342,49 @@ class Stack(Signal):
         object.__setattr__(self, "channels", chans)
         object.__setattr__(self, "dim", sum(c.dim for c in chans))
 
+    # Each channel writes its own columns of one preallocated array (no stacking of pieces).
+
+    def _columns(self) -> Iterator[tuple[Signal, slice]]:
+        a = 0
+        for c in self.channels:
+            yield c, slice(a, a + c.dim)
+            a += c.dim
+
     def _evaluate(self, t):
-        return np.hstack([c._evaluate(t) for c in self.channels])
+        out = np.empty((t.size, self.dim))
+        self._evaluate_into(t, out)
+        return out
 
     def _evaluate_left(self, t):
-        return np.hstack([c._evaluate_left(t) for c in self.channels])
+        out = np.empty((t.size, self.dim))
+        for c, cols in self._columns():
+            out[:, cols] = c._evaluate_left(t)
+        return out
 
     def _evaluate_right(self, t):
-        return np.hstack([c._evaluate_right(t) for c in self.channels])
+        out = np.empty((t.size, self.dim))
+        for c, cols in self._columns():
+            out[:, cols] = c._evaluate_right(t)
+        return out
+
+    def _has_jumps(self) -> bool:
+        return any(c._has_jumps() for c in self.channels)
 
     def _evaluate_limits(self, t):
-        limits = [c._evaluate_limits(t) for c in self.channels]
-        return np.hstack([lo for lo, _ in limits]), np.hstack([hi for _, hi in limits])
+        if not self._has_jumps():
+            values = self._evaluate(t)
+            return values, values
+        left, right = np.empty((t.size, self.dim)), np.empty((t.size, self.dim))
+        self._limits_into(t, left, right)
+        return left, right
+
+    def _evaluate_into(self, t, out):
+        for c, cols in self._columns():
+            c._evaluate_into(t, out[:, cols])
+
+    def _limits_into(self, t, left, right):
+        for c, cols in self._columns():
+            c._limits_into(t, left[:, cols], right[:, cols])
 
 
 @dataclass(frozen=True, eq=False)
