@@ -532,6 +532,7 @@ class _DelayLine:
         self.active = n_steps >= D - _INTEGER_TOL
         self.L = self.Dc + 1
         self.ring = np.zeros((self.L if self.active else 0, self.kd, n_paths))
+        self._vals = self._later = np.empty((0, self.kd, n_paths))  # fill's scratch
 
     @property
     def rows(self) -> int:
@@ -557,30 +558,64 @@ class _DelayLine:
         """Write ``y_d[n]`` (and ``y_d[n+1]``) for steps ``n0 .. n0+b-1`` into ``slots``.
 
         Rows stay as they are (zero from the start) while the block sees only the
-        empty pre-history.
+        empty pre-history. The values ``y(t_j - P)``, ``j = n0 .. n0+b``, are
+        gathered once into a contiguous scratch (slices of the ring, no index
+        arrays), and with ``use_end`` both held values of every slot are copied
+        from it in one pass, through a view whose row ``n`` is ``[y_d[n]; y_d[n+1]]``.
         """
         if not self.active:
             return
-        j = n0 + np.arange(b + 1)
-        rel = j - self.D
-        valid = rel >= -_INTEGER_TOL * self.D  # y(s) = 0 for s < 0
-        if not valid.any():
+        v0 = self._first_defined(n0, b + 1)  # y(s) = 0 for s < 0: steps before v0
+        if v0 > b:
             return
-        i0 = j - self.Dc
-        vals = self.ring.take(i0, axis=0, mode="wrap")
-        if self.frac:
-            vals *= 1.0 - self.frac
-            vals += self.frac * self.ring.take(i0 + 1, axis=0, mode="wrap")
-        vals[~valid] = 0.0
+        if self._vals.shape[0] < b + 1:  # scratch for the longest block, reused
+            self._vals = np.empty((b + 1, *self.ring.shape[1:]))
+            self._later = np.empty_like(self._vals) if self.frac else self._later
+        vals = self._vals[: b + 1]
+        vals[:v0] = 0.0
+        self._gather(n0 + v0 - self.Dc, vals[v0:])
+        if self.frac:  # (1 - frac) y[i] + frac y[i + 1], as vals * (1 - frac) + frac * later
+            vals[v0:] *= 1.0 - self.frac
+            later = self._later[v0 : b + 1]
+            self._gather(n0 + v0 - self.Dc + 1, later)
+            later *= self.frac
+            vals[v0:] += later
         kd = self.kd
-        slots[:, :kd] = vals[:-1]
+        if self.use_end:
+            # vals is C-contiguous, so with its own strides and twice the rows
+            # (b, 2 kd, paths) the view's row n is vals[n] followed by vals[n + 1]
+            pairs = np.lib.stride_tricks.as_strided(
+                vals, shape=(b, 2 * kd, vals.shape[2]), strides=vals.strides, writeable=False
+            )
+            slots[...] = pairs
+        else:
+            slots[...] = vals[:-1]
         if self.start_step is not None and n0 <= self.start_step < n0 + b:
             slots[self.start_step - n0, :kd] = self.ring[0]  # y(0), step 0 is still held
-        if self.use_end:
-            slots[:, kd:] = vals[1:]
-            if self.integer:
-                # the hold that ends at s = 0 uses the left limit y(0-) = 0
-                slots[np.abs(rel[1:]) <= _INTEGER_TOL * self.D, kd:] = 0.0
+        if self.use_end and self.integer:
+            # the hold that ends at s = 0 uses the left limit y(0-) = 0
+            for j in range(round(self.D) - 1, round(self.D) + 2):
+                if n0 < j <= n0 + b and abs(j - self.D) <= _INTEGER_TOL * self.D:
+                    slots[j - n0 - 1, kd:] = 0.0
+
+    def _first_defined(self, n0: int, count: int) -> int:
+        """Smallest ``k < count`` with ``y(t_{n0+k} - P)`` defined (``count`` if none).
+
+        The test of the step grid, ``j - D >= -tol D``, in the same double arithmetic;
+        it holds from ``floor(D)`` or ``floor(D) + 1`` on.
+        """
+        k = max(0, math.floor(self.D) - 1 - n0)
+        while k < count and (n0 + k) - self.D < -_INTEGER_TOL * self.D:
+            k += 1
+        return min(k, count)
+
+    def _gather(self, first: int, out: np.ndarray) -> None:
+        """``out[k] = ring[(first + k) mod L]``: at most two slices (``len(out) <= L``)."""
+        start, done = first % self.L, 0
+        while done < out.shape[0]:
+            k = min(out.shape[0] - done, self.L - start)
+            out[done : done + k] = self.ring[start : start + k]
+            start, done = 0, done + k
 
 
 def _rows_times(a: np.ndarray, m: np.ndarray, out: np.ndarray) -> np.ndarray:
