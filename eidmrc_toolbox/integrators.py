@@ -533,6 +533,7 @@ class _DelayLine:
         self.L = self.Dc + 1
         self.ring = np.zeros((self.L if self.active else 0, self.kd, n_paths))
         self._vals = self._later = np.empty((0, self.kd, n_paths))  # fill's scratch
+        self._direct = np.empty((0, self.kd))  # write's scratch
 
     @property
     def rows(self) -> int:
@@ -543,6 +544,8 @@ class _DelayLine:
         """Store ``y`` for global steps ``first, first+1, ...`` from states ``Z`` (b, N, paths)."""
         if not self.active:
             return
+        if self._direct.shape[0] < min(Z.shape[0], self.L):
+            self._direct = np.empty((min(Z.shape[0], self.L), self.kd))  # reused: Dy g
         start, done = first % self.L, 0
         while done < Z.shape[0]:  # at most two contiguous pieces of the ring
             k = min(Z.shape[0] - done, self.L - start)
@@ -551,7 +554,7 @@ class _DelayLine:
                 _rows_times(Z[done : done + k, :, 0], self.CyT, piece[:, :, 0])
             else:
                 np.matmul(self.Cy, Z[done : done + k], out=piece)
-            piece += _rows_times(g[done : done + k], self.DyT, np.empty((k, self.kd)))[:, :, None]
+            piece += _rows_times(g[done : done + k], self.DyT, self._direct[:k])[:, :, None]
             start, done = 0, done + k
 
     def fill(self, n0: int, b: int, slots: np.ndarray) -> None:
@@ -646,8 +649,9 @@ class _HeldInputs:
         self.G0T, self.G1T = disc.G0.T, disc.G1.T
         self.length = max(block, _INPUT_STEPS)
         self.jumps = self.signal._has_jumps()  # else g(t-) = g(t+) = g(t): one evaluation
-        # scratch of the first (longest) stretch: g(t-) and the second product of c
-        self._left = self._second = np.empty((0, 0))
+        # buffers of the first (longest) stretch, reused by the later ones (a fresh
+        # megabyte costs its page faults every stretch): c, its second product, g(t-)
+        self._c = self._second = self._left = np.empty((0, 0))
         self.start, self.stop = 0, -1  # the cached steps [start, stop)
 
     def block(self, n0: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -660,8 +664,8 @@ class _HeldInputs:
     def _evaluate(self, n0: int, length: int) -> None:
         t = np.arange(n0, n0 + length + 1) * self.dt
         ng, d = self.G0T.shape
-        if self._second.shape[0] < length:
-            self._second = np.empty((length, d))
+        if self._c.shape[0] < length:
+            self._c, self._second = np.empty((length, d)), np.empty((length, d))
             self._left = np.empty((length + 1, ng)) if self.jumps else self._left
         g = np.empty((length + 1, ng))  # g(t+) until the jumps are corrected below
         if self.jumps:
@@ -670,7 +674,9 @@ class _HeldInputs:
         else:
             self.signal._evaluate_into(t, g)
             left = g
-        self.c = _rows_times(g[:-1], self.G0T, np.empty((length, d)))
+        # the same two products (same rows) as ever: BLAS rounds a one-row product
+        # differently, so the split into stretches is kept as it is
+        self.c = _rows_times(g[:-1], self.G0T, self._c[:length])
         self.c += _rows_times(left[1:], self.G1T, self._second[:length])
         if self.jumps:
             _values_from_limits(self.signal, t, left, g)
