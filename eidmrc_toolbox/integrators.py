@@ -590,9 +590,9 @@ class _DelayLine:
             pairs = np.lib.stride_tricks.as_strided(
                 vals, shape=(b, 2 * kd, vals.shape[2]), strides=vals.strides, writeable=False
             )
-            slots[...] = pairs
+            _copy_rows(slots, pairs)
         else:
-            slots[...] = vals[:-1]
+            _copy_rows(slots, vals[:-1])
         if self.start_step is not None and n0 <= self.start_step < n0 + b:
             slots[self.start_step - n0, :kd] = self.ring[0]  # y(0), step 0 is still held
         if self.use_end and self.integer:
@@ -619,6 +619,23 @@ class _DelayLine:
             k = min(out.shape[0] - done, self.L - start)
             out[done : done + k] = self.ring[start : start + k]
             start, done = 0, done + k
+
+
+def _copy_rows(dst: np.ndarray, src: np.ndarray) -> None:
+    """``dst[...] = src`` for arrays (b, ...) of equal shape, row by row as raw bytes.
+
+    A slot's rows are a short run between long strides, and NumPy's strided copy
+    pays per run: when every row of both arrays is one contiguous run, each row is
+    copied as one element of a ``b``-long byte-record view (2.5x faster for the
+    20000 x 4 delayed values of one path). The bytes, hence the values, are the same.
+    """
+    if dst.shape[0] and dst[0].flags.c_contiguous and src[0].flags.c_contiguous:
+        flat_dst = dst.reshape(dst.shape[0], -1)  # a view: the rows are contiguous
+        if np.may_share_memory(flat_dst, dst):  # not a copy
+            record = np.dtype((np.void, flat_dst.shape[1] * flat_dst.itemsize))
+            flat_dst.view(record)[...] = src.reshape(src.shape[0], -1).view(record)
+            return
+    dst[...] = src
 
 
 def _rows_times(a: np.ndarray, m: np.ndarray, out: np.ndarray) -> np.ndarray:

@@ -20,6 +20,7 @@ import pytest
 from eidmrc_toolbox.examples import f18
 from eidmrc_toolbox.integrators import (
     _INTEGER_TOL,
+    _copy_rows,
     _DelayLine,
     _HeldInputs,
     _rows_times,
@@ -291,3 +292,24 @@ def test_delay_line_fill_equals_the_former_gathers(dt, method, paths):
         _old_fill(line, n0, b, old[:, 1 : 1 + width])
         assert _same(new, old), (n0, b)
         line.ring[:] = rng.standard_normal(line.ring.shape)  # the ring moves on
+
+
+@pytest.mark.parametrize(
+    ("rows", "cols", "paths"),
+    [(20000, (17, 21), 1), (49, (17, 21), 1000), (7, (3, 5), 3), (1, (0, 21), 2), (0, (2, 4), 1)],
+)
+def test_copy_rows_as_records_equals_a_plain_copy(rows, cols, paths):
+    rng = np.random.default_rng(3)
+    Z = rng.standard_normal((rows + 1, 21, paths))
+    src = rng.standard_normal((rows + 1, cols[1] - cols[0], paths))
+    src[0, 0, 0] = -0.0  # bytes, not values: the sign of zero survives
+    expected = Z.copy()
+    expected[:rows, cols[0] : cols[1]] = src[:rows]
+    _copy_rows(Z[:rows, cols[0] : cols[1]], src[:rows])
+    assert _same(Z, expected)
+    # rows that are not one contiguous run (every other path) take the plain copy
+    W = rng.standard_normal((rows + 1, 21, 2 * paths))
+    expected = W.copy()
+    expected[:rows, cols[0] : cols[1], ::2] = src[:rows]
+    _copy_rows(W[:rows, cols[0] : cols[1], ::2], src[:rows])
+    assert _same(W, expected)
