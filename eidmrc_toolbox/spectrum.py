@@ -161,14 +161,23 @@ class DelaySpectrum:
 
     @property
     def is_stable(self) -> bool:
-        """``abscissa < -1e-10 max(1, |λ_rightmost|)``: a root on the axis is not stable.
+        """``abscissa < -axis_tolerance``: a root on the axis is not stable.
 
         The roots are accurate to about 1e-13 of their size (backward errors
         ~1e-15), so a rightmost root at ``-4e-17`` (``x' = -20 x + 20 x(t - 2)``,
         a root at exactly 0) is marginal stability, which is not stability.
         """
+        return bool(self.abscissa < -self.axis_tolerance)
+
+    @property
+    def axis_tolerance(self) -> float:
+        """``1e-10 max(1, |λ_rightmost|)``: how far left of a line a root must lie to be left of it.
+
+        Used for the axis (:attr:`is_stable`) and for a decay-rate bound
+        ``abscissa < -α`` (:func:`~eidmrc_toolbox.design.verify`).
+        """
         scale = max(1.0, float(np.abs(self.roots[0]))) if self.roots.size else 1.0
-        return bool(self.abscissa < -_AXIS_TOL * scale)
+        return _AXIS_TOL * scale
 
     def __repr__(self) -> str:
         shown = ", ".join(f"{z:.4g}" for z in self.roots[:_REPR_ROOTS])
@@ -410,7 +419,8 @@ def _frequency_bound(A, U, V, tau, c) -> float:
 
 
 def _characteristic(A, Ad, tau, s):
-    E = Ad * np.exp(-s * tau)
+    # without a delayed term e^{-s tau} may overflow (a root far left) and 0 * inf is nan
+    E = Ad * np.exp(-s * tau) if Ad.any() else np.zeros_like(A)
     return s * np.eye(A.shape[0]) - A - E, np.eye(A.shape[0]) + tau * E
 
 
@@ -444,7 +454,7 @@ def _residuals(A, Ad, tau, roots):
     smin = np.array(
         [np.linalg.svd(_characteristic(A, Ad, tau, s)[0], compute_uv=False)[-1] for s in roots]
     )
-    scale = np.abs(roots) + nA + nAd * np.exp(-roots.real * tau)
+    scale = np.abs(roots) + nA + (nAd * np.exp(-roots.real * tau) if nAd else 0.0)
     return smin / scale, smin
 
 

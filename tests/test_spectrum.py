@@ -400,3 +400,14 @@ def test_a_pole_on_the_sampled_line_does_not_spoil_the_bound():
     sp = delay_spectrum_matrices(A, Ad, 1.0, count=4)
     both = np.r_[lambert_roots(0.0, -1.0, 1.0), lambert_roots(-2.0, 0.5, 1.0)]
     np.testing.assert_allclose(sp.roots[:4], _sorted(both)[:4], atol=1e-8)
+
+
+def test_axis_tolerance_scales_with_the_rightmost_root():
+    """1e-10 of the rightmost root's size, at least 1e-10: x' = -a x has the root -a only."""
+    for a in (0.5, 3.0e3):
+        sp = delay_spectrum_matrices(
+            np.array([[-a]]), np.array([[0.0]]), 1.0, count=1, strict=False
+        )
+        assert sp.roots[0] == pytest.approx(-a, rel=1e-12)
+        assert sp.axis_tolerance == pytest.approx(1e-10 * max(1.0, a), rel=1e-12)
+        assert sp.is_stable

@@ -219,3 +219,17 @@ def test_saved_certificate_is_verified_where_cvxpy_cannot_be_imported(tmp_path, 
     passed, lam = json.loads(out.stdout.strip().splitlines()[-1])
     assert passed is True
     assert lam == pytest.approx(verify(res.closed_loop, res.certificate).lmi_max_eig, rel=1e-9)
+
+
+def test_decay_rate_claim_within_the_spectrum_accuracy_is_not_verified(design):
+    """abscissa < -alpha by 1e-13 of the root's size is inside the roots' accuracy (1e-13):
+    the claim is refused, as a root on the axis is not called stable."""
+    _, _, _, res = design
+    rep0 = verify(res.closed_loop, res.certificate, DesignOptions(spectrum=True))
+    a = rep0.spectral_abscissa
+    assert a < -0.1
+    alpha = -a * (1.0 - 1e-13)  # -alpha lies 1e-13 |a| right of the rightmost root
+    assert a < -alpha  # what the check without the tolerance accepted
+    claim = dataclasses.replace(res.certificate, decay_rate=alpha)
+    rep = verify(res.closed_loop, claim, DesignOptions(spectrum=True))
+    assert any(f"-decay_rate = {-alpha:.4g}" in r for r in rep.reasons)

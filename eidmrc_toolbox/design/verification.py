@@ -68,6 +68,11 @@ class LoopStability:
     delay_independent_peak : float
     shift : float
         The decay rate the delay-independent check was shifted by.
+    axis_tolerance : float
+        The spectrum's accuracy
+        (:attr:`~eidmrc_toolbox.spectrum.DelaySpectrum.axis_tolerance`): the
+        abscissa counts as below ``-α`` only when it is below ``-α`` minus this,
+        so a root on the axis is not called stable (0 when there is no spectrum).
     """
 
     spectral_abscissa: float | None
@@ -76,6 +81,13 @@ class LoopStability:
     delay_independent: bool
     delay_independent_peak: float
     shift: float = 0.0
+    axis_tolerance: float = 0.0
+
+    def spectrum_below(self, bound: float) -> bool:
+        """The converged abscissa lies below ``bound`` by more than :attr:`axis_tolerance`."""
+        return self.spectral_abscissa is not None and bool(
+            self.spectral_abscissa < bound - self.axis_tolerance
+        )
 
 
 @dataclass(frozen=True)
@@ -184,7 +196,7 @@ def _loop_stability(
     di = delay_independent_check_matrices(
         cl.A + shift * np.eye(cl.order), np.exp(shift * cl.delay) * cl.Ad
     )
-    estimate, converged, note = None, False, ""
+    estimate, converged, note, tolerance = None, False, "", 0.0
     nodes = opts.spectrum_max_nodes
     size = cl.order + (cl.order - cl.partition["xm"].start) * nodes
     certified = spectrum_unless_certified and bool(di.stable_for_all_delays)
@@ -194,6 +206,7 @@ def _loop_stability(
         try:
             sp = delay_spectrum(cl, count=2, strict=False, max_nodes=nodes)
             estimate, converged = float(sp.abscissa), bool(sp.converged)
+            tolerance = sp.axis_tolerance
         except ConvergenceError as exc:  # pragma: no cover - strict=False does not raise
             note = f"delay spectrum failed: {exc}"
         if estimate is not None and not converged:
@@ -212,6 +225,7 @@ def _loop_stability(
         delay_independent=bool(di.stable_for_all_delays),
         delay_independent_peak=float(di.peak),
         shift=float(shift),
+        axis_tolerance=tolerance,
     )
     return evidence, note
 
@@ -231,9 +245,9 @@ def _hf_checks(
     )
     if ev.spectrum_converged:
         assert ev.spectral_abscissa is not None
-        if not ev.spectral_abscissa < 0:
+        if not ev.spectrum_below(0.0):
             reasons.append(f"{what} is unstable: spectral abscissa {ev.spectral_abscissa:.4g}")
-        elif not ev.spectral_abscissa < -alpha:
+        elif not ev.spectrum_below(-alpha):
             notes.append(
                 f"decay_rate {alpha:g} is certified for Hf = 0 only; with the linear "
                 f"Hf the spectral abscissa is {ev.spectral_abscissa:.4g}"
@@ -467,7 +481,7 @@ def verify(
     ev, note = _loop_stability(cl, alpha, opts)
     if ev.spectrum_converged:
         assert ev.spectral_abscissa is not None
-        if not ev.spectral_abscissa < -alpha:
+        if not ev.spectrum_below(-alpha):
             reasons.append(
                 f"spectral abscissa {ev.spectral_abscissa:.4g} is not below "
                 f"-decay_rate = {-alpha:.4g}"
@@ -634,7 +648,7 @@ def verify_gains(
         )
     if ev.spectrum_converged:
         assert ev.spectral_abscissa is not None
-        if not ev.spectral_abscissa < -alpha:
+        if not ev.spectrum_below(-alpha):
             reasons.append(
                 f"spectral abscissa {ev.spectral_abscissa:.4g} is not below "
                 f"-decay_rate = {-alpha:.4g}"

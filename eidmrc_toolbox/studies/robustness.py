@@ -328,15 +328,15 @@ def _evaluate(
     assert system.Bd is not None and system.Cy is not None and system.delay is not None
     Ad = system.Bd @ system.Cy
     independent = bool(delay_independent_check_matrices(system.M, Ad).stable_for_all_delays)
-    abscissa, converged = math.nan, True
+    abscissa, converged, left_of_axis = math.nan, True, False
     if job.spectrum == "all" or not independent:
         sp = delay_spectrum_matrices(
             system.M, Ad, system.delay, count=2, strict=False, max_nodes=job.max_nodes
         )
-        abscissa, converged = float(sp.abscissa), bool(sp.converged)
+        abscissa, converged, left_of_axis = float(sp.abscissa), bool(sp.converged), sp.is_stable
     k, nw = int(job.scenario.mrc.channels or 1), len(job.windows)
     rms, peak = np.full((nw, k), np.inf), np.full((nw, k), np.inf)
-    if not (independent or abscissa < 0):
+    if not (independent or left_of_axis):
         return abscissa, converged, independent, 1, rms, peak
     if job.simulate_stable and nw:
         opts = run_options(seed=noise_seed, **job.simulate)
@@ -378,7 +378,9 @@ class RobustnessResult:
     ----------
     n_samples : int
     abscissa : ndarray (S,)
-        Spectral abscissa of each perturbed delay loop (stable iff ``< 0``);
+        Spectral abscissa of each perturbed delay loop (stable iff below 0 by
+        more than the spectrum's accuracy:
+        :attr:`~eidmrc_toolbox.spectrum.DelaySpectrum.is_stable`);
         ``nan`` where it was not computed (``spectrum="uncertified"`` and the
         sample certified stable for every delay).
     converged : ndarray of bool (S,)
