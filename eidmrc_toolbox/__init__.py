@@ -94,8 +94,13 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+#: The documented subpackages, listed by ``dir()`` beside the public names.
+_SUBPACKAGES = ("design", "examples", "plots", "studies")
+
+
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+    """The public names and subpackages (not this module's own imports or helpers)."""
+    return sorted({*__all__, *_SUBPACKAGES, "__version__"})
 
 
 class _Package(types.ModuleType):

@@ -18,6 +18,17 @@ def test_every_exported_name_resolves():
     assert "design_eid_mrc" in dir(eidmrc_toolbox)
 
 
+def test_dir_lists_the_public_names_and_not_the_modules_own_imports():
+    import importlib
+
+    shown = set(dir(eidmrc_toolbox))
+    assert set(eidmrc_toolbox.__all__) <= shown
+    assert not shown & {"Any", "sys", "types", "importlib", "annotations", "TYPE_CHECKING"}
+    assert not [n for n in shown if n.startswith("_") and n != "__version__"]
+    for name in shown - set(eidmrc_toolbox.__all__) - {"__version__"}:
+        importlib.import_module(f"eidmrc_toolbox.{name}")  # each listed subpackage exists
+
+
 def test_import_does_not_pull_in_cvxpy():
     code = "import sys, eidmrc_toolbox; print('cvxpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
