@@ -17,6 +17,7 @@ python-control, on a grid chosen from the loop) to either report.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -529,10 +530,13 @@ def verify(
             "here) assumes Hf = 0, the paper's lumped-disturbance assumption; "
             "simulate to see its effect"
         )
-    return VerificationReport(
-        passed=not reasons,
-        reasons=tuple(reasons),
-        notes=tuple(notes),
+    return _report(
+        reasons,
+        notes,
+        ev,
+        hf_model,
+        hf_ev,
+        margins,
         formulation=formulation,
         lmi_max_eig=lam,
         exact_lmi_max_eig=lam_exact,
@@ -542,17 +546,35 @@ def verify(
         derivation_residual=deriv,
         structure_residual=struct,
         decoupled_residual=dec,
+        mean_square_certified=bool(ms_ok),
+        mean_square_source=ms_src,
+        decay_rate=alpha,
+    )
+
+
+def _report(
+    reasons: list[str],
+    notes: list[str],
+    ev: LoopStability,
+    hf_model: str,
+    hf_loop: LoopStability | None,
+    margins: Mapping[str, Any] | None,
+    **figures: Any,
+) -> VerificationReport:
+    """A report: the verdict of ``reasons``, the stability evidence ``ev``, ``figures``."""
+    return VerificationReport(
+        passed=not reasons,
+        reasons=tuple(reasons),
+        notes=tuple(notes),
         spectral_abscissa=ev.spectral_abscissa,
         spectral_abscissa_estimate=ev.spectral_abscissa_estimate,
         spectrum_converged=ev.spectrum_converged,
         delay_independent=ev.delay_independent,
         delay_independent_peak=ev.delay_independent_peak,
-        mean_square_certified=bool(ms_ok),
-        mean_square_source=ms_src,
-        decay_rate=alpha,
         hf_model=hf_model,
-        hf_loop=hf_ev,
+        hf_loop=hf_loop,
         margins=None if margins is None else dict(margins),
+        **figures,
     )
 
 
@@ -668,10 +690,13 @@ def verify_gains(
     reasons += hf_reasons
     notes += hf_notes
     nan = float("nan")
-    return VerificationReport(
-        passed=not reasons,
-        reasons=tuple(reasons),
-        notes=tuple(notes),
+    return _report(
+        reasons,
+        notes,
+        ev,
+        hf_model,
+        hf_ev,
+        margins,
         formulation=str(synthesis),
         lmi_max_eig=nan,
         exact_lmi_max_eig=nan,
@@ -681,17 +706,9 @@ def verify_gains(
         derivation_residual=nan,
         structure_residual=nan,
         decoupled_residual=nan,
-        spectral_abscissa=ev.spectral_abscissa,
-        spectral_abscissa_estimate=ev.spectral_abscissa_estimate,
-        spectrum_converged=ev.spectrum_converged,
-        delay_independent=ev.delay_independent,
-        delay_independent_peak=ev.delay_independent_peak,
         mean_square_certified=bool(ms_ok),
         mean_square_source="analysis LMI" if ms_ok else "none",
         decay_rate=alpha,
-        hf_model=hf_model,
-        hf_loop=hf_ev,
-        margins=None if margins is None else dict(margins),
     )
 
 
