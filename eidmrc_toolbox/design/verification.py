@@ -17,6 +17,7 @@ python-control, on a grid chosen from the loop) to either report.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -68,6 +69,11 @@ class LoopStability:
     delay_independent_peak : float
     shift : float
         The decay rate the delay-independent check was shifted by.
+    axis_tolerance : float
+        The spectrum's accuracy
+        (:attr:`~eidmrc_toolbox.spectrum.DelaySpectrum.axis_tolerance`): the
+        abscissa counts as below ``-α`` only when it is below ``-α`` minus this,
+        so a root on the axis is not called stable (0 when there is no spectrum).
     """
 
     spectral_abscissa: float | None
@@ -76,6 +82,13 @@ class LoopStability:
     delay_independent: bool
     delay_independent_peak: float
     shift: float = 0.0
+    axis_tolerance: float = 0.0
+
+    def spectrum_below(self, bound: float) -> bool:
+        """The converged abscissa lies below ``bound`` by more than :attr:`axis_tolerance`."""
+        return self.spectral_abscissa is not None and bool(
+            self.spectral_abscissa < bound - self.axis_tolerance
+        )
 
 
 @dataclass(frozen=True)
@@ -184,7 +197,7 @@ def _loop_stability(
     di = delay_independent_check_matrices(
         cl.A + shift * np.eye(cl.order), np.exp(shift * cl.delay) * cl.Ad
     )
-    estimate, converged, note = None, False, ""
+    estimate, converged, note, tolerance = None, False, "", 0.0
     nodes = opts.spectrum_max_nodes
     size = cl.order + (cl.order - cl.partition["xm"].start) * nodes
     certified = spectrum_unless_certified and bool(di.stable_for_all_delays)
@@ -194,6 +207,7 @@ def _loop_stability(
         try:
             sp = delay_spectrum(cl, count=2, strict=False, max_nodes=nodes)
             estimate, converged = float(sp.abscissa), bool(sp.converged)
+            tolerance = sp.axis_tolerance
         except ConvergenceError as exc:  # pragma: no cover - strict=False does not raise
             note = f"delay spectrum failed: {exc}"
         if estimate is not None and not converged:
@@ -212,6 +226,7 @@ def _loop_stability(
         delay_independent=bool(di.stable_for_all_delays),
         delay_independent_peak=float(di.peak),
         shift=float(shift),
+        axis_tolerance=tolerance,
     )
     return evidence, note
 
@@ -231,9 +246,9 @@ def _hf_checks(
     )
     if ev.spectrum_converged:
         assert ev.spectral_abscissa is not None
-        if not ev.spectral_abscissa < 0:
+        if not ev.spectrum_below(0.0):
             reasons.append(f"{what} is unstable: spectral abscissa {ev.spectral_abscissa:.4g}")
-        elif not ev.spectral_abscissa < -alpha:
+        elif not ev.spectrum_below(-alpha):
             notes.append(
                 f"decay_rate {alpha:g} is certified for Hf = 0 only; with the linear "
                 f"Hf the spectral abscissa is {ev.spectral_abscissa:.4g}"
@@ -467,7 +482,7 @@ def verify(
     ev, note = _loop_stability(cl, alpha, opts)
     if ev.spectrum_converged:
         assert ev.spectral_abscissa is not None
-        if not ev.spectral_abscissa < -alpha:
+        if not ev.spectrum_below(-alpha):
             reasons.append(
                 f"spectral abscissa {ev.spectral_abscissa:.4g} is not below "
                 f"-decay_rate = {-alpha:.4g}"
@@ -515,10 +530,13 @@ def verify(
             "here) assumes Hf = 0, the paper's lumped-disturbance assumption; "
             "simulate to see its effect"
         )
-    return VerificationReport(
-        passed=not reasons,
-        reasons=tuple(reasons),
-        notes=tuple(notes),
+    return _report(
+        reasons,
+        notes,
+        ev,
+        hf_model,
+        hf_ev,
+        margins,
         formulation=formulation,
         lmi_max_eig=lam,
         exact_lmi_max_eig=lam_exact,
@@ -528,17 +546,35 @@ def verify(
         derivation_residual=deriv,
         structure_residual=struct,
         decoupled_residual=dec,
+        mean_square_certified=bool(ms_ok),
+        mean_square_source=ms_src,
+        decay_rate=alpha,
+    )
+
+
+def _report(
+    reasons: list[str],
+    notes: list[str],
+    ev: LoopStability,
+    hf_model: str,
+    hf_loop: LoopStability | None,
+    margins: Mapping[str, Any] | None,
+    **figures: Any,
+) -> VerificationReport:
+    """A report: the verdict of ``reasons``, the stability evidence ``ev``, ``figures``."""
+    return VerificationReport(
+        passed=not reasons,
+        reasons=tuple(reasons),
+        notes=tuple(notes),
         spectral_abscissa=ev.spectral_abscissa,
         spectral_abscissa_estimate=ev.spectral_abscissa_estimate,
         spectrum_converged=ev.spectrum_converged,
         delay_independent=ev.delay_independent,
         delay_independent_peak=ev.delay_independent_peak,
-        mean_square_certified=bool(ms_ok),
-        mean_square_source=ms_src,
-        decay_rate=alpha,
         hf_model=hf_model,
-        hf_loop=hf_ev,
+        hf_loop=hf_loop,
         margins=None if margins is None else dict(margins),
+        **figures,
     )
 
 
@@ -634,7 +670,7 @@ def verify_gains(
         )
     if ev.spectrum_converged:
         assert ev.spectral_abscissa is not None
-        if not ev.spectral_abscissa < -alpha:
+        if not ev.spectrum_below(-alpha):
             reasons.append(
                 f"spectral abscissa {ev.spectral_abscissa:.4g} is not below "
                 f"-decay_rate = {-alpha:.4g}"
@@ -654,10 +690,13 @@ def verify_gains(
     reasons += hf_reasons
     notes += hf_notes
     nan = float("nan")
-    return VerificationReport(
-        passed=not reasons,
-        reasons=tuple(reasons),
-        notes=tuple(notes),
+    return _report(
+        reasons,
+        notes,
+        ev,
+        hf_model,
+        hf_ev,
+        margins,
         formulation=str(synthesis),
         lmi_max_eig=nan,
         exact_lmi_max_eig=nan,
@@ -667,17 +706,9 @@ def verify_gains(
         derivation_residual=nan,
         structure_residual=nan,
         decoupled_residual=nan,
-        spectral_abscissa=ev.spectral_abscissa,
-        spectral_abscissa_estimate=ev.spectral_abscissa_estimate,
-        spectrum_converged=ev.spectrum_converged,
-        delay_independent=ev.delay_independent,
-        delay_independent_peak=ev.delay_independent_peak,
         mean_square_certified=bool(ms_ok),
         mean_square_source="analysis LMI" if ms_ok else "none",
         decay_rate=alpha,
-        hf_model=hf_model,
-        hf_loop=hf_ev,
-        margins=None if margins is None else dict(margins),
     )
 
 
