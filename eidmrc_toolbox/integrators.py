@@ -655,9 +655,10 @@ class _HeldInputs:
     ``c_n = G0 g(t_n+) + G1 g(t_{n+1}-)``: the first-order hold between the
     one-sided limits. Evaluated for :data:`_INPUT_STEPS` steps (or a block, if
     longer) at a time, so a block of few steps (many paths) does not pay the
-    signals' Python overhead on its own; every value is computed elementwise,
-    the same whatever the stretch. The signal writes its channels into
-    preallocated arrays (``Signal._evaluate_into`` / ``_limits_into``), ``g``
+    signals' Python overhead on its own. ``g`` is computed elementwise, the same
+    whatever the stretch; so is ``c`` row by row, except in a stretch of one step
+    (BLAS rounds a one-row product its own way). The signal writes its channels
+    into preallocated arrays (``Signal._evaluate_into`` / ``_limits_into``), ``g``
     itself receives ``g(t_n+)`` and is corrected at the jumps only.
     """
 
@@ -672,7 +673,10 @@ class _HeldInputs:
         self.start, self.stop = 0, -1  # the cached steps [start, stop)
 
     def block(self, n0: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(t, g, c)`` of steps ``n0 .. n0+b``: ``t``, ``g`` at b+1 points, ``c`` at b."""
+        """``(t, g, c)`` of steps ``n0 .. n0+b``: ``t``, ``g`` at b+1 points, ``c`` at b.
+
+        ``c`` is a view of a reused buffer, valid until the next call.
+        """
         if not (self.start <= n0 and n0 + b <= self.stop):
             self._evaluate(n0, min(self.length, self.n_steps - n0))
         k = n0 - self.start
