@@ -268,12 +268,12 @@ class Ramp(Signal):
 
     def _evaluate(self, t):  # also the left limit g(t-): on (start, stop]
         out = np.empty((t.size, 1))
-        self._window_into(t, self._line(t), out[:, 0], left=True)
+        self._one_limit_into(t, out[:, 0], left=True)
         return out
 
     def _evaluate_right(self, t):  # g(t+): on [start, stop)
         out = np.empty((t.size, 1))
-        self._window_into(t, self._line(t), out[:, 0], left=False)
+        self._one_limit_into(t, out[:, 0], left=False)
         return out
 
     def _evaluate_limits(self, t):
@@ -282,12 +282,43 @@ class Ramp(Signal):
         return left, right
 
     def _evaluate_into(self, t, out):
-        self._window_into(t, self._line(t), out[:, 0], left=True)
+        self._one_limit_into(t, out[:, 0], left=True)
 
     def _limits_into(self, t, left, right):
+        side = self._side(t)
+        if side == "outside":
+            left[...] = 0.0
+            right[...] = 0.0
+            return
         line = self._line(t)  # shared by both limits
+        if side == "inside":
+            left[:, 0] = line
+            right[:, 0] = line
+            return
         self._window_into(t, line, left[:, 0], left=True)
         self._window_into(t, line, right[:, 0], left=False)
+
+    def _one_limit_into(self, t, out, *, left: bool) -> None:
+        side = self._side(t)
+        if side == "outside":
+            out[...] = 0.0
+        elif side == "inside":
+            out[...] = self._line(t)
+        else:
+            self._window_into(t, self._line(t), out, left=left)
+
+    def _side(self, t) -> str:
+        """``"outside"``: every ``t`` outside ``[start, stop]`` (both limits 0);
+        ``"inside"``: every ``t`` inside ``(start, stop)`` (both limits on the line);
+        else ``"both"``. Most stretches of a long run lie on one side of the ends."""
+        if not t.size:
+            return "both"
+        lo, hi = t.min(), t.max()
+        if hi < self.start or lo > self.stop:
+            return "outside"
+        if self.start < lo and hi < self.stop:
+            return "inside"
+        return "both"
 
     def _line(self, t):
         line = np.multiply(t, self.slope)

@@ -313,3 +313,22 @@ def test_copy_rows_as_records_equals_a_plain_copy(rows, cols, paths):
     expected[:rows, cols[0] : cols[1], ::2] = src[:rows]
     _copy_rows(W[:rows, cols[0] : cols[1], ::2], src[:rows])
     assert _same(W, expected)
+
+
+@pytest.mark.parametrize(
+    ("a", "b"),
+    [(10, 12), (20, 22), (50, 52), (13, 15), (15, 17), (43, 45), (45, 47), (14, 46), (15, 15)],
+)
+def test_ramp_stretches_inside_outside_and_at_the_ends(a, b):
+    """Stretches wholly inside or outside the window take a shortcut: the same values."""
+    t = np.linspace(a, b, 2001)
+    for s in (Ramp(2.9, 15.0, 45.0), Ramp(-0.6, 15.0, 45.0, offset=-27.0), Ramp(1.0, stop=45.0)):
+        old_left, old_right = _old_left(s, t), _old_right(s, t)
+        assert _same(s._evaluate(t), old_left) and _same(s._evaluate_right(t), old_right)
+        left, right = np.full((t.size, 3), np.nan), np.full((t.size, 3), np.nan)
+        s._limits_into(t, left[:, 1:2], right[:, 1:2])
+        assert _same(left[:, 1:2], old_left) and _same(right[:, 1:2], old_right)
+        out = np.full((t.size, 2), np.nan)
+        s._evaluate_into(t, out[:, :1])
+        assert _same(out[:, :1], old_left) and np.isnan(out[:, 1]).all()
+    assert _same(Ramp(1.0, 0.0, 1.0)._evaluate(np.empty(0)), np.empty((0, 1)))
