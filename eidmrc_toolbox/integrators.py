@@ -689,7 +689,10 @@ class _HeldInputs:
             self._c, self._second = np.empty((length, d)), np.empty((length, d))
             self._left = np.empty((length + 1, ng)) if self.jumps else self._left
         g = np.empty((length + 1, ng))  # g(t+) until the jumps are corrected below
-        if self.jumps:
+        # a stretch without jumps (most of a long run, e.g. between a Ramp's ends)
+        # needs one evaluation: g(t-) = g(t+) = g(t) there
+        jumps = self.jumps and self.signal._may_jump_within(t)
+        if jumps:
             left = self._left[: length + 1]
             self.signal._limits_into(t, left, g)
         else:
@@ -699,7 +702,7 @@ class _HeldInputs:
         # differently, so the split into stretches is kept as it is
         self.c = _rows_times(g[:-1], self.G0T, self._c[:length])
         self.c += _rows_times(left[1:], self.G1T, self._second[:length])
-        if self.jumps:
+        if jumps:
             _values_from_limits(self.signal, t, left, g)
         self.t, self.g, self.start, self.stop = t, g, n0, n0 + length
 

@@ -68,6 +68,13 @@ class Signal:
             and cls._evaluate_limits is Signal._evaluate_limits
         )
 
+    def _may_jump_within(self, t: np.ndarray) -> bool:
+        """Whether ``g(t-)`` and ``g(t+)`` may differ at some of the times ``t``.
+
+        ``False`` promises that ``_evaluate`` gives both limits at every ``t``.
+        """
+        return self._has_jumps()
+
     def _evaluate_limits(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(g(t-), g(t+))``; one evaluation for a signal without jumps."""
         cls = type(self)
@@ -298,6 +305,9 @@ class Ramp(Signal):
         self._window_into(t, line, left[:, 0], left=True)
         self._window_into(t, line, right[:, 0], left=False)
 
+    def _may_jump_within(self, t):
+        return self._side(t) == "both"
+
     def _one_limit_into(self, t, out, *, left: bool) -> None:
         side = self._side(t)
         if side == "outside":
@@ -400,6 +410,9 @@ class Stack(Signal):
 
     def _has_jumps(self) -> bool:
         return any(c._has_jumps() for c in self.channels)
+
+    def _may_jump_within(self, t):
+        return any(c._may_jump_within(t) for c in self.channels)
 
     def _evaluate_limits(self, t):
         if not self._has_jumps():
