@@ -130,6 +130,21 @@ def _finite(name, value) -> float:
     return as_real_scalar(name, value)
 
 
+_VALUE_METHODS = ("_evaluate", "_evaluate_left", "_evaluate_right", "_evaluate_limits")
+
+
+def _own_values(signal: Signal, cls: type) -> bool:
+    """Whether ``signal`` takes all its values from ``cls``'s own methods.
+
+    A built-in class's shortcuts (``_evaluate_into``, ``_limits_into``,
+    ``_may_jump_within``) compute what its value methods do; a subclass that
+    overrides one of those gets the generic paths of :class:`Signal` instead,
+    which call its methods as before.
+    """
+    kind = type(signal)
+    return kind is cls or all(getattr(kind, m) is getattr(cls, m) for m in _VALUE_METHODS)
+
+
 @dataclass(frozen=True)
 class Zero(Signal):
     """The zero signal of dimension ``dim``.
@@ -151,6 +166,8 @@ class Zero(Signal):
         return np.zeros((t.size, self.dim))
 
     def _evaluate_into(self, t, out):
+        if not _own_values(self, Zero):
+            return Signal._evaluate_into(self, t, out)
         out[...] = 0.0
 
 
@@ -177,6 +194,8 @@ class Constant(Signal):
         return np.full((t.size, 1), self.value)
 
     def _evaluate_into(self, t, out):
+        if not _own_values(self, Constant):
+            return Signal._evaluate_into(self, t, out)
         out[...] = self.value
 
 
@@ -221,10 +240,15 @@ class Sinusoid(Signal):
 
     def _evaluate(self, t):
         out = np.empty((t.size, 1))
-        self._evaluate_into(t, out)
+        self._sine_into(t, out)
         return out
 
     def _evaluate_into(self, t, out):
+        if not _own_values(self, Sinusoid):
+            return Signal._evaluate_into(self, t, out)
+        self._sine_into(t, out)
+
+    def _sine_into(self, t, out):
         # amplitude sin(omega t + phase) + offset, in this order of operations, with one
         # contiguous temporary (np.sin on it as on any contiguous array)
         phase = np.multiply(t, self.omega)
@@ -284,14 +308,28 @@ class Ramp(Signal):
         return out
 
     def _evaluate_limits(self, t):
+        if not _own_values(self, Ramp):
+            return Signal._evaluate_limits(self, t)
         left, right = np.empty((t.size, 1)), np.empty((t.size, 1))
-        self._limits_into(t, left, right)
+        self._both_into(t, left, right)
         return left, right
 
     def _evaluate_into(self, t, out):
+        if not _own_values(self, Ramp):
+            return Signal._evaluate_into(self, t, out)
         self._one_limit_into(t, out[:, 0], left=True)
 
     def _limits_into(self, t, left, right):
+        if not _own_values(self, Ramp):
+            return Signal._limits_into(self, t, left, right)
+        self._both_into(t, left, right)
+
+    def _may_jump_within(self, t):
+        if not _own_values(self, Ramp):
+            return Signal._may_jump_within(self, t)
+        return self._side(t) == "both"
+
+    def _both_into(self, t, left, right) -> None:
         side = self._side(t)
         if side == "outside":
             left[...] = 0.0
@@ -304,9 +342,6 @@ class Ramp(Signal):
             return
         self._window_into(t, line, left[:, 0], left=True)
         self._window_into(t, line, right[:, 0], left=False)
-
-    def _may_jump_within(self, t):
-        return self._side(t) == "both"
 
     def _one_limit_into(self, t, out, *, left: bool) -> None:
         side = self._side(t)
@@ -393,7 +428,7 @@ class Stack(Signal):
 
     def _evaluate(self, t):
         out = np.empty((t.size, self.dim))
-        self._evaluate_into(t, out)
+        self._channels_into(t, out)
         return out
 
     def _evaluate_left(self, t):
@@ -409,24 +444,39 @@ class Stack(Signal):
         return out
 
     def _has_jumps(self) -> bool:
+        if not _own_values(self, Stack):
+            return Signal._has_jumps(self)
         return any(c._has_jumps() for c in self.channels)
 
     def _may_jump_within(self, t):
+        if not _own_values(self, Stack):
+            return Signal._may_jump_within(self, t)
         return any(c._may_jump_within(t) for c in self.channels)
 
-    def _evaluate_limits(self, t):
-        if not self._has_jumps():
-            values = self._evaluate(t)
+    def _evaluate_limits(self, t):  # the channels' limits, also in a subclass (as before)
+        if not any(c._has_jumps() for c in self.channels):
+            values = np.empty((t.size, self.dim))
+            self._channels_into(t, values)
             return values, values
         left, right = np.empty((t.size, self.dim)), np.empty((t.size, self.dim))
-        self._limits_into(t, left, right)
+        self._channel_limits_into(t, left, right)
         return left, right
 
     def _evaluate_into(self, t, out):
+        if not _own_values(self, Stack):
+            return Signal._evaluate_into(self, t, out)
+        self._channels_into(t, out)
+
+    def _limits_into(self, t, left, right):
+        if not _own_values(self, Stack):
+            return Signal._limits_into(self, t, left, right)
+        self._channel_limits_into(t, left, right)
+
+    def _channels_into(self, t, out) -> None:
         for c, cols in self._columns():
             c._evaluate_into(t, out[:, cols])
 
-    def _limits_into(self, t, left, right):
+    def _channel_limits_into(self, t, left, right) -> None:
         for c, cols in self._columns():
             c._limits_into(t, left[:, cols], right[:, cols])
 

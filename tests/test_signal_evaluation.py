@@ -332,3 +332,66 @@ def test_ramp_stretches_inside_outside_and_at_the_ends(a, b):
         s._evaluate_into(t, out[:, :1])
         assert _same(out[:, :1], old_left) and np.isnan(out[:, 1]).all()
     assert _same(Ramp(1.0, 0.0, 1.0)._evaluate(np.empty(0)), np.empty((0, 1)))
+
+
+@dataclass(frozen=True)
+class _ClippedSine(Sinusoid):
+    """A user subclass of a built-in that overrides its values: its own ``_evaluate`` counts."""
+
+    def _evaluate(self, t):
+        return np.minimum(super()._evaluate(t), 0.25)
+
+
+@dataclass(frozen=True)
+class _LateRamp(Ramp):
+    """A Ramp whose right limit is overridden (switches on one step late)."""
+
+    def _evaluate_right(self, t):
+        return np.where((t > self.start) & (t < self.stop), self.slope * t + self.offset, 0.0)[
+            :, None
+        ]
+
+
+@dataclass(frozen=True)
+class _Doubled(Constant):
+    def _evaluate(self, t):
+        return np.full((t.size, 1), 2 * self.value)
+
+
+@dataclass(frozen=True)
+class _ShiftedRamp(Ramp):
+    """A Ramp whose value (and so left limit) is overridden, the right limit is Ramp's."""
+
+    def _evaluate(self, t):
+        return super()._evaluate(t) + 1.0
+
+
+def test_user_subclasses_of_built_in_signals_keep_their_own_values():
+    t = GRID
+    clipped = _ClippedSine(0.5, np.pi)
+    late = _LateRamp(2.0, 0.5, 2.0)
+    doubled = _Doubled(0.75)
+    shifted = _ShiftedRamp(1.0, 1.0, 2.5)
+    s = Stack((clipped, late, Stack((doubled, shifted)), Sinusoid(1.0, 2.0)))
+    sine = 0.5 * np.sin(np.pi * t)
+    window = (t > 1.0) & (t <= 2.5)
+    expected_left = np.c_[
+        np.minimum(sine, 0.25),
+        np.where((t > 0.5) & (t <= 2.0), 2.0 * t, 0.0),
+        np.full(t.size, 1.5),
+        np.where(window, t, 0.0) + 1.0,
+        np.sin(2.0 * t),
+    ]
+    expected_right = expected_left.copy()
+    expected_right[:, 1] = np.where((t > 0.5) & (t < 2.0), 2.0 * t, 0.0)
+    expected_right[:, 3] = np.where((t >= 1.0) & (t < 2.5), t, 0.0)  # Ramp's own right limit
+    left, right = evaluate_limits(s, t)
+    assert _same(left, expected_left) and _same(right, expected_right)
+    assert _same(evaluate(s, t), expected_left)
+    out, lo, hi = (np.full((t.size, s.dim), np.nan) for _ in range(3))
+    s._evaluate_into(t, out)
+    s._limits_into(t, lo, hi)
+    assert _same(out, expected_left) and _same(lo, expected_left) and _same(hi, expected_right)
+    # a subclass is never promised jump-free: its stretches take both limits
+    assert late._may_jump_within(t[:10]) and shifted._may_jump_within(t[:10])
+    assert not Ramp(1.0, 1.0, 2.5)._may_jump_within(t[:10])
