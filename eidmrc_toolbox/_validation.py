@@ -429,7 +429,8 @@ def check_full_rank(
     Raises
     ------
     InputError
-        Too few rows (columns), or a condition number above ``max_condition``.
+        Too few rows (columns), a condition number above ``max_condition``, or
+        singular values so small that their reciprocals overflow.
     """
     rows, cols = M.shape
     need = cols if kind == "column" else rows
@@ -438,11 +439,20 @@ def check_full_rank(
             f"{name} must have full {kind} rank {need}; its shape {M.shape} cannot",
             argument=name,
         )
-    cond = condition_number(M)
+    sv = np.linalg.svd(np.asarray(M, dtype=float), compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
     if not cond <= max_condition:
         raise InputError(
             f"{name} must have full {kind} rank {need}; it is numerically rank deficient "
             f"(condition number {cond:.3g} > {max_condition:.3g})",
+            argument=name,
+        )
+    with np.errstate(over="ignore"):
+        finite_inverse = bool(np.isfinite(1.0 / sv[-1]))
+    if not finite_inverse:  # e.g. subnormal entries: well conditioned, but M+ overflows
+        raise InputError(
+            f"{name} must have full {kind} rank {need}; its smallest singular value "
+            f"{sv[-1]:.3g} has no finite reciprocal (rescale its units)",
             argument=name,
         )
 

@@ -199,7 +199,8 @@ class DelayIndependentResult:
     Attributes
     ----------
     A_hurwitz : bool
-        All eigenvalues of ``A`` in the open left half-plane.
+        All eigenvalues of ``A`` in the open left half-plane, by more than their
+        accuracy (``1e-10 max(1, ||A||_F)``).
     A_plus_Ad_hurwitz : bool
         The delay-free system ``A + Ad`` is Hurwitz (the test at ``w = 0``).
     peak : float
@@ -1032,7 +1033,9 @@ def delay_independent_check_matrices(A, Ad, omega=None) -> DelayIndependentResul
     -------
     DelayIndependentResult
         ``stable_for_all_delays`` is true iff ``A`` and ``A + Ad`` are Hurwitz
-        and the peak of ``rho`` (refined around the grid maximum) is below one.
+        (every eigenvalue left of the axis by more than ``1e-10 max(1, ||M||_F)``,
+        their accuracy: a mode at 0 computed as ``-1e-15`` is not stable) and
+        the peak of ``rho`` (refined around the grid maximum) is below one.
 
     Raises
     ------
@@ -1044,9 +1047,8 @@ def delay_independent_check_matrices(A, Ad, omega=None) -> DelayIndependentResul
     """
     A = as_matrix("A", A, square=True)
     Ad = as_matrix("Ad", Ad, shape=A.shape)
-    eigA = np.linalg.eigvals(A)
-    hurwitz = bool(np.all(eigA.real < 0))
-    hurwitz_0 = bool(np.all(np.linalg.eigvals(A + Ad).real < 0))
+    eigA, hurwitz = _hurwitz(A)
+    hurwitz_0 = _hurwitz(A + Ad)[1]
     U, V = _factor(Ad)
     if omega is None:
         omega = _frequency_grid(A, 10 * max(np.abs(eigA).max(), 1.0), 1.0)[1:]
@@ -1090,6 +1092,18 @@ def delay_independent_check_matrices(A, Ad, omega=None) -> DelayIndependentResul
         omega=frozen_array(omega),
         rho=frozen_array(rho),
     )
+
+
+def _hurwitz(M: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Eigenvalues of ``M`` and whether all lie left of the axis by more than their accuracy.
+
+    Computed eigenvalues are accurate to about ``eps ||M||`` (times their
+    condition): a mode at 0 comes out at ``-1e-15`` and is not stable.
+    The margin is :data:`_AXIS_TOL` ``max(1, ||M||_F)``, as for the spectrum.
+    """
+    eig = np.linalg.eigvals(M)
+    tol = _AXIS_TOL * max(1.0, float(np.linalg.norm(M)))
+    return eig, bool(np.all(eig.real < -tol))
 
 
 def _rho(A, U, V, omega):

@@ -411,3 +411,17 @@ def test_axis_tolerance_scales_with_the_rightmost_root():
         assert sp.roots[0] == pytest.approx(-a, rel=1e-12)
         assert sp.axis_tolerance == pytest.approx(1e-10 * max(1.0, a), rel=1e-12)
         assert sp.is_stable
+
+
+def test_delay_independent_check_does_not_certify_a_mode_on_the_axis():
+    """A = T diag(0, -1, -2) T^-1 has a root at exactly 0 for every delay; rounding puts the
+    computed eigenvalue at about -1e-15, which must not count as Hurwitz."""
+    rng = np.random.default_rng(1)
+    T = rng.standard_normal((3, 3))
+    A = T @ np.diag([0.0, -1.0, -2.0]) @ np.linalg.inv(T)
+    assert np.linalg.eigvals(A).real.max() < 0  # what a bare "< 0" test accepted
+    res = delay_independent_check_matrices(A, np.zeros((3, 3)))
+    assert not res.A_hurwitz and not res.stable_for_all_delays
+    # a slow but clearly stable mode is still certified
+    B = T @ np.diag([-1e-6, -1.0, -2.0]) @ np.linalg.inv(T)
+    assert delay_independent_check_matrices(B, np.zeros((3, 3))).stable_for_all_delays
