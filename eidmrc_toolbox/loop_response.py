@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._validation import as_vector, frozen_array
+from ._validation import as_real_scalar, as_vector, frozen_array
 from .eid import EIDFilter, eid_estimator
 from .errors import InputError
 from .frequency import _harmonic_numbers
@@ -598,6 +598,9 @@ class HarmonicTracking:
         return "<pre>" + html.escape(self.to_text()) + "</pre>"
 
 
+_MAX_EPSILON = 1e-3  # harmonic_tracking's epsilon, as a fraction of w0
+
+
 def harmonic_tracking(
     plant: StochasticPlant | control.StateSpace,
     mrc: MRC,
@@ -618,7 +621,8 @@ def harmonic_tracking(
     harmonics : int or sequence of int
         A count ``H`` (harmonics ``1..H``) or explicit harmonic numbers.
     epsilon : float, optional
-        Frequency used for the ``w -> 0`` limits (default ``1e-6 w0``).
+        Frequency used for the ``w -> 0`` limits (default ``1e-6 w0``); at most
+        ``1e-3 w0``.
 
     Returns
     -------
@@ -635,9 +639,14 @@ def harmonic_tracking(
     plant = as_plant(plant)  # a control.StateSpace is converted here
     k = _check(plant, mrc, eid, gains, tracking)
     h = _harmonic_numbers(harmonics)
-    eps = 1e-6 * mrc.fundamental if epsilon is None else float(epsilon)
-    if not (np.isfinite(eps) and eps > 0):
-        raise InputError(f"epsilon must be positive; got {epsilon!r}", argument="epsilon")
+    eps = 1e-6 * mrc.fundamental if epsilon is None else as_real_scalar("epsilon", epsilon)
+    most = _MAX_EPSILON * mrc.fundamental  # the w -> 0 limits need w far below w0
+    if not 0 < eps <= most:
+        raise InputError(
+            f"epsilon must be positive and at most {_MAX_EPSILON:g} w0 = {most:.4g} rad/s "
+            f"(it stands for w -> 0); got {epsilon!r}",
+            argument="epsilon",
+        )
     sys = cut_loop(plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid)
     w = mrc.fundamental * h
     H = _close_delay(_Resolvent.of(sys), k, mrc.period, 1j * np.r_[w, eps])
@@ -1390,8 +1399,8 @@ def loop_shape(
     plant, mrc, eid, gains, tracking, with_eid
         As in :func:`loop_response`.
     omega : array_like, optional
-        Positive increasing frequencies (rad/s); default :func:`loop_shape_grid`
-        with ``modes`` the eigenvalues of the loop.
+        Positive increasing frequencies (rad/s), at least two; default
+        :func:`loop_shape_grid` with ``modes`` the eigenvalues of the loop.
 
     Returns
     -------
@@ -1417,6 +1426,10 @@ def loop_shape(
         plant, mrc, eid, gains, tracking=tracking, with_eid=with_eid, break_at_input=True
     )
     w = loop_shape_grid(mrc, modes=_loop_modes(sys, k, p, m)) if omega is None else as_omega(omega)
+    if w.size < 2:  # crossings and peaks are bracketed between grid points
+        raise InputError(
+            f"omega must hold at least 2 frequencies for margins; got {w.size}", argument="omega"
+        )
     # only xm and u out, xmd and up in: u = H up once the delay line is closed
     G = _Resolvent.of(sys, np.r_[0:k, 2 * k : 2 * k + m], np.r_[0:k, 2 * k + p : 2 * k + p + m])
     eye = np.eye(m)

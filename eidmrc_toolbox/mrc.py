@@ -659,11 +659,12 @@ def as_omega(value, name: str = "omega", *, allow_scalar: bool = False) -> np.nd
     """
     if value is None:
         raise InputError(f"{name} must be given", argument=name)
-    if np.ndim(value) == 0 and not allow_scalar:
+    arr = as_real_array(name, value)  # first: a ragged list gets a named error here
+    if arr.ndim == 0 and not allow_scalar:
         raise InputError(
             f"{name} must be a 1-D array of frequencies; got a scalar {value!r}", argument=name
         )
-    w = as_vector(name, value)
+    w = as_vector(name, arr)
     if w.size == 0 or np.any(w <= 0):
         raise InputError(
             f"{name} must be non-empty with positive frequencies (rad/s); got {w}",

@@ -317,8 +317,13 @@ def test_bad_arguments(f18_example):
         loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, tracking="outputs")
     with pytest.raises(InputError, match="harmonics"):
         harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, harmonics=0)
-    with pytest.raises(InputError, match="epsilon"):
-        harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, epsilon=-1.0)
+    with pytest.raises(InputError, match="omega"):  # ragged: named, not numpy's message
+        loop_response(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=[[1.0, 2.0], [3.0]])
+    with pytest.raises(InputError, match="at least 2 frequencies"):
+        loop_shape(ex.plant, ex.mrc, ex.eid, ex.paper_gains, omega=[np.pi])
+    for epsilon in (-1.0, ex.mrc.fundamental, 1e300, "1e-6"):  # w0 itself is no w -> 0 limit
+        with pytest.raises(InputError, match="epsilon"):
+            harmonic_tracking(ex.plant, ex.mrc, ex.eid, ex.paper_gains, epsilon=epsilon)
 
 
 def test_a_state_space_plant_gives_the_same_results(f18_example):
