@@ -366,6 +366,13 @@ def _radius(A, U, V, s) -> np.ndarray:
     return out
 
 
+def _phi(radius: np.ndarray, sigma, tau: float) -> np.ndarray:
+    """``phi = rho(G(s)) e^{-Re s tau}``: ``inf`` where the factor overflows, 0 where ``rho`` is."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        phi = radius * np.exp(-np.asarray(sigma) * tau)
+    return np.where(radius == 0, 0.0, phi)  # not 0 * inf = nan
+
+
 def _largest_modulus(G: np.ndarray) -> np.ndarray:
     """Spectral radii of a stack of ``r x r`` matrices (closed forms for ``r <= 2``)."""
     if G.shape[-1] == 1:
@@ -399,16 +406,19 @@ def _frequency_bound(A, U, V, tau, c) -> float:
     inside = eigA[eigA.real >= c]
     bound = float(np.abs(inside.imag).max()) if inside.size else 0.0
     # the line Re s = c; past `top`, rho <= ||G|| <= uv / (w - ||A||) < e^{c tau}
-    top = normA + uv * np.exp(-c * tau)
+    with np.errstate(over="ignore"):
+        top = normA + uv * np.exp(-c * tau)
+    if not np.isfinite(top):  # e^{-c tau} overflows (a long delay): no finite bound
+        return np.inf
     omega = _frequency_grid(A, top, tau)
-    fails = omega[_radius(A, U, V, c + 1j * omega) * np.exp(-c * tau) >= 1]
+    fails = omega[_phi(_radius(A, U, V, c + 1j * omega), c, tau) >= 1]
     if fails.size:
         bound = max(bound, 1.012 * fails.max())  # one grid step (<= 1.2 %) beyond
     # the rays Im s = W, Re s >= c (the conjugate ray is its mirror image)
     offsets = np.r_[0.0, np.geomspace(1e-3 / tau, max(normA + uv, 10.0), 400)]
     for _ in range(60):
         sigma = c + offsets
-        phi = _radius(A, U, V, sigma + 1j * bound) * np.exp(-sigma * tau)
+        phi = _phi(_radius(A, U, V, sigma + 1j * bound), sigma, tau)
         if np.all(phi < 1):
             return float(bound)
         bound = max(1.1 * bound, bound + 1.0 / tau)
@@ -516,6 +526,8 @@ def _dense(A, U, V, tau, count, nodes, max_nodes) -> _Estimate:
             continue
         cut = raw[-1].real - 1e-4 * max(1.0, abs(raw[-1].real)) if raw.size else 0.0
         bound = _frequency_bound(A, U, V, tau, cut)
+        if not np.isfinite(bound):  # no number of nodes certifies the window
+            break
         need = nodes_for_frequency(bound, tau)
         if nodes is not None or need <= M or M == max_nodes:
             break
@@ -574,14 +586,14 @@ def _line(A, U, V, tau, c, cap, reach, per_decade=200) -> tuple[np.ndarray, np.n
     top = normA + uv * np.exp(min(-c * tau, 700.0))
     cap += normA
     omega = _frequency_grid(A, min(max(top, reach), cap), tau, per_decade)
-    return omega, _radius(A, U, V, c + 1j * omega) * np.exp(-c * tau), bool(top > cap)
+    return omega, _phi(_radius(A, U, V, c + 1j * omega), c, tau), bool(top > cap)
 
 
 def _ray_clear(A, U, V, tau, c, w) -> bool:
     """``phi < 1`` on the ray ``Im s = w``, ``Re s >= c`` (sampled)."""
     reach = max(np.linalg.norm(A, 2) + np.linalg.norm(U, 2) * np.linalg.norm(V, 2), 10.0)
     sigma = c + np.r_[0.0, np.geomspace(1e-3 / tau, reach, 400)]
-    return bool(np.all(_radius(A, U, V, sigma + 1j * w) * np.exp(-sigma * tau) < 1))
+    return bool(np.all(_phi(_radius(A, U, V, sigma + 1j * w), sigma, tau) < 1))
 
 
 def _candidate_intervals(A, U, V, tau, c, omega, phi) -> list[list[float]]:

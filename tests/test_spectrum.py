@@ -425,3 +425,16 @@ def test_delay_independent_check_does_not_certify_a_mode_on_the_axis():
     # a slow but clearly stable mode is still certified
     B = T @ np.diag([-1e-6, -1.0, -2.0]) @ np.linalg.inv(T)
     assert delay_independent_check_matrices(B, np.zeros((3, 3))).stable_for_all_delays
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_a_very_long_delay_gives_an_unconverged_estimate_not_an_overflow():
+    """x' = -x + 0.5 x(t - tau): the real root solves s = -ln(2 (1 + s)) / tau, so it is
+    -ln 2 / tau (1 + O(1 / tau)); at tau = 1e7 no frequency bound is finite (e^{-c tau}
+    overflows), so it cannot converge, but the estimate is right and nothing overflows."""
+    tau = 1e7
+    sp = delay_spectrum_matrices([[-1.0]], [[0.5]], tau, count=2, strict=False)
+    assert not sp.converged
+    assert sp.abscissa == pytest.approx(-np.log(2.0) / tau, rel=1e-3)
+    with pytest.raises(ConvergenceError, match="inf"):
+        delay_spectrum_matrices([[-1.0]], [[0.5]], tau, count=2, strict=True)
