@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_positive_scalar
+from ._validation import as_positive_scalar, as_real_scalar
 from .divergence import check_block
 from .engines import check_engine
 from .errors import InputError
@@ -534,20 +534,18 @@ def check_windows(windows, opts: RunOptions) -> tuple[tuple[float, float], ...]:
     (``j = 0 .. n_steps``) in ``[start, stop)``; beyond that it is clipped to
     the grid (the statistics use the steps inside).
     """
-    if isinstance(windows, str):
+    if isinstance(windows, (str, bytes)) or not isinstance(windows, (Sequence, np.ndarray)):
         raise InputError(
-            f"windows must be (start, stop) pairs; got {windows!r}", argument="windows"
+            f"windows must be a sequence of (start, stop) pairs; got {windows!r}",
+            argument="windows",
         )
     grid_end = opts.n_steps * opts.dt
     out = []
     for w in windows:
-        try:
-            a, b = (float(v) for v in w)
-        except (TypeError, ValueError) as exc:
-            raise InputError(
-                f"windows must be (start, stop) pairs; got {w!r}", argument="windows"
-            ) from exc
-        if not (a < b) or math.isnan(a) or math.isnan(b):
+        if isinstance(w, (str, bytes)) or not isinstance(w, (Sequence, np.ndarray)) or len(w) != 2:
+            raise InputError(f"windows must be (start, stop) pairs; got {w!r}", argument="windows")
+        a, b = (as_real_scalar("windows", v, allow_inf=True) for v in w)  # no str, bool, NaN
+        if not a < b:
             raise InputError(f"a window needs start < stop; got {w!r}", argument="windows")
         j0 = _first_step_at_or_after(a, opts.dt)
         if j0 > opts.n_steps or not j0 * opts.dt < b:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._validation import as_real_array
 from .divergence import checked_nonlinearity
 from .ensemble import (
     DEFAULT_CHUNK_SIZE,
@@ -284,10 +285,9 @@ def simulate(
 
 def _quantile_levels(value) -> np.ndarray:
     message = f"quantile_levels must be increasing values in [0, 1]; got {value!r}"
-    try:
-        levels = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise InputError(message, argument="quantile_levels") from exc
+    if value is None:
+        raise InputError(message, argument="quantile_levels")
+    levels = as_real_array("quantile_levels", value).reshape(-1)  # no str, bool, complex
     if (
         levels.size == 0
         or not np.all(np.isfinite(levels))

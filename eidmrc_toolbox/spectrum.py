@@ -66,7 +66,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ._blas import single_blas_thread
-from ._validation import as_matrix, as_positive_scalar, frozen_array
+from ._validation import as_matrix, as_positive_scalar, as_real_array, frozen_array
 from .errors import ConvergenceError, InputError
 
 __all__ = [
@@ -1065,13 +1065,7 @@ def delay_independent_check_matrices(A, Ad, omega=None) -> DelayIndependentResul
     if omega is None:
         omega = _frequency_grid(A, 10 * max(np.abs(eigA).max(), 1.0), 1.0)[1:]
     else:
-        try:
-            omega = np.unique(np.abs(np.asarray(omega, dtype=float).reshape(-1)))
-        except (TypeError, ValueError) as exc:
-            raise InputError(
-                f"omega must be a grid of frequencies; got {type(omega).__name__}",
-                argument="omega",
-            ) from exc
+        omega = np.unique(np.abs(as_real_array("omega", omega).reshape(-1)))  # no str, bool
         if omega.size == 0 or not np.all(np.isfinite(omega)):
             raise InputError("omega must be a non-empty finite grid", argument="omega")
         omega = omega[omega > 0] if np.any(omega > 0) else omega

@@ -611,7 +611,18 @@ def test_bad_gains_and_scenario(f18_example):
     with pytest.raises(InputError) as err:
         simulate_ensemble(f18_example, g, dt=1e-3, t_final=0.1, windows=[(2.0, 1.0)])
     assert err.value.argument == "windows"
-    for levels in ((0.9, 0.1), "a", [np.nan], [0.5, np.inf], [], [[0.1, "b"]], [-0.1, 0.5]):
+    for levels in (
+        (0.9, 0.1),
+        "a",
+        [np.nan],
+        [0.5, np.inf],
+        [],
+        [[0.1, "b"]],
+        [-0.1, 0.5],
+        ["0.5"],  # numbers, not strings that look like them
+        [False, True],
+        None,
+    ):
         with pytest.raises(InputError) as err:
             simulate_ensemble(f18_example, g, dt=1e-3, t_final=0.1, quantile_levels=levels)
         assert err.value.argument == "quantile_levels"
@@ -628,6 +639,11 @@ def test_bad_gains_and_scenario(f18_example):
         [(np.nan, 1.0)],
         "ab",
         [(0.1,)],
+        None,
+        5,
+        [("0", "0.1")],
+        [(False, True)],
+        [(0.0, 0.1, 0.2)],
     ],
 )
 def test_windows_without_a_step_of_the_run_are_refused(f18_example, windows):

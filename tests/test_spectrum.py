@@ -387,7 +387,7 @@ def test_omega_grid_argument():
     r = delay_independent_check_matrices([[-2.0]], [[1.0]], omega=[0.5, 1.0, 2.0])
     np.testing.assert_allclose(r.rho, 1 / np.abs(1j * np.array([0.5, 1.0, 2.0]) + 2))
     cl = SimpleNamespace(A=np.array([[-2.0]]), Ad=np.array([[1.0]]), delay=1.0)
-    for bad in ([], "a", [1.0, "b"], [np.nan], {"w": 1.0}):
+    for bad in ([], "a", [1.0, "b"], [np.nan], {"w": 1.0}, ["1", "2"], [True]):
         with pytest.raises(InputError) as info:
             delay_independent_check(cl, omega=bad)
         assert info.value.argument == "omega"
