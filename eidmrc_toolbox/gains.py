@@ -153,12 +153,22 @@ def _json_source(source) -> Any:
     if isinstance(source, Mapping):
         return source
     if isinstance(source, os.PathLike) or (
-        isinstance(source, str) and not source.lstrip().startswith("{") and Path(source).is_file()
+        isinstance(source, str) and not source.lstrip().startswith(("{", "["))
     ):
+        path = Path(source)
         try:
-            source = Path(source).read_text(encoding="utf-8")
-        except OSError as exc:
-            raise InputError(f"cannot read gains file {source}: {exc}", argument="source") from exc
+            exists = path.exists()
+        except OSError:  # e.g. a text too long to be a file name
+            exists = False
+        if isinstance(source, str) and not exists:
+            shown = source if len(source) <= 80 else f"{source[:60]}..."
+            raise InputError(
+                f"source {shown!r} is neither JSON text nor an existing file", argument="source"
+            )
+        try:
+            source = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:  # a folder, no permission, not UTF-8
+            raise InputError(f"cannot read gains file {path}: {exc}", argument="source") from exc
     if not isinstance(source, str):
         raise InputError(
             f"source must be a path, JSON text or a mapping; got {type(source).__name__}",
@@ -168,6 +178,8 @@ def _json_source(source) -> Any:
         return json.loads(source)
     except json.JSONDecodeError as exc:
         raise InputError(f"source is not valid JSON: {exc}", argument="source") from exc
+    except RecursionError as exc:
+        raise InputError("source is JSON nested too deeply to read", argument="source") from exc
 
 
 @dataclass(frozen=True)

@@ -75,10 +75,24 @@ def test_gains_json_round_trip_is_exact_and_checked(tmp_path):
         back = Gains.from_json(source)
         for key in ("Ko", "Km", "L"):
             np.testing.assert_array_equal(getattr(back, key), getattr(g, key))  # bit for bit
-    for bad in ('{"gains": {"Ko": [[1.0]]}}', "not json", 3.0):
+    (tmp_path / "latin1.json").write_bytes(b"\xff\xfe{")
+    missing = str(tmp_path / "missing.json")
+    deep = "[" * 100_000 + "]" * 100_000
+    for bad in (
+        '{"gains": {"Ko": [[1.0]]}}',
+        "not json",
+        3.0,
+        tmp_path / "latin1.json",  # not UTF-8
+        missing,
+        deep,  # RecursionError in json
+        tmp_path,  # a folder
+        "x" * 10_000,  # too long for a file name
+    ):
         with pytest.raises(InputError) as err:
             Gains.from_json(bad)
         assert err.value.argument == "source"
+    with pytest.raises(InputError, match="neither JSON text nor an existing file"):
+        Gains.from_json(missing)
 
 
 def test_a_design_saved_by_the_cli_loads_with_the_same_gains(tmp_path):
