@@ -514,9 +514,9 @@ def test_bad_clarabel_option_value_is_an_input_error_not_infeasible(f18_example)
 LAYERS = [
     "solver_choice",
     "options",
+    "structure",
     "riccati",
     "certificate",
-    "structure",
     "affine",
     "problem",
     "matrices",

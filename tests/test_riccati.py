@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from eidmrc_toolbox import MRC, EIDFilter, InputError, StochasticPlant
+from eidmrc_toolbox import MRC, EIDFilter, InfeasibleDesignError, InputError, StochasticPlant
+from eidmrc_toolbox.design import design_eid_mrc
 from eidmrc_toolbox.design.riccati import riccati_gains
 from eidmrc_toolbox.loop_response import input_gain_loop, loop_shape
 from eidmrc_toolbox.spectrum import delay_independent_check_matrices, delay_spectrum_matrices
@@ -64,6 +65,23 @@ def test_bad_arguments(f18_example):
         riccati_gains(ex.plant, ex.mrc, ex.eid, decay_rate=-1.0)
     with pytest.raises(InputError, match="plant"):
         riccati_gains("plant", ex.mrc, ex.eid)
+
+
+def test_an_unstabilisable_or_undetectable_plant_is_an_infeasible_design():
+    """x1' = x1 (unstable, not driven by u), x2' = -x2 + u: no K moves the mode at 1; the
+    transposed case (a mode at 1 that C does not see) leaves no stabilising observer."""
+    mrc, eid = MRC(2.0, 5.0), EIDFilter.first_order(20.0)
+    A = np.diag([1.0, -1.0])
+    unstab = StochasticPlant(A=A, B1=[[0.0], [1.0]], C=[[1.0, 1.0]])
+    with pytest.raises(InfeasibleDesignError, match="uncontrollable modes \\[\\(1") as err:
+        riccati_gains(unstab, mrc, eid, tracking="output", observer="kalman")
+    assert err.value.status == "structural"
+    undet = StochasticPlant(A=A, B1=[[1.0], [1.0]], C=[[0.0, 1.0]])
+    with pytest.raises(InfeasibleDesignError, match="unobservable modes") as err:
+        riccati_gains(undet, mrc, eid, tracking="output", observer="kalman")
+    assert "real part >= 0;" in str(err.value)  # not "-0"
+    with pytest.raises(InfeasibleDesignError):  # the designer passes it on, no gains
+        design_eid_mrc(unstab, mrc, eid, synthesis="riccati", tracking="output")
 
 
 @pytest.fixture(scope="module")

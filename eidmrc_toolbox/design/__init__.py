@@ -3,8 +3,9 @@
 One job per module, data flowing one way (options -> problem -> certificate -> verify):
 
 * :mod:`.options`: :class:`DesignOptions`, the one validated list of options;
+* :mod:`.structure`: :func:`check_structure`, problems no gains can solve (and
+  :func:`~.structure.check_plant_modes`, the stabilisability and detectability they need);
 * :mod:`.riccati`: :func:`riccati_gains`, LQR state gain and a fast or Kalman observer;
-* :mod:`.structure`: :func:`check_structure`, problems no gains can solve;
 * :mod:`.affine`: matrices affine in the decision vector, for cvxpy;
 * :mod:`.problem`: the Theorem 3.1 LMIs as a cvxpy problem (derivation there);
 * :mod:`.solver_choice`: the ``solver="auto"`` rule (Clarabel small, SCS large) and the

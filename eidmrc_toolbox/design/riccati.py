@@ -41,12 +41,13 @@ import numpy as np
 
 from .._validation import as_matrix, as_positive_scalar
 from ..eid import EIDFilter
-from ..errors import InputError
+from ..errors import InfeasibleDesignError, InputError
 from ..gains import Gains
 from ..mrc import MRC
 from ..plant import StochasticPlant
 from ..scenario import check_loop_dimensions, tracking_matrix
 from .options import OBSERVERS
+from .structure import check_plant_modes
 
 if TYPE_CHECKING:
     pass
@@ -141,9 +142,12 @@ def riccati_gains(
     Raises
     ------
     InputError, DimensionError
-        Bad specifications or weights, ``observer="fast"`` with a ``C`` that is
-        not square invertible, or a Riccati equation without a stabilising
-        solution (``(A, B1)`` not stabilisable, say).
+        Bad specifications or weights, or ``observer="fast"`` with a ``C`` that
+        is not square invertible.
+    InfeasibleDesignError
+        ``(A, B1)`` not stabilisable beyond ``-decay_rate`` or ``(C, A)`` not
+        detectable (``status="structural"``, the modes named), or a Riccati
+        equation without a stabilising solution (``status="riccati"``).
 
     Examples
     --------
@@ -188,11 +192,15 @@ def riccati_gains(
         R = (np.linalg.svd(B1, compute_uv=False)[-1] / wc) ** 2 * np.eye(m)
     else:
         R = _weight("input_weight", input_weight, m)
+    # lqr of A + alpha I needs (A, B1) stabilisable beyond -alpha, lqe (C, A) detectable
+    check_plant_modes(plant, decay_rate=alpha, observer_decay_rate=0.0)
     try:
         K, _, _ = control.lqr(A + alpha * np.eye(n), B1, Q, R)
     except Exception as exc:  # slycot/scipy raise several types for a failed Riccati
-        raise InputError(
-            f"the LQR Riccati equation has no stabilising solution ({exc})", argument="state_weight"
+        raise InfeasibleDesignError(
+            f"the LQR Riccati equation has no stabilising solution ({exc})",
+            status="riccati",
+            hint="check state_weight and input_weight",
         ) from exc
     K = np.asarray(K, dtype=float)
     if tracking == "state":
@@ -223,9 +231,10 @@ def riccati_gains(
         try:
             L, _, _ = control.lqe(A, np.eye(n), C, W, np.eye(q))
         except Exception as exc:
-            raise InputError(
+            raise InfeasibleDesignError(
                 f"the filter Riccati equation has no stabilising solution ({exc})",
-                argument="observer",
+                status="riccati",
+                hint="try observer='fast' (with a square invertible C) or another observer_speed",
             ) from exc
         L = np.asarray(L, dtype=float)
     return RiccatiDesign(

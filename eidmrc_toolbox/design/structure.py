@@ -10,7 +10,7 @@ from ..mrc import MRC
 from ..plant import StochasticPlant
 from ..scenario import tracking_matrix
 
-__all__ = ["check_structure"]
+__all__ = ["check_plant_modes", "check_structure"]
 
 
 def _uncontrollable_modes(A: np.ndarray, B: np.ndarray, threshold: float) -> np.ndarray:
@@ -34,6 +34,48 @@ def _uncontrollable_modes(A: np.ndarray, B: np.ndarray, threshold: float) -> np.
         s = np.linalg.svd(M, compute_uv=False)
         bad += [lam] * int(np.sum(s <= 1e-9 * max(1.0, s[0])))
     return np.array(bad)
+
+
+def check_plant_modes(
+    plant: StochasticPlant, *, decay_rate: float = 0.0, observer_decay_rate: float = 0.0
+) -> None:
+    """Raise :class:`InfeasibleDesignError` unless gains can move the plant's slow modes.
+
+    ``(A, B1)`` must be stabilisable beyond ``-decay_rate`` (no uncontrollable
+    mode with ``Re >= -decay_rate``: no ``Ko`` moves it) and ``(C, A)``
+    detectable beyond ``-observer_decay_rate`` (no observer gain ``L`` moves
+    an unobservable mode). Used by :func:`check_structure` and by the Riccati
+    synthesis, whose LQR and filter equations have no stabilising solution otherwise.
+
+    Parameters
+    ----------
+    plant : StochasticPlant
+    decay_rate, observer_decay_rate : float
+        The decay rates the state feedback and the observer must reach.
+
+    Raises
+    ------
+    InfeasibleDesignError
+        ``status="structural"``, the modes in the message.
+    """
+    bad = _uncontrollable_modes(plant.A, plant.B1, -decay_rate)
+    if bad.size:
+        raise InfeasibleDesignError(
+            f"(A, B1) has uncontrollable modes {np.round(bad, 6).tolist()} with real part "
+            f">= {-decay_rate + 0.0:.4g}; no Ko can move them.",
+            status="structural",
+            hint="the plant must be stabilisable"
+            + (" (lower decay_rate)" if decay_rate > 0 else ""),
+        )
+    bad = _uncontrollable_modes(plant.A.T, plant.C.T, -observer_decay_rate)
+    if bad.size:
+        raise InfeasibleDesignError(
+            f"(C, A) has unobservable modes {np.round(bad, 6).tolist()} with real part "
+            f">= {-observer_decay_rate + 0.0:.4g}; no observer gain L can move them.",
+            status="structural",
+            hint="the plant must be detectable"
+            + (" (lower decay_rate)" if observer_decay_rate > 0 else ""),
+        )
 
 
 def _kernel_compression(A: np.ndarray, C: np.ndarray) -> np.ndarray:
@@ -129,28 +171,14 @@ def check_structure(
     if worst >= -decay_rate:
         raise InfeasibleDesignError(
             f"the EID loop matrix Ae + Be Ce has an eigenvalue with real part {worst:.4g}; "
-            f"the LMI needs all below -decay_rate = {-decay_rate:.4g} (that block has no gain).",
+            f"the LMI needs all below -decay_rate = {-decay_rate + 0.0:.4g} "
+            "(that block has no gain).",
             status="structural",
             hint="use a filter that decays inside the EID loop (e.g. "
             "EIDFilter.first_order(cutoff, leak=1.0): Ae + Be Ce = -leak I, so leak must "
             "exceed decay_rate) or lower decay_rate",
         )
-    bad = _uncontrollable_modes(plant.A, plant.B1, -decay_rate)
-    if bad.size:
-        raise InfeasibleDesignError(
-            f"(A, B1) has uncontrollable modes {np.round(bad, 6).tolist()} with real part "
-            f">= {-decay_rate:.4g}; no Ko can move them.",
-            status="structural",
-            hint="the plant must be stabilisable (lower decay_rate)",
-        )
-    bad = _uncontrollable_modes(plant.A.T, plant.C.T, -decay_rate)
-    if bad.size:
-        raise InfeasibleDesignError(
-            f"(C, A) has unobservable modes {np.round(bad, 6).tolist()} with real part "
-            f">= {-decay_rate:.4g}; no observer gain L can move them.",
-            status="structural",
-            hint="the plant must be detectable (lower decay_rate)",
-        )
+    check_plant_modes(plant, decay_rate=decay_rate, observer_decay_rate=decay_rate)
     if formulation == "exact" and plant.q < plant.n:
         eig = np.linalg.eigvals(_kernel_compression(plant.A, plant.C))
         worst = float(eig.real.max())
@@ -160,8 +188,8 @@ def check_structure(
                 f"A compressed onto ker C (V2' A V2, the state directions C does not measure) "
                 f"has eigenvalues {np.round(eig, 6).tolist()}, real part up to {worst:.4g}; "
                 f"under C X~2 = X2 C the LMI block on ker C is rho (V2' A V2 X22 + X22 "
-                f"V2' A' V2) and needs them below -decay_rate = {-decay_rate:.4g}. It depends "
-                "on A and C only: no gain, MRC cutoff or EID leak changes it.",
+                f"V2' A' V2) and needs them below -decay_rate = {-decay_rate + 0.0:.4g}. It "
+                "depends on A and C only: no gain, MRC cutoff or EID leak changes it.",
                 status="structural",
                 hint=(
                     f"lower decay_rate below {-worst:.4g}"
