@@ -15,6 +15,7 @@ the digits of double precision.
 from __future__ import annotations
 
 import datetime
+import inspect
 import numbers
 from collections.abc import Callable
 from typing import Any
@@ -335,8 +336,8 @@ def as_positive_scalar(name: str, value: Any, *, allow_zero: bool = False) -> fl
     return x
 
 
-def check_callable(name: str, value: Any) -> Callable:
-    """Raise :class:`InputError` unless ``value`` is callable.
+def check_callable(name: str, value: Any, call: str | None = None) -> Callable:
+    """Raise :class:`InputError` unless ``value`` is callable (as ``call``, if given).
 
     Parameters
     ----------
@@ -344,6 +345,9 @@ def check_callable(name: str, value: Any) -> Callable:
         Argument name used in error messages.
     value : object
         The object to check.
+    call : str, optional
+        How it is called, e.g. ``"(t, x)"``: its signature, where Python can
+        read one, must accept that many positional arguments.
 
     Returns
     -------
@@ -353,10 +357,23 @@ def check_callable(name: str, value: Any) -> Callable:
     Raises
     ------
     InputError
-        ``value`` is not callable.
+        ``value`` is not callable, or its signature cannot take ``call``.
     """
     if not callable(value):
         raise InputError(f"{name} must be callable; got {type(value).__name__}", argument=name)
+    if call is not None:
+        n_args = len([a for a in call.strip("()").split(",") if a.strip()])
+        try:
+            signature = inspect.signature(value)
+        except (TypeError, ValueError):  # builtins and some extension types have none
+            return value
+        try:
+            signature.bind(*([None] * n_args))
+        except TypeError as exc:
+            raise InputError(
+                f"{name} is called as {name}{call}, but its signature is {signature} ({exc})",
+                argument=name,
+            ) from exc
     return value
 
 

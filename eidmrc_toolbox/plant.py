@@ -179,7 +179,7 @@ class StochasticPlant:
         check_full_rank("B1", B1, "column")  # B1+ must exist and be accurate
         check_full_rank("C", C, "row")  # no redundant outputs
         if self.nonlinearity is not None:
-            check_callable("nonlinearity", self.nonlinearity)
+            check_callable("nonlinearity", self.nonlinearity, "(t, x)")
         if not isinstance(self.name, str):
             raise InputError("name must be a string", argument="name")
         for key, val in (("A", A), ("B1", B1), ("C", C), ("B2", B2), ("AS", AS)):

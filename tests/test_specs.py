@@ -58,6 +58,7 @@ def test_plant_arrays_are_read_only():
         (dict(A=np.eye(2), B1=[[1.0], [0.0]], C=[[1.0, 0.0]], AS=np.eye(3)), "AS"),
         (dict(A=np.eye(2), B1=[[1.0], [0.0]], C=[[1.0, 0.0]], B2=[[1.0]]), "B2"),
         (dict(A=np.eye(1), B1=[[1.0]], C=[[1.0]], nonlinearity=3), "nonlinearity"),
+        (dict(A=np.eye(1), B1=[[1.0]], C=[[1.0]], nonlinearity=lambda x: x), "nonlinearity"),
         (dict(A=[[-1.0]], B1=[[1e-310]], C=[[1.0]]), "B1"),  # subnormal: B1+ overflows
         (dict(A="abc", B1=[[1.0]], C=[[1.0]]), "A"),
     ],
