@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import as_positive_scalar, as_vector, frozen_array
+from ._validation import as_positive_scalar, as_real_array, as_vector, frozen_array
 from .errors import InputError
 from .mrc import MRC, _open_unit
 
@@ -327,19 +327,22 @@ def _harmonic_numbers(harmonics) -> np.ndarray:
                 argument="harmonics",
             )
         return np.arange(1, int(harmonics) + 1)
-    try:
-        h = np.asarray(harmonics, dtype=float)
-    except (TypeError, ValueError) as exc:
+    h = as_real_array("harmonics", harmonics)  # no strings, bools, NaN or inf
+    if (
+        h.ndim != 1
+        or h.size == 0
+        or np.any(h < 1)
+        or np.any(h > _MAX_HARMONIC)
+        or np.any(h != np.round(h))
+    ):
         raise InputError(
-            f"harmonics must be an int or a sequence of ints; got {harmonics!r}",
-            argument="harmonics",
-        ) from exc
-    if h.ndim != 1 or h.size == 0 or np.any(h < 1) or np.any(h != np.round(h)):
-        raise InputError(
-            f"harmonics must be positive integers (1 = fundamental); got {harmonics!r}",
+            f"harmonics must be positive integers up to 2**53 (1 = fundamental); got {harmonics!r}",
             argument="harmonics",
         )
     return h.astype(int)
+
+
+_MAX_HARMONIC = 2.0**53  # integers beyond are not exact in float (and overflow int64 soon after)
 
 
 def _frozen_int(a) -> np.ndarray:

@@ -448,7 +448,7 @@ class MRC:
         Parameters
         ----------
         tol : float
-            Admissible drop of ``|Mrc|`` below 1, ``0 < tol < 1``.
+            Admissible drop of ``|Mrc|`` below 1, ``1e-12 <= tol < 1``.
 
         Returns
         -------
@@ -461,7 +461,14 @@ class MRC:
             refined with Brent's method); the last entry, from the smallest
             singular value, is the band in which every direction passes.
         """
-        level = 1.0 - _open_unit("tol", tol)
+        drop = _open_unit("tol", tol)
+        if drop < _MIN_DROP:  # 1 - tol rounds to (nearly) 1: the band would come out 0
+            raise InputError(
+                f"tol must be at least {_MIN_DROP:g}: a smaller drop of |Mrc| below 1 is not "
+                f"resolved in floating point; got {tol!r}",
+                argument="tol",
+            )
+        level = 1.0 - drop
         if self.is_diagonal:
             return frozen_array(np.diag(self.wm) * np.sqrt(1.0 / level**2 - 1.0))
 
@@ -692,6 +699,9 @@ def _pade_args(order, tol, strict) -> tuple[int, float, bool]:
     if not isinstance(strict, (bool, np.bool_)):
         raise InputError(f"strict must be a bool; got {strict!r}", argument="strict")
     return _pade_order_arg(order), _open_unit("tol", tol), bool(strict)
+
+
+_MIN_DROP = 1e-12  # MRC.bandwidth's smallest tol: the singular values carry ~1e-16 rounding
 
 
 def _open_unit(name: str, value) -> float:

@@ -310,7 +310,7 @@ def test_bandwidth_non_diagonal_agrees_with_closed_form_for_a_rotated_diagonal()
     np.testing.assert_allclose(bw, np.array([3.0, 2.0]) * np.sqrt(1 / 0.95**2 - 1), rtol=1e-9)
 
 
-@pytest.mark.parametrize("tol", [0.0, 1.0, -0.1, np.nan, "a"])
+@pytest.mark.parametrize("tol", [0.0, 1.0, -0.1, np.nan, "a", 1e-300])  # 1 - 1e-300 == 1
 def test_bandwidth_rejects_bad_tol(tol):
     with pytest.raises(InputError) as info:
         F18_MRC.bandwidth(tol)
@@ -361,6 +361,10 @@ def test_harmonic_precision_rejects_bad_input():
         (dict(mrc=F18_MRC, harmonics=[1.5]), "harmonics"),
         (dict(mrc=F18_MRC, harmonics=[]), "harmonics"),
         (dict(mrc=F18_MRC, harmonics="abc"), "harmonics"),
+        (dict(mrc=F18_MRC, harmonics=[np.inf]), "harmonics"),  # was int64's minimum
+        (dict(mrc=F18_MRC, harmonics=[1e19]), "harmonics"),  # beyond int64
+        (dict(mrc=F18_MRC, harmonics=["1", "2"]), "harmonics"),
+        (dict(mrc=F18_MRC, harmonics=[True, True]), "harmonics"),
         (dict(mrc=MRC(1.0, [[1.0, 1.0], [0.0, 1.0]])), "mrc"),  # Jordan block: no modes
     ]:
         with pytest.raises(InputError) as info:
