@@ -655,8 +655,9 @@ class EnsembleStatistics:
         """``(lower, centre, upper)``, each (T, dim): ``mean ± k std`` or outer quantiles/median.
 
         ``kind="quantile"`` uses the lowest and highest quantile levels and the
-        median (``0.5`` must be among ``quantile_levels``).
+        median (``0.5`` must be among ``quantile_levels``). ``k >= 0``.
         """
+        k = as_positive_scalar("k", k, allow_zero=True)
         if kind == "std":
             if name not in self.mean:
                 raise InputError(f"no moments recorded for {name!r}", argument="name")

@@ -441,6 +441,13 @@ def test_harmonic_plot_bars(f18_example):
         plot_harmonic_tracking()
     with pytest.raises(InputError, match="labels"):
         plot_harmonic_tracking(*tables, labels=["one"])
+    with pytest.raises(InputError, match="labels"):
+        plot_harmonic_tracking(*tables, labels="ab")  # one string is one label, not two
+    other_period = harmonic_tracking(
+        ex.plant, MRC(5.0, ex.mrc.cutoff), ex.eid, ex.paper_gains, 3, with_eid=False
+    )
+    with pytest.raises(InputError, match="same period"):  # same numbers h, other w0
+        plot_harmonic_tracking(tables[0], other_period)
     with pytest.raises(InputError, match="LoopShape"):
         plot_sensitivities(tables[0])
 

@@ -166,3 +166,19 @@ def test_plot_arguments_are_checked(runs):
     with pytest.raises(InputError) as err:
         plot_ensemble(runs["stats"], "x_hat")
     assert err.value.argument == "name"
+
+
+@pytest.mark.parametrize("k", ["x", -1.0, np.nan])
+def test_a_band_width_must_be_a_non_negative_number(runs, k):
+    """k = -1 drew an inverted band and NaN an empty one; "x" was a numpy UFuncTypeError."""
+    for source in (runs["stats"], runs["with"]):
+        with pytest.raises(InputError) as err:
+            plot_ensemble(source, "e", k=k)
+        assert err.value.argument == "k"
+
+
+@pytest.mark.parametrize("estimates", [None, 5, []])
+def test_estimates_must_be_a_sequence_of_names(runs, estimates):
+    with pytest.raises(InputError) as err:
+        plot_disturbance_estimates(runs["with"], estimates=estimates)
+    assert err.value.argument == "estimates"

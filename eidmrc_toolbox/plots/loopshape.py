@@ -228,12 +228,21 @@ def plot_harmonic_tracking(
         raise InputError("give at least one HarmonicTracking", argument="tables")
     for t in tables:
         _check("tables", t, HarmonicTracking)
-    if any(not np.array_equal(t.harmonics, tables[0].harmonics) for t in tables):
-        raise InputError("all tables must cover the same harmonics", argument="tables")
+    first = tables[0]
+    if any(
+        not np.array_equal(t.harmonics, first.harmonics)
+        or not np.allclose(t.omega, first.omega, rtol=1e-12, atol=0.0)
+        or t.S_re.shape != first.S_re.shape
+        for t in tables
+    ):
+        raise InputError(
+            "all tables must cover the same harmonics of the same period, for as many channels",
+            argument="tables",
+        )
     if labels is None:
         labels = ["with EID" if t.with_eid else "without EID" for t in tables]
-    elif len(labels) != len(tables):
-        raise InputError("labels must have one entry per table", argument="labels")
+    else:
+        labels = labels_for(labels, [""] * len(tables), "labels")  # a string is one label
     h = tables[0].harmonics
     k = tables[0].S_re.shape[1]
     axes = new_axes(1, 2, ax=ax, figsize=(10, 4), sharex=False)

@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 import control
 import numpy as np
 
+from .._validation import as_positive_scalar
 from ..ensemble import EnsembleStatistics
 from ..errors import InputError
 from ..results import SimulationResult, TimeSeriesResult
@@ -286,8 +287,11 @@ def plot_disturbance_estimates(
     """
     if not isinstance(result, SimulationResult):
         raise InputError("result must be a SimulationResult", argument="result")
-    bad = [e for e in estimates if e not in ("w_hat", "ye")]
-    if bad or isinstance(estimates, str) or not estimates:
+    if isinstance(estimates, str) or not isinstance(estimates, (Sequence, np.ndarray)):
+        bad = [estimates]
+    else:
+        bad = [e for e in estimates if e not in ("w_hat", "ye")]
+    if bad or not len(estimates):
         raise InputError(
             f"estimates must be a non-empty sequence of 'w_hat', 'ye'; got {estimates!r}",
             argument="estimates",
@@ -428,6 +432,7 @@ def plot_ensemble(
     InputError
         Unknown source, signal or ``kind``.
     """
+    k = as_positive_scalar("k", k, allow_zero=True)
     if isinstance(source, EnsembleStatistics):
         lower, centre, upper = source.band(name, kind=kind, k=k)
         t, n_paths = source.t, source.n_paths
