@@ -674,7 +674,9 @@ def integrate_blocks(
     writing the next slot's state in place. What does not depend on the
     current state (inputs, delayed outputs, normals) is filled in
     for a whole block at once; the recurrence itself is left to a block
-    engine (:mod:`eidmrc_toolbox.engines`). With an explicit nonlinearity
+    engine (:mod:`eidmrc_toolbox.engines`). The compiled engine draws the
+    normals itself, each thread its paths' in the call that advances them
+    (one hand-over to the threads per block). With an explicit nonlinearity
     the NumPy loop engine advances one step at a time between its calls.
 
     Parameters
@@ -769,11 +771,14 @@ def _advance_blocks(
             start_step = delay.start_step
             start_hold = np.hstack([disc.D0_start, disc.D1_start])
     eta: np.ndarray | None = None
+    noise: PathNormals | None = None
     if nw:
         noise = PathNormals(seeds, rank, compiled=compiled, threads=threads)
         eta = np.empty((block, rank, n_paths))
     inputs = _HeldInputs(system, disc, n_steps, block)
     nl = system.nonlinearity
+    # the compiled engine draws each thread's normals in the call that advances its paths
+    in_kernel = compiled and nl is None and noise is not None
     if nl is not None:
         assert system.Bh is not None and disc.H0 is not None
         nh = system.Bh.shape[1]
@@ -781,13 +786,13 @@ def _advance_blocks(
         hbuf = np.empty((N, n_paths))
         advance = select_engine("loop", n_paths)  # h(t, z) is Python: step by step
     else:
-        advance = select_engine(engine, n_paths, threads)
+        advance = select_engine(engine, n_paths, threads, noise if in_kernel else None)
     for n0 in range(0, n_steps, block):
         b = min(block, n_steps - n0)
         t, g, held = inputs.block(n0, b)
         if delay is not None:
             delay.fill(n0, b, Z[:b, N + nw + 1 :])
-        if eta is not None:
+        if noise is not None and eta is not None and not in_kernel:
             noise.take(eta[:b])
         for a in range(0, b, sub):
             m = min(sub, b - a)
@@ -795,7 +800,7 @@ def _advance_blocks(
             s_split = -1 if start_step is None else start_step - n0 - a
             if 0 <= s_split < m:
                 W[s_split, :, N + nw + 1 :] = start_hold
-            eta_a = None if eta is None else eta[a:]
+            eta_a = None if eta is None else eta[a : a + m] if in_kernel else eta[a:]
             if nl is None:
                 advance(Z[a:], W, eta_a, m, N, cols, rank)
             else:
@@ -810,6 +815,8 @@ def _advance_blocks(
         yield n0, Z[: b + 1, :N], g
         if delay is not None:
             delay.write(n0 + 1, Z[1 : b + 1, :N], g[1:])
-        Z[0] = Z[b]
+        # the next block starts from this one's last state; the slot's other rows
+        # are rewritten per step (noise products, delayed values) or constant (ones)
+        Z[0, :N] = Z[b, :N]
         if on_block is not None:
             on_block(n0 + b)

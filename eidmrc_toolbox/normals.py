@@ -61,7 +61,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.random.bit_generator import ISeedSequence
 
-from .errors import DimensionError
+from .errors import DimensionError, InputError
 from .seeding import PathSeeds, path_words
 
 __all__ = [
@@ -457,6 +457,46 @@ class PathNormals:
             # NumPy takes any ISeedSequence; its stubs name only SeedSequence
             self._bits = _RawBits(words)
             self._scratch = _Scratch()
+
+    def reserve(self, steps: int) -> tuple[np.ndarray, np.ndarray, int]:
+        """Hand the next ``steps`` steps of normals to a kernel that draws them itself.
+
+        For the compiled engine, which draws a range of paths' normals and
+        advances them in one call per thread
+        (:func:`~eidmrc_toolbox.engines.compiled.advance_block`). The sampler
+        counts the steps as drawn; the caller must draw exactly these steps
+        for every path with :func:`~eidmrc_toolbox.engines.normals_numba.fill_normals`
+        (which advances the states in place), so the values are those
+        :meth:`take` would have given.
+
+        Parameters
+        ----------
+        steps : int
+            Steps the caller draws.
+
+        Returns
+        -------
+        state : numpy.ndarray
+            uint64 (paths, 4), each path's SFC64 state at the first of these normals.
+        keys : numpy.ndarray
+            uint64 (paths, 2), the Philox keys of the slow path.
+        m0 : int
+            Index of the first of these normals (the same for every path).
+
+        Raises
+        ------
+        InputError
+            The sampler is not the compiled one (the NumPy sampler keeps
+            read-ahead bits that a kernel cannot continue).
+        """
+        if self._fill is None:
+            raise InputError(
+                "only the compiled sampler hands its normals to a kernel",
+                argument="compiled",
+            )
+        m0 = self.drawn
+        self.drawn += steps * self.rank
+        return self._state, self.keys, m0
 
     def take(self, out: np.ndarray) -> None:
         """Fill ``out`` (b, rank, paths) with the next ``b`` steps of every path's normals.

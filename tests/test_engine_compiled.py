@@ -206,3 +206,71 @@ def test_path_threads_cover_the_paths_and_report_errors():
 
         with pytest.raises(RuntimeError, match="range"):
             threads(fail)
+
+
+@pytest.mark.parametrize("threads", [None, 3])
+def test_normals_drawn_in_the_kernel_equal_normals_drawn_before(compiled, threads):
+    """advance_block(normals=...) draws and advances in one call per thread: same bits.
+
+    The same blocks (odd sizes, one of them a single step) advanced from a
+    sampler that fills ``eta`` first and from one the kernel draws itself;
+    the states and the normals left in ``eta`` are equal bit for bit.
+    """
+    from eidmrc_toolbox.engines import PathThreads
+    from eidmrc_toolbox.integrators import discretise
+    from eidmrc_toolbox.normals import PathNormals
+    from eidmrc_toolbox.seeding import PathSeeds
+
+    ex = f18()
+    disc = discretise(eid_mrc_system(ex, ex.paper_gains), 1e-4, "exponential")
+    N, nw, rank, cols = disc.Phi.shape[0], disc.noise_rows, disc.noise_rank, disc.noise_cols
+    n_paths, K = 389, N + nw + 1 + 4
+    rng = np.random.default_rng(7)
+    W = np.empty((40, N, K))
+    W[:, :, :N], W[:, :, N : N + nw] = disc.Phi, disc.Psi
+    W[:, :, N + nw :] = 1e-3 * rng.standard_normal((40, N, K - N - nw))
+    seeds = PathSeeds(11, (), 0, n_paths)
+    z_start = rng.standard_normal((N, n_paths))
+    pool = None if threads is None else PathThreads(n_paths, threads)
+    runs = []
+    try:
+        for in_kernel in (False, True):
+            noise = PathNormals(seeds, rank, compiled=True, threads=pool)
+            Z = np.zeros((41, K, n_paths))
+            Z[:, N + nw] = 1.0
+            Z[0, :N] = z_start
+            eta = np.empty((40, rank, n_paths))
+            states = []
+            for b in (40, 1, 17):
+                Z[:b, N + nw + 1 :] = 0.1 * np.sin(np.arange(b * 4 * n_paths)).reshape(b, 4, -1)
+                if in_kernel:
+                    compiled.advance_block(Z, W, eta, b, N, cols, rank, pool, normals=noise)
+                else:
+                    noise.take(eta[:b])
+                    compiled.advance_block(Z, W, eta, b, N, cols, rank, pool)
+                states.append((Z[1 : b + 1, :N].copy(), eta[:b].copy()))
+                Z[0, :N] = Z[b, :N]
+            runs.append((states, noise.drawn))
+    finally:
+        if pool is not None:
+            pool.close()
+    (before, drawn_before), (inside, drawn_inside) = runs
+    assert drawn_before == drawn_inside == 58 * rank
+    for (za, ea), (zb, eb) in zip(before, inside, strict=True):
+        assert np.array_equal(ea.view(np.uint64), eb.view(np.uint64))
+        assert np.array_equal(za, zb)
+
+
+def test_sub_blocks_and_threads_change_no_state_with_normals_in_the_kernel(compiled, monkeypatch):
+    """Step matrices in sub-blocks of 7 steps (several kernel calls per block), 2 threads."""
+    import eidmrc_toolbox.integrators as integrators
+
+    ex = f18()
+    kw = dict(t_final=0.05, n_paths=300, seed=9, record_every=3, chunk_size=300, engine="numba")
+    monkeypatch.setattr(integrators, "path_threads", lambda paths: 1)
+    reference = simulate(ex, ex.paper_gains, **kw)
+    monkeypatch.setattr(integrators, "path_threads", lambda paths: 2)
+    monkeypatch.setattr(integrators, "_STEP_MATRIX_ELEMENTS", 7 * 8 * 21)
+    split = simulate(ex, ex.paper_gains, **kw)
+    for name in _PATH_FIELDS:
+        assert np.array_equal(getattr(reference, name), getattr(split, name)), name

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import integrate, special, stats
 
-from eidmrc_toolbox import normals
+from eidmrc_toolbox import InputError, normals
 from eidmrc_toolbox.normals import PathNormals, philox4x64, sfc64_states, ziggurat_tables
 from eidmrc_toolbox.seeding import PathSeeds
 
@@ -313,3 +313,21 @@ def test_philox_and_seeding_refuse_arrays_of_the_wrong_kind():
         philox4x64(np.ones((3, 4), dtype=np.uint64), key)
     with pytest.raises(DimensionError, match="words"):
         sfc64_states(np.ones((4, 2), dtype=np.uint64))
+
+
+def test_reserve_hands_the_next_normals_to_a_kernel(compiled_sampler):
+    """reserve(b) + fill_normals give what take() gives; the NumPy sampler refuses."""
+    from eidmrc_toolbox.engines.normals_numba import fill_normals
+
+    s = seeds(20, entropy=5)
+    a, b = PathNormals(s, 3, compiled=True), PathNormals(s, 3, compiled=True)
+    oa, ob = np.empty((9, 3, 20)), np.empty((9, 3, 20))
+    a.take(oa[:4])
+    b.take(ob[:4])
+    state, keys, m0 = b.reserve(5)
+    assert m0 == 12 and b.drawn == 27
+    fill_normals(state, keys, m0, ob[4:], 0, 20)
+    a.take(oa[4:])
+    assert np.array_equal(oa.view(np.uint64), ob.view(np.uint64))
+    with pytest.raises(InputError, match="compiled"):
+        PathNormals(s, 3).reserve(1)

@@ -29,7 +29,8 @@ Engines
     kernel (needs the ``fast`` extra, ``pip install eidmrc_toolbox[fast]``):
     about 14x faster than the loop for one path. Chunks of many paths are
     split over threads (:class:`PathThreads`, :func:`path_threads`); the
-    kernel releases the GIL.
+    kernel releases the GIL, and given the chunk's compiled sampler each
+    thread draws its paths' normals in the call that advances them.
 ``"auto"``
     The fastest engine available for the run (:func:`select_engine`): the
     compiled one when numba imports; else scan for chunks of up to
@@ -43,10 +44,14 @@ import itertools
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    from ..normals import PathNormals
 
 __all__ = [
     "ENGINES",
@@ -201,7 +206,12 @@ def check_engine(engine: str) -> str:
     return engine
 
 
-def select_engine(engine: str, n_paths: int, threads: PathThreads | None = None) -> BlockAdvance:
+def select_engine(
+    engine: str,
+    n_paths: int,
+    threads: PathThreads | None = None,
+    normals: PathNormals | None = None,
+) -> BlockAdvance:
     """The block-advance function of ``engine`` for a chunk of ``n_paths`` paths.
 
     Parameters
@@ -213,6 +223,12 @@ def select_engine(engine: str, n_paths: int, threads: PathThreads | None = None)
     threads : PathThreads, optional
         Threads that share the chunk's paths (compiled engine only; the
         NumPy engines ignore it).
+    normals : PathNormals, optional
+        A compiled sampler from which the compiled engine draws each call's
+        normals itself, into the ``eta`` it is given, in the same call per
+        thread that advances the paths (compiled engine only: pass it only
+        when :func:`compiled_available` is true; the NumPy engines need
+        ``eta`` filled).
 
     Returns
     -------
@@ -228,9 +244,9 @@ def select_engine(engine: str, n_paths: int, threads: PathThreads | None = None)
     if engine in ("auto", "numba"):
         compiled = _compiled_engine()
         if compiled is not None:
-            if threads is None:
+            if threads is None and normals is None:
                 return compiled
-            return functools.partial(compiled, threads=threads)
+            return functools.partial(compiled, threads=threads, normals=normals)
         if engine == "numba":
             raise InputError(
                 "engine='numba' needs numba: install the fast extra "

@@ -28,7 +28,11 @@ advances it.
 
 Chunks of many paths are split into contiguous ranges, one per thread
 (:class:`~eidmrc_toolbox.engines.PathThreads`): the kernel releases the GIL,
-and each range is a separate call on the same arrays.
+and each range is a separate call on the same arrays. Given the chunk's
+compiled sampler (``normals=``), each thread draws its range's normals for the
+block (:mod:`~eidmrc_toolbox.engines.normals_numba`) and advances the range in
+the same call, so a block is handed to the threads once, not twice with a
+join in between; the normals are the sampler's, bit for bit.
 
 numba is imported only when this module is, which happens when the engine is
 first selected (``import eidmrc_toolbox`` does not import it). The kernel is
@@ -43,7 +47,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit, uint64
 
+from ..normals import ziggurat_tables
+from .normals_numba import _fill
+
 if TYPE_CHECKING:
+    from ..normals import PathNormals
     from . import PathThreads
 
 __all__ = ["advance_block"]
@@ -150,6 +158,22 @@ def _add_rows(acc, w, Zs, k0, k1, p0, p1):  # pragma: no cover - compiled
         k += 1
 
 
+@njit(cache=True, fastmath=False, nogil=True)
+def _draw_and_advance(
+    Z, W, eta, b, N, c0, nc, rank, first, last, state, keys, m0, kt, wt, ft, r
+):  # pragma: no cover - compiled
+    """Paths ``first .. last-1``: draw their normals for ``b`` steps into ``eta``, then advance.
+
+    One call per thread and block: the sampler's ``_fill`` and the kernel
+    without a return to Python (or a join of the threads) in between.
+    """
+    _fill(state, keys, m0, eta, first, last, kt, wt, ft, r)
+    if last - first == 1 and Z.shape[2] == 1:
+        _advance_one(Z, W, eta, b, N, c0, nc, rank)
+    else:
+        _advance_many(Z, W, eta, b, N, c0, nc, rank, first, last)
+
+
 def advance_block(
     Z: np.ndarray,
     W: np.ndarray,
@@ -159,6 +183,7 @@ def advance_block(
     cols: slice,
     rank: int,
     threads: PathThreads | None = None,
+    normals: PathNormals | None = None,
 ) -> None:
     """Advance ``b`` steps: ``Z[s+1, :N] = W[s] @ Z[s]`` (see :mod:`eidmrc_toolbox.engines`).
 
@@ -181,17 +206,41 @@ def advance_block(
         Normals per step and path.
     threads : PathThreads, optional
         Threads that share the paths; ``None`` advances them in this thread.
+    normals : PathNormals, optional
+        A compiled sampler (``compiled=True``): each thread then draws its
+        paths' normals for the ``b`` steps into ``eta[:b]`` itself, in the
+        same call that advances them (one hand-over to the threads per call
+        instead of two). ``None``: ``eta`` is already filled.
     """
     nc = cols.stop - cols.start
     n_paths = Z.shape[2]
     if eta is None or rank * nc == 0:
-        eta, rank = _NO_NOISE, 0
-    if n_paths == 1:
-        _advance_one(Z, W, eta, b, N, cols.start, nc, rank)
-    elif threads is None:
-        _advance_many(Z, W, eta, b, N, cols.start, nc, rank, 0, n_paths)
+        eta, rank, normals = _NO_NOISE, 0, None
+    c0 = cols.start
+    if normals is not None:
+        eta = eta[:b]  # the sampler fills every step of its ``out``
+        state, keys, m0 = normals.reserve(b)
+        z = ziggurat_tables()
+
+        def task(p0: int, p1: int) -> None:
+            _draw_and_advance(
+                Z, W, eta, b, N, c0, nc, rank, p0, p1, state, keys, m0, z.k, z.w, z.f, z.r
+            )
+
+    elif n_paths == 1:
+
+        def task(p0: int, p1: int) -> None:
+            _advance_one(Z, W, eta, b, N, c0, nc, rank)
+
     else:
-        threads(lambda p0, p1: _advance_many(Z, W, eta, b, N, cols.start, nc, rank, p0, p1))
+
+        def task(p0: int, p1: int) -> None:
+            _advance_many(Z, W, eta, b, N, c0, nc, rank, p0, p1)
+
+    if threads is None or n_paths == 1:
+        task(0, n_paths)
+    else:
+        threads(task)
 
 
 _NO_NOISE = np.zeros((0, 0, 0))
