@@ -402,18 +402,21 @@ def _run_chunk(job: _Job, start: int, stop: int, on_block=None) -> dict:
     for n0, Z, g in blocks:
         check_block(Z, n0, dt, start)  # once per block: growth and NaN persist
         first = 0 if n0 == 0 else 1  # each step once: Z[0] is the previous block's last
-        j = n0 + np.arange(first, Z.shape[0])
-        rows = j[j % every == 0]
-        if rows.size:
-            Zr, gr = Z[rows - n0], g[rows - n0]
+        # recorded steps of the block: every ``every``-th, a strided slice of it
+        r0, r1 = -(-(n0 + first) // every), (n0 + Z.shape[0] - 1) // every + 1
+        if r1 > r0:
+            rows = slice(r0 * every - n0, (r1 - 1) * every - n0 + 1, every)
+            Zr, gr = Z[rows], g[rows]
             for k in job.record:
-                rec[k][rows // every] = _output(job, k, Zr, gr).transpose(0, 2, 1)
+                rec[k][r0:r1] = _output(job, k, Zr, gr).transpose(0, 2, 1)
             for k in job.moments:
                 o = _output(job, k, Zr, gr)
                 mu = o.mean(axis=2)
-                mean[k][rows // every] = mu
-                m2[k][rows // every] = ((o - mu[:, :, None]) ** 2).sum(axis=2)
-        t = j * dt
+                mean[k][r0:r1] = mu
+                m2[k][r0:r1] = ((o - mu[:, :, None]) ** 2).sum(axis=2)
+        if not nw:
+            continue
+        t = (n0 + np.arange(first, Z.shape[0])) * dt
         for w, (a, b) in enumerate(job.windows):
             i0, i1 = np.searchsorted(t, a, "left"), np.searchsorted(t, b, "left")
             if i1 <= i0:
