@@ -103,7 +103,13 @@ import scipy.linalg
 
 from ._blas import single_blas_thread
 from ._validation import frozen_array
-from .engines import PathThreads, compiled_available, path_threads, select_engine
+from .engines import (
+    PathThreads,
+    aligned_zeros,
+    compiled_available,
+    path_threads,
+    select_engine,
+)
 from .errors import DimensionError, InputError, StepSizeWarning
 from .normals import PathNormals
 from .plant import LinearStateCoupling
@@ -752,7 +758,7 @@ def _advance_blocks(
     n_paths, N = len(seeds), system.order
     cols, rank, nw = disc.noise_cols, disc.noise_rank, disc.noise_rows
     K = N + nw + 1 + (0 if delay is None else delay.rows)
-    Z = np.zeros((block + 1, K, n_paths))
+    Z = aligned_zeros((block + 1, K, n_paths))  # cache-line rows: the kernel's loads
     Z[:, N + nw] = 1.0
     Z[0, :N] = system.z0[:, None]
     # W[s].T = [Φ Ψ c_s D0 D1]' as F-ordered (K, N) matrices; only c_s changes per step
@@ -774,7 +780,7 @@ def _advance_blocks(
     noise: PathNormals | None = None
     if nw:
         noise = PathNormals(seeds, rank, compiled=compiled, threads=threads)
-        eta = np.empty((block, rank, n_paths))
+        eta = aligned_zeros((block, rank, n_paths))
     inputs = _HeldInputs(system, disc, n_steps, block)
     nl = system.nonlinearity
     # the compiled engine draws each thread's normals in the call that advances its paths

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+import math
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -58,6 +59,7 @@ __all__ = [
     "MIN_PATHS_PER_THREAD",
     "BlockAdvance",
     "PathThreads",
+    "aligned_zeros",
     "check_engine",
     "compiled_available",
     "path_threads",
@@ -68,6 +70,7 @@ __all__ = [
 #: handing it to a thread (measured on F-18: 128 paths x 49 steps take 0.2 ms).
 MIN_PATHS_PER_THREAD = 128
 _ALIGN = 8  # range bounds are multiples of this: each thread writes whole cache lines
+_CACHE_LINE = 64  # bytes
 
 #: ``advance(Z, W, eta, b, N, cols, rank)``; ``eta`` is ``None`` without noise.
 BlockAdvance = Callable[[np.ndarray, np.ndarray, "np.ndarray | None", int, int, slice, int], None]
@@ -82,6 +85,31 @@ def _compiled_engine() -> Callable[..., None] | None:
     except ImportError:
         return None
     return advance_block
+
+
+def aligned_zeros(shape: tuple[int, ...]) -> np.ndarray:
+    """A C-contiguous float64 array of zeros whose data starts on a 64-byte boundary.
+
+    NumPy aligns large arrays to 16 bytes only, and the compiled kernel's
+    256-bit loads then straddle cache lines every other time: on the 2-core
+    project machine a block of 1000 paths advanced 1.28x faster from a
+    64-byte-aligned slot array (rows of a multiple of 8 paths are then all
+    aligned). The values computed do not depend on the alignment.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        Shape of the array.
+
+    Returns
+    -------
+    numpy.ndarray
+        Zeros, a view of a slightly longer buffer.
+    """
+    n = math.prod(shape)
+    buf = np.zeros(n + _CACHE_LINE // 8)
+    start = (-buf.ctypes.data % _CACHE_LINE) // 8
+    return buf[start : start + n].reshape(shape)
 
 
 def compiled_available(engine: str) -> bool:
