@@ -1,5 +1,6 @@
 """The compiled (numba) block engine against the NumPy loop engine and exact moments."""
 
+import itertools
 import subprocess
 import sys
 
@@ -274,3 +275,42 @@ def test_sub_blocks_and_threads_change_no_state_with_normals_in_the_kernel(compi
     split = simulate(ex, ex.paper_gains, **kw)
     for name in _PATH_FIELDS:
         assert np.array_equal(getattr(reference, name), getattr(split, name)), name
+
+
+def test_path_threads_share_pieces_so_a_delayed_thread_holds_up_nothing():
+    """A pool thread stuck in its first piece: the caller takes every other piece."""
+    import threading
+
+    from eidmrc_toolbox.engines import MIN_PATHS_PER_PIECE, PathThreads
+
+    with PathThreads(1000, 2, pieces=4) as threads:
+        assert len(threads.pieces) == 8 and threads.pieces[0][0] == 0
+        assert threads.pieces[-1][1] == 1000
+        assert all(a[1] == b[0] for a, b in itertools.pairwise(threads.pieces))
+        assert all(p0 % 8 == 0 and p1 - p0 >= MIN_PATHS_PER_PIECE for p0, p1 in threads.pieces)
+        caller, done, release = threading.get_ident(), [], threading.Event()
+        lock = threading.Lock()
+
+        def task(p0, p1):
+            with lock:
+                done.append((p0, threading.get_ident()))
+                mine = sum(ident == caller for _, ident in done)
+            if threading.get_ident() != caller:
+                assert release.wait(timeout=30)
+            elif mine >= len(threads.pieces) - 1:
+                release.set()
+
+        threads(task)
+        assert sorted(p0 for p0, _ in done) == [p0 for p0, _ in threads.pieces]
+        assert sum(ident == caller for _, ident in done) >= len(threads.pieces) - 1
+    with PathThreads(200, 2, pieces=4) as threads:
+        assert threads.pieces == threads.ranges  # 100 paths a range: fewer than 2 x 64
+
+
+def test_aligned_zeros_start_on_a_cache_line():
+    from eidmrc_toolbox.engines import aligned_zeros
+
+    for shape in [(3, 5, 7), (50, 21, 1000), (1,)]:
+        a = aligned_zeros(shape)
+        assert a.shape == shape and a.flags.c_contiguous and a.dtype == np.float64
+        assert a.ctypes.data % 64 == 0 and not a.any()

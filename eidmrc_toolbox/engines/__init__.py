@@ -43,6 +43,7 @@ import functools
 import itertools
 import math
 import os
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
@@ -56,7 +57,9 @@ if TYPE_CHECKING:
 
 __all__ = [
     "ENGINES",
+    "MIN_PATHS_PER_PIECE",
     "MIN_PATHS_PER_THREAD",
+    "PIECES_PER_THREAD",
     "BlockAdvance",
     "PathThreads",
     "aligned_zeros",
@@ -69,6 +72,12 @@ __all__ = [
 #: Fewest paths a thread gets: below this a block's work is shorter than
 #: handing it to a thread (measured on F-18: 128 paths x 49 steps take 0.2 ms).
 MIN_PATHS_PER_THREAD = 128
+#: Fewest paths in a piece of a thread's range (:class:`PathThreads`).
+MIN_PATHS_PER_PIECE = 64
+#: Pieces a thread's range is cut into, at most (:class:`PathThreads`). One:
+#: on the 2-core project machine (load 2.9), 2 or 4 pieces per range made a
+#: 1000-path F-18 run 4.5 % slower (more hand-overs) than one piece.
+PIECES_PER_THREAD = 1
 _ALIGN = 8  # range bounds are multiples of this: each thread writes whole cache lines
 _CACHE_LINE = 64  # bytes
 
@@ -161,9 +170,14 @@ def path_threads(n_paths: int) -> int:
 class PathThreads:
     """Runs ``task(p0, p1)`` over contiguous ranges of a chunk's paths on threads.
 
-    The calling thread takes the first range, a pool the others; a call
-    returns when all are done and re-raises the first error. Close it (or use
-    it as a context manager) to stop the pool.
+    The paths are cut into ``threads`` ranges, and each range into up to
+    ``pieces`` pieces of at least :data:`MIN_PATHS_PER_PIECE` paths. The
+    calling thread and a pool take the pieces in order, each the next one
+    not yet taken, so a thread that the machine delays (other work on its
+    core, a late wake-up) leaves its share to the others instead of holding
+    up the call: the caller waits only for the pieces other threads took. A
+    call returns when all pieces are done and re-raises the first error.
+    Close it (or use it as a context manager) to stop the pool.
 
     Parameters
     ----------
@@ -172,33 +186,59 @@ class PathThreads:
     threads : int
         Number of ranges (and threads, the caller's included); fewer when the
         paths do not fill them (ranges start at multiples of 8 paths).
+    pieces : int
+        Pieces per range, at most.
 
     Raises
     ------
     InputError
-        No paths or no threads.
+        No paths, no threads or no pieces.
     """
 
-    def __init__(self, n_paths: int, threads: int):
-        if n_paths < 1 or threads < 1:
+    def __init__(self, n_paths: int, threads: int, pieces: int = PIECES_PER_THREAD):
+        if n_paths < 1 or threads < 1 or pieces < 1:
             raise InputError(
-                f"need at least one path and one thread; got {n_paths} paths, {threads} threads",
+                f"need at least one path, one thread and one piece; got {n_paths} paths, "
+                f"{threads} threads, {pieces} pieces",
                 argument="threads",
             )
-        step = n_paths / threads / _ALIGN
-        edges = sorted({min(n_paths, round(i * step) * _ALIGN) for i in range(threads)} | {n_paths})
-        self.ranges = list(itertools.pairwise(edges))  # non-empty, in order
+        self.ranges = _cut(0, n_paths, threads)  # non-empty, in order
+        per_range = max(1, min(pieces, (n_paths // len(self.ranges)) // MIN_PATHS_PER_PIECE))
+        self.pieces = [q for p0, p1 in self.ranges for q in _cut(p0, p1, per_range)]
         self._pool = ThreadPoolExecutor(
             max(1, len(self.ranges) - 1), thread_name_prefix="eidmrc-paths"
         )
 
     def __call__(self, task: Callable[[int, int], None]) -> None:
-        futures = [self._pool.submit(task, p0, p1) for p0, p1 in self.ranges[1:]]
-        try:
-            task(*self.ranges[0])
-        finally:
-            for f in futures:
-                f.result()
+        pieces, n = self.pieces, len(self.pieces)
+        cond = threading.Condition()
+        taken, done, errors = [0], [0], []
+
+        def run() -> None:
+            while True:
+                with cond:
+                    i = taken[0]
+                    if i == n:
+                        return
+                    taken[0] = i + 1
+                try:
+                    task(*pieces[i])
+                except BaseException as exc:  # re-raised in the caller
+                    with cond:
+                        errors.append(exc)
+                finally:
+                    with cond:
+                        done[0] += 1
+                        if done[0] == n:
+                            cond.notify_all()
+
+        for _ in self.ranges[1:]:
+            self._pool.submit(run)  # a thread that starts late finds nothing left to do
+        run()
+        with cond:  # the pieces the pool's threads took
+            cond.wait_for(lambda: done[0] == n)
+        if errors:
+            raise errors[0]
 
     def close(self) -> None:
         """Stop the pool's threads."""
@@ -209,6 +249,13 @@ class PathThreads:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _cut(p0: int, p1: int, n: int) -> list[tuple[int, int]]:
+    """``[p0, p1)`` in up to ``n`` contiguous non-empty ranges starting at multiples of 8."""
+    step = (p1 - p0) / n / _ALIGN
+    edges = sorted({min(p1, p0 + round(i * step) * _ALIGN) for i in range(n)} | {p1})
+    return list(itertools.pairwise(edges))
 
 
 def check_engine(engine: str) -> str:

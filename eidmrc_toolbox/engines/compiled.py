@@ -27,7 +27,8 @@ states are bitwise the same whichever chunk it is in and whichever thread
 advances it.
 
 Chunks of many paths are split into contiguous ranges, one per thread
-(:class:`~eidmrc_toolbox.engines.PathThreads`): the kernel releases the GIL,
+(:class:`~eidmrc_toolbox.engines.PathThreads`; a range whose thread has not
+started yet is taken by one that is free): the kernel releases the GIL,
 and each range is a separate call on the same arrays. Given the chunk's
 compiled sampler (``normals=``), each thread draws its range's normals for the
 block (:mod:`~eidmrc_toolbox.engines.normals_numba`) and advances the range in
