@@ -230,7 +230,9 @@ def test_integrate_blocks_keeps_phi_and_psi_equal_in_every_step(f18_loop, monkey
         seen.append(bool(np.all(W[:b, :, :R] == W[0, :, :R])))
         scan.advance_block(Z, W, eta, b, N, cols, rank)
 
-    monkeypatch.setattr(integrators, "select_engine", lambda engine, paths, threads=None: checking)
+    # the scan engine runs where numba does not: the NumPy sampler fills the normals
+    monkeypatch.setattr(integrators, "compiled_available", lambda engine: False)
+    monkeypatch.setattr(integrators, "select_engine", lambda engine, paths, *_: checking)
     n = round(2.5 / disc.dt)  # past t = P, so the split step's block is included
     for _ in integrate_blocks(f18_loop, disc, n, np.random.SeedSequence(1).spawn(1)):
         pass
