@@ -66,7 +66,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ._blas import single_blas_thread
-from ._validation import as_matrix, as_positive_scalar, frozen_array
+from ._validation import as_matrix, as_positive_scalar, as_real_array, frozen_array
 from .errors import ConvergenceError, InputError
 
 __all__ = [
@@ -161,14 +161,23 @@ class DelaySpectrum:
 
     @property
     def is_stable(self) -> bool:
-        """``abscissa < -1e-10 max(1, |λ_rightmost|)``: a root on the axis is not stable.
+        """``abscissa < -axis_tolerance``: a root on the axis is not stable.
 
         The roots are accurate to about 1e-13 of their size (backward errors
         ~1e-15), so a rightmost root at ``-4e-17`` (``x' = -20 x + 20 x(t - 2)``,
         a root at exactly 0) is marginal stability, which is not stability.
         """
+        return bool(self.abscissa < -self.axis_tolerance)
+
+    @property
+    def axis_tolerance(self) -> float:
+        """``1e-10 max(1, |λ_rightmost|)``: how far left of a line a root must lie to be left of it.
+
+        Used for the axis (:attr:`is_stable`) and for a decay-rate bound
+        ``abscissa < -α`` (:func:`~eidmrc_toolbox.design.verify`).
+        """
         scale = max(1.0, float(np.abs(self.roots[0]))) if self.roots.size else 1.0
-        return bool(self.abscissa < -_AXIS_TOL * scale)
+        return _AXIS_TOL * scale
 
     def __repr__(self) -> str:
         shown = ", ".join(f"{z:.4g}" for z in self.roots[:_REPR_ROOTS])
@@ -190,7 +199,8 @@ class DelayIndependentResult:
     Attributes
     ----------
     A_hurwitz : bool
-        All eigenvalues of ``A`` in the open left half-plane.
+        All eigenvalues of ``A`` in the open left half-plane, by more than their
+        accuracy (``1e-10 max(1, ||A||_F)``).
     A_plus_Ad_hurwitz : bool
         The delay-free system ``A + Ad`` is Hurwitz (the test at ``w = 0``).
     peak : float
@@ -356,6 +366,13 @@ def _radius(A, U, V, s) -> np.ndarray:
     return out
 
 
+def _phi(radius: np.ndarray, sigma, tau: float) -> np.ndarray:
+    """``phi = rho(G(s)) e^{-Re s tau}``: ``inf`` where the factor overflows, 0 where ``rho`` is."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        phi = radius * np.exp(-np.asarray(sigma) * tau)
+    return np.where(radius == 0, 0.0, phi)  # not 0 * inf = nan
+
+
 def _largest_modulus(G: np.ndarray) -> np.ndarray:
     """Spectral radii of a stack of ``r x r`` matrices (closed forms for ``r <= 2``)."""
     if G.shape[-1] == 1:
@@ -389,16 +406,19 @@ def _frequency_bound(A, U, V, tau, c) -> float:
     inside = eigA[eigA.real >= c]
     bound = float(np.abs(inside.imag).max()) if inside.size else 0.0
     # the line Re s = c; past `top`, rho <= ||G|| <= uv / (w - ||A||) < e^{c tau}
-    top = normA + uv * np.exp(-c * tau)
+    with np.errstate(over="ignore"):
+        top = normA + uv * np.exp(-c * tau)
+    if not np.isfinite(top):  # e^{-c tau} overflows (a long delay): no finite bound
+        return np.inf
     omega = _frequency_grid(A, top, tau)
-    fails = omega[_radius(A, U, V, c + 1j * omega) * np.exp(-c * tau) >= 1]
+    fails = omega[_phi(_radius(A, U, V, c + 1j * omega), c, tau) >= 1]
     if fails.size:
         bound = max(bound, 1.012 * fails.max())  # one grid step (<= 1.2 %) beyond
     # the rays Im s = W, Re s >= c (the conjugate ray is its mirror image)
     offsets = np.r_[0.0, np.geomspace(1e-3 / tau, max(normA + uv, 10.0), 400)]
     for _ in range(60):
         sigma = c + offsets
-        phi = _radius(A, U, V, sigma + 1j * bound) * np.exp(-sigma * tau)
+        phi = _phi(_radius(A, U, V, sigma + 1j * bound), sigma, tau)
         if np.all(phi < 1):
             return float(bound)
         bound = max(1.1 * bound, bound + 1.0 / tau)
@@ -410,7 +430,8 @@ def _frequency_bound(A, U, V, tau, c) -> float:
 
 
 def _characteristic(A, Ad, tau, s):
-    E = Ad * np.exp(-s * tau)
+    # without a delayed term e^{-s tau} may overflow (a root far left) and 0 * inf is nan
+    E = Ad * np.exp(-s * tau) if Ad.any() else np.zeros_like(A)
     return s * np.eye(A.shape[0]) - A - E, np.eye(A.shape[0]) + tau * E
 
 
@@ -444,7 +465,7 @@ def _residuals(A, Ad, tau, roots):
     smin = np.array(
         [np.linalg.svd(_characteristic(A, Ad, tau, s)[0], compute_uv=False)[-1] for s in roots]
     )
-    scale = np.abs(roots) + nA + nAd * np.exp(-roots.real * tau)
+    scale = np.abs(roots) + nA + (nAd * np.exp(-roots.real * tau) if nAd else 0.0)
     return smin / scale, smin
 
 
@@ -505,6 +526,8 @@ def _dense(A, U, V, tau, count, nodes, max_nodes) -> _Estimate:
             continue
         cut = raw[-1].real - 1e-4 * max(1.0, abs(raw[-1].real)) if raw.size else 0.0
         bound = _frequency_bound(A, U, V, tau, cut)
+        if not np.isfinite(bound):  # no number of nodes certifies the window
+            break
         need = nodes_for_frequency(bound, tau)
         if nodes is not None or need <= M or M == max_nodes:
             break
@@ -563,14 +586,14 @@ def _line(A, U, V, tau, c, cap, reach, per_decade=200) -> tuple[np.ndarray, np.n
     top = normA + uv * np.exp(min(-c * tau, 700.0))
     cap += normA
     omega = _frequency_grid(A, min(max(top, reach), cap), tau, per_decade)
-    return omega, _radius(A, U, V, c + 1j * omega) * np.exp(-c * tau), bool(top > cap)
+    return omega, _phi(_radius(A, U, V, c + 1j * omega), c, tau), bool(top > cap)
 
 
 def _ray_clear(A, U, V, tau, c, w) -> bool:
     """``phi < 1`` on the ray ``Im s = w``, ``Re s >= c`` (sampled)."""
     reach = max(np.linalg.norm(A, 2) + np.linalg.norm(U, 2) * np.linalg.norm(V, 2), 10.0)
     sigma = c + np.r_[0.0, np.geomspace(1e-3 / tau, reach, 400)]
-    return bool(np.all(_radius(A, U, V, sigma + 1j * w) * np.exp(-sigma * tau) < 1))
+    return bool(np.all(_phi(_radius(A, U, V, sigma + 1j * w), sigma, tau) < 1))
 
 
 def _candidate_intervals(A, U, V, tau, c, omega, phi) -> list[list[float]]:
@@ -1022,7 +1045,9 @@ def delay_independent_check_matrices(A, Ad, omega=None) -> DelayIndependentResul
     -------
     DelayIndependentResult
         ``stable_for_all_delays`` is true iff ``A`` and ``A + Ad`` are Hurwitz
-        and the peak of ``rho`` (refined around the grid maximum) is below one.
+        (every eigenvalue left of the axis by more than ``1e-10 max(1, ||M||_F)``,
+        their accuracy: a mode at 0 computed as ``-1e-15`` is not stable) and
+        the peak of ``rho`` (refined around the grid maximum) is below one.
 
     Raises
     ------
@@ -1034,20 +1059,13 @@ def delay_independent_check_matrices(A, Ad, omega=None) -> DelayIndependentResul
     """
     A = as_matrix("A", A, square=True)
     Ad = as_matrix("Ad", Ad, shape=A.shape)
-    eigA = np.linalg.eigvals(A)
-    hurwitz = bool(np.all(eigA.real < 0))
-    hurwitz_0 = bool(np.all(np.linalg.eigvals(A + Ad).real < 0))
+    eigA, hurwitz = _hurwitz(A)
+    hurwitz_0 = _hurwitz(A + Ad)[1]
     U, V = _factor(Ad)
     if omega is None:
         omega = _frequency_grid(A, 10 * max(np.abs(eigA).max(), 1.0), 1.0)[1:]
     else:
-        try:
-            omega = np.unique(np.abs(np.asarray(omega, dtype=float).reshape(-1)))
-        except (TypeError, ValueError) as exc:
-            raise InputError(
-                f"omega must be a grid of frequencies; got {type(omega).__name__}",
-                argument="omega",
-            ) from exc
+        omega = np.unique(np.abs(as_real_array("omega", omega).reshape(-1)))  # no str, bool
         if omega.size == 0 or not np.all(np.isfinite(omega)):
             raise InputError("omega must be a non-empty finite grid", argument="omega")
         omega = omega[omega > 0] if np.any(omega > 0) else omega
@@ -1080,6 +1098,18 @@ def delay_independent_check_matrices(A, Ad, omega=None) -> DelayIndependentResul
         omega=frozen_array(omega),
         rho=frozen_array(rho),
     )
+
+
+def _hurwitz(M: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Eigenvalues of ``M`` and whether all lie left of the axis by more than their accuracy.
+
+    Computed eigenvalues are accurate to about ``eps ||M||`` (times their
+    condition): a mode at 0 comes out at ``-1e-15`` and is not stable.
+    The margin is :data:`_AXIS_TOL` ``max(1, ||M||_F)``, as for the spectrum.
+    """
+    eig = np.linalg.eigvals(M)
+    tol = _AXIS_TOL * max(1.0, float(np.linalg.norm(M)))
+    return eig, bool(np.all(eig.real < -tol))
 
 
 def _rho(A, U, V, omega):

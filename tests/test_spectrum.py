@@ -387,7 +387,7 @@ def test_omega_grid_argument():
     r = delay_independent_check_matrices([[-2.0]], [[1.0]], omega=[0.5, 1.0, 2.0])
     np.testing.assert_allclose(r.rho, 1 / np.abs(1j * np.array([0.5, 1.0, 2.0]) + 2))
     cl = SimpleNamespace(A=np.array([[-2.0]]), Ad=np.array([[1.0]]), delay=1.0)
-    for bad in ([], "a", [1.0, "b"], [np.nan], {"w": 1.0}):
+    for bad in ([], "a", [1.0, "b"], [np.nan], {"w": 1.0}, ["1", "2"], [True]):
         with pytest.raises(InputError) as info:
             delay_independent_check(cl, omega=bad)
         assert info.value.argument == "omega"
@@ -400,3 +400,41 @@ def test_a_pole_on_the_sampled_line_does_not_spoil_the_bound():
     sp = delay_spectrum_matrices(A, Ad, 1.0, count=4)
     both = np.r_[lambert_roots(0.0, -1.0, 1.0), lambert_roots(-2.0, 0.5, 1.0)]
     np.testing.assert_allclose(sp.roots[:4], _sorted(both)[:4], atol=1e-8)
+
+
+def test_axis_tolerance_scales_with_the_rightmost_root():
+    """1e-10 of the rightmost root's size, at least 1e-10: x' = -a x has the root -a only."""
+    for a in (0.5, 3.0e3):
+        sp = delay_spectrum_matrices(
+            np.array([[-a]]), np.array([[0.0]]), 1.0, count=1, strict=False
+        )
+        assert sp.roots[0] == pytest.approx(-a, rel=1e-12)
+        assert sp.axis_tolerance == pytest.approx(1e-10 * max(1.0, a), rel=1e-12)
+        assert sp.is_stable
+
+
+def test_delay_independent_check_does_not_certify_a_mode_on_the_axis():
+    """A = T diag(0, -1, -2) T^-1 has a root at exactly 0 for every delay; rounding puts the
+    computed eigenvalue at about -1e-15, which must not count as Hurwitz."""
+    rng = np.random.default_rng(1)
+    T = rng.standard_normal((3, 3))
+    A = T @ np.diag([0.0, -1.0, -2.0]) @ np.linalg.inv(T)
+    assert np.linalg.eigvals(A).real.max() < 0  # what a bare "< 0" test accepted
+    res = delay_independent_check_matrices(A, np.zeros((3, 3)))
+    assert not res.A_hurwitz and not res.stable_for_all_delays
+    # a slow but clearly stable mode is still certified
+    B = T @ np.diag([-1e-6, -1.0, -2.0]) @ np.linalg.inv(T)
+    assert delay_independent_check_matrices(B, np.zeros((3, 3))).stable_for_all_delays
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_a_very_long_delay_gives_an_unconverged_estimate_not_an_overflow():
+    """x' = -x + 0.5 x(t - tau): the real root solves s = -ln(2 (1 + s)) / tau, so it is
+    -ln 2 / tau (1 + O(1 / tau)); at tau = 1e7 no frequency bound is finite (e^{-c tau}
+    overflows), so it cannot converge, but the estimate is right and nothing overflows."""
+    tau = 1e7
+    sp = delay_spectrum_matrices([[-1.0]], [[0.5]], tau, count=2, strict=False)
+    assert not sp.converged
+    assert sp.abscissa == pytest.approx(-np.log(2.0) / tau, rel=1e-3)
+    with pytest.raises(ConvergenceError, match="inf"):
+        delay_spectrum_matrices([[-1.0]], [[0.5]], tau, count=2, strict=True)
