@@ -175,9 +175,14 @@ def test_paper_certificate_needs_a_mean_square_certificate(design):
 
 
 def test_unstable_loop_with_linear_hf(design):
-    res = design[3]
-    g = res.gains
-    hf = loop(design, Gains(Ko=g.Ko, Km=g.Km, L=-g.L))
+    """The same gains on the plant with a destabilising Hf = 100 x1 (along x2)."""
+    from eidmrc_toolbox.plant import LinearStateCoupling
+    from eidmrc_toolbox.spectrum import delay_spectrum
+
+    plant, mrc, eid, res = design
+    coupled = dataclasses.replace(plant, nonlinearity=LinearStateCoupling(100.0, 0, [0.0, 1.0]))
+    hf = closed_loop(coupled, mrc, eid, res.gains, tracking="output", hf="linear")
+    assert delay_spectrum(hf, strict=False).abscissa > 1.0  # the truth: unstable
     rep = verify(res.closed_loop, res.certificate, hf_loop=hf)
     assert rep.hf_model == "linear"
     assert any("with the plant's linear Hf" in r and "unstable" in r for r in rep.reasons)

@@ -27,12 +27,14 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import as_positive_scalar
 from ..errors import InputError
 
 __all__ = [
     "CERTIFICATE_FORMAT",
     "AnalysisCertificate",
     "Certificate",
+    "certificate_scalars",
     "complete_y_tilde",
     "completion_delta",
 ]
@@ -89,10 +91,36 @@ def complete_y_tilde(
 
 
 def _array(name: str, value: Any) -> np.ndarray:
-    arr = np.array(value, dtype=float)
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        arr = np.full((), np.nan)
     if arr.ndim != 2 or not np.all(np.isfinite(arr)):
-        raise InputError(f"certificate {name} must be a finite 2-D array", argument=name)
+        raise InputError(f"certificate {name} must be a finite 2-D array of numbers", argument=name)
     return arr
+
+
+def certificate_scalars(margin: Any, decay_rate: Any) -> tuple[float, float]:
+    """A certificate's ``margin`` (finite, positive) and ``decay_rate`` (finite, >= 0).
+
+    Parameters
+    ----------
+    margin, decay_rate : float
+        As stored in a :class:`Certificate`.
+
+    Returns
+    -------
+    (float, float)
+
+    Raises
+    ------
+    InputError
+        Not real numbers (strings and bools are refused), not finite, or out of range.
+    """
+    return (
+        as_positive_scalar("margin", margin),
+        as_positive_scalar("decay_rate", decay_rate, allow_zero=True),
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,7 +216,9 @@ class Certificate:
         Raises
         ------
         InputError
-            Not a certificate mapping, or malformed arrays.
+            Not a certificate mapping, malformed or non-finite arrays, an unknown
+            formulation, a ``margin`` that is not a positive finite number or a
+            ``decay_rate`` that is not a non-negative one.
         """
         if not isinstance(data, Mapping) or data.get("format") != CERTIFICATE_FORMAT:
             raise InputError(
@@ -198,19 +228,28 @@ class Certificate:
         blocks_in = data.get("blocks", {})
         if not isinstance(blocks_in, Mapping):
             raise InputError("certificate blocks must be a mapping", argument="blocks")
-        blocks = {str(k): np.array(v, dtype=float) for k, v in blocks_in.items()}
+        blocks = {str(k): _array(f"block {k}", v) for k, v in blocks_in.items()}
         if "Y4" not in blocks:
             raise InputError("certificate blocks must contain Y4", argument="blocks")
         optional = {
             key: None if data.get(key) is None else _array(key, data[key])
             for key in ("solver_lyapunov", "output_matrix")
         }
+        formulation = data.get("formulation", "exact")
+        if formulation not in ("exact", "paper"):
+            raise InputError(
+                f"certificate formulation must be 'exact' or 'paper'; got {formulation!r}",
+                argument="formulation",
+            )
+        margin, decay_rate = certificate_scalars(
+            data.get("margin", 1e-6), data.get("decay_rate", 0.0)
+        )
         return cls(
             X_tilde=_array("X_tilde", data.get("X_tilde")),
             Y_tilde=_array("Y_tilde", data.get("Y_tilde")),
-            formulation=str(data.get("formulation", "exact")),
-            margin=float(data.get("margin", 1e-6)),
-            decay_rate=float(data.get("decay_rate", 0.0)),
+            formulation=formulation,
+            margin=margin,
+            decay_rate=decay_rate,
             blocks=blocks,
             **optional,
         )
@@ -294,13 +333,19 @@ class AnalysisCertificate:
         Raises
         ------
         InputError
-            Not an analysis certificate.
+            Not an analysis certificate, or malformed arrays.
         """
         if not isinstance(data, Mapping) or data.get("kind") != "analysis":
             raise InputError("not an analysis certificate", argument="data")
         P, Q = data.get("P_bar"), data.get("Q_m")
+        status = data.get("status", "")
+        if not isinstance(status, str):
+            raise InputError(
+                f"analysis certificate status must be a string; got {status!r}",
+                argument="status",
+            )
         return cls(
-            status=str(data.get("status", "")),
+            status=status,
             P_bar=None if P is None else _array("P_bar", P),
             Q_m=None if Q is None else _array("Q_m", Q),
         )

@@ -30,7 +30,7 @@ from ..gains import Gains
 from ..mrc import MRC
 from ..plant import StochasticPlant
 from ..spectrum import delay_independent_check_matrices, delay_spectrum
-from .certificate import AnalysisCertificate, Certificate
+from .certificate import AnalysisCertificate, Certificate, certificate_scalars
 from .matrices import decoupled_residual, lmi_matrix, mean_square_matrix, reduced_indices
 from .options import FORMULATIONS, DesignOptions
 
@@ -331,25 +331,155 @@ def full_lmi_max_eig(cl: ClosedLoop, certificate: Certificate) -> float:
     return float(np.linalg.eigvalsh(scale[:, None] * M * scale[None, :])[-1])
 
 
+def _check_loop(name: str, cl: Any) -> ClosedLoop:
+    if not isinstance(cl, ClosedLoop):
+        raise InputError(
+            f"{name} must be a ClosedLoop (eidmrc_toolbox.closed_loop(plant, mrc, eid, "
+            f"gains)); got {type(cl).__name__}",
+            argument=name,
+        )
+    return cl
+
+
+def _finite_matrix(what: str, value: Any, shape: tuple[int, int], argument: str) -> np.ndarray:
+    """``value`` as a float array of ``shape`` with finite entries, else an InputError."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != shape:
+        got = "not an array of numbers" if arr is None else f"shape {arr.shape}"
+        raise InputError(
+            f"{what} must be {shape} for this closed loop; got {got}", argument=argument
+        )
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{what} must have finite entries (no NaN or inf)", argument=argument)
+    return arr
+
+
 def _certificate_shape(cl: ClosedLoop, certificate: Certificate) -> None:
+    """The certificate fits ``cl``: its type, shapes, finite entries and scalars."""
+    if not isinstance(certificate, Certificate):
+        hint = (
+            " (an AnalysisCertificate is checked by verify_gains)"
+            if isinstance(certificate, AnalysisCertificate)
+            else (
+                " (Certificate.from_dict reads a mapping)"
+                if isinstance(certificate, Mapping)
+                else ""
+            )
+        )
+        raise InputError(
+            f"certificate must be a Certificate; got {type(certificate).__name__}{hint}",
+            argument="certificate",
+        )
     N = cl.order
     k = cl.partition["xm"].stop - cl.partition["xm"].start
     for name in ("X_tilde", "Y_tilde"):
-        if getattr(certificate, name).shape != (N, N):
-            raise InputError(
-                f"certificate {name} must be ({N}, {N}) for this closed loop; "
-                f"got {getattr(certificate, name).shape}",
-                argument="certificate",
-            )
-    if "Y4" not in certificate.blocks or certificate.blocks["Y4"].shape != (k, k):
+        _finite_matrix(f"certificate {name}", getattr(certificate, name), (N, N), "certificate")
+    if "Y4" not in certificate.blocks:
         raise InputError(
             f"certificate blocks must hold Y4 of shape ({k}, {k})", argument="certificate"
         )
+    _finite_matrix("certificate block Y4", certificate.blocks["Y4"], (k, k), "certificate")
     if certificate.formulation not in FORMULATIONS:
         raise InputError(
             f"certificate formulation must be one of {FORMULATIONS}; "
             f"got {certificate.formulation!r}",
             argument="certificate",
+        )
+    try:
+        certificate_scalars(certificate.margin, certificate.decay_rate)
+    except InputError as exc:
+        raise InputError(f"certificate {exc}", argument="certificate") from None
+
+
+def _check_analysis_fits(cl: ClosedLoop, analysis: Any) -> None:
+    """``analysis`` is None or an AnalysisCertificate whose matrices fit ``cl``."""
+    if analysis is None:
+        return
+    if not isinstance(analysis, AnalysisCertificate):
+        hint = (
+            " (a design Certificate is checked by verify)"
+            if isinstance(analysis, Certificate)
+            else (
+                " (AnalysisCertificate.from_dict reads a mapping)"
+                if isinstance(analysis, Mapping)
+                else ""
+            )
+        )
+        raise InputError(
+            f"analysis must be an AnalysisCertificate or None; got {type(analysis).__name__}{hint}",
+            argument="analysis",
+        )
+    N = cl.order
+    k = cl.partition["xm"].stop - cl.partition["xm"].start
+    if analysis.P_bar is not None:
+        _finite_matrix("analysis P_bar", analysis.P_bar, (N, N), "analysis")
+    if analysis.Q_m is not None:
+        _finite_matrix("analysis Q_m", analysis.Q_m, (k, k), "analysis")
+
+
+def _check_hf_loop(cl: ClosedLoop, hf_loop: Any) -> ClosedLoop | None:
+    """``hf_loop`` is None or ``closed_loop(..., hf="linear")`` of the same gains as ``cl``.
+
+    The two loops differ only where a linear ``Hf = H x`` enters (14): ``H`` on
+    ``xo`` and ``xd`` in the ``xd`` row, ``-T H`` on both in the ``xm`` row
+    (``-H`` for state tracking). Everything else (the gains' rows, the delayed
+    and diffusion terms, the delay, the partition) must be equal.
+    """
+    if hf_loop is None:
+        return None
+    hl = _check_loop("hf_loop", hf_loop)
+    what = "hf_loop must be closed_loop(..., hf='linear') of the same plant, MRC, EID and gains"
+    if (
+        hl.order != cl.order
+        or hl.partition != cl.partition
+        or hl.tracking != cl.tracking
+        or hl.delay != cl.delay
+    ):
+        raise InputError(
+            f"{what}: its order, partition, tracking or delay differ from closed_loop's",
+            argument="hf_loop",
+        )
+    scale = max(float(np.max(np.abs(cl.A), initial=0.0)), 1.0)
+    tol = 1e-9 * scale
+    xo, xd, xm = cl.partition["xo"], cl.partition["xd"], cl.partition["xm"]
+    n = xo.stop - xo.start
+    D = hl.A - cl.A
+    mask = np.ones_like(D, dtype=bool)
+    mask[xd, : 2 * n] = False
+    mask[xm, : 2 * n] = False
+    same = (
+        np.allclose(hl.Ad, cl.Ad, rtol=0.0, atol=tol)
+        and np.allclose(hl.As, cl.As, rtol=0.0, atol=tol)
+        and bool(np.all(np.abs(D[mask]) <= tol))
+    )
+    H, TH = D[xd, xo], D[xm, xo]
+    shaped = bool(
+        np.allclose(D[xd, xd], H, rtol=0.0, atol=tol)
+        and np.allclose(D[xm, xd], TH, rtol=0.0, atol=tol)
+        and (cl.tracking != "state" or np.allclose(TH, -H, rtol=0.0, atol=tol))
+    )
+    if not (same and shaped):
+        raise InputError(
+            f"{what}: its matrices differ from closed_loop's beyond the Hf terms "
+            "(another loop's gains or specifications?)",
+            argument="hf_loop",
+        )
+    return hl
+
+
+def _check_flags(general_hf: Any, margins: Any) -> None:
+    if not isinstance(general_hf, (bool, np.bool_)):
+        raise InputError(
+            f"general_hf must be a bool; got {type(general_hf).__name__}", argument="general_hf"
+        )
+    if margins is not None and not isinstance(margins, Mapping):
+        raise InputError(
+            f"margins must be a mapping (input_margins' dict) or None; got "
+            f"{type(margins).__name__}",
+            argument="margins",
         )
 
 
@@ -398,7 +528,8 @@ def verify(
         ``spectrum`` and ``spectrum_max_nodes`` (defaults otherwise).
     hf_loop : ClosedLoop, optional
         ``closed_loop(..., hf="linear")`` of the same gains, when the plant's
-        ``Hf`` is linear.
+        ``Hf`` is linear; checked to equal ``closed_loop`` except where ``Hf``
+        enters (14), so another loop's evidence is refused.
     general_hf : bool
         The plant has a general (non-linear) ``Hf``: only noted.
     analysis : AnalysisCertificate, optional
@@ -413,7 +544,12 @@ def verify(
     Raises
     ------
     InputError
-        The certificate does not fit the closed loop.
+        An argument of the wrong type; a certificate that does not fit the
+        closed loop (shapes, non-finite entries, unknown formulation, a margin
+        that is not positive or a negative decay rate); an ``analysis`` whose
+        matrices do not fit it; an ``hf_loop`` that is not the linear-``Hf``
+        loop of the same gains and specifications (it differs from
+        ``closed_loop`` beyond the ``Hf`` terms).
 
     Examples
     --------
@@ -430,8 +566,11 @@ def verify(
         raise InputError(
             f"options must be a DesignOptions; got {type(opts).__name__}", argument="options"
         )
-    cl, cert = closed_loop, certificate
+    cl, cert = _check_loop("closed_loop", closed_loop), certificate
     _certificate_shape(cl, cert)
+    _check_analysis_fits(cl, analysis)
+    hf_loop = _check_hf_loop(cl, hf_loop)
+    _check_flags(general_hf, margins)
     formulation, alpha, margin = cert.formulation, cert.decay_rate, cert.margin
     reasons: list[str] = []
     notes: list[str] = []
@@ -632,7 +771,7 @@ def verify_gains(
     options : DesignOptions, optional
         ``decay_rate``, ``margin``, ``spectrum``, ``spectrum_max_nodes``.
     hf_loop : ClosedLoop, optional
-        ``closed_loop(..., hf="linear")`` of the same gains.
+        ``closed_loop(..., hf="linear")`` of the same gains (checked as in :func:`verify`).
     general_hf : bool
         The plant has a general ``Hf``: only noted.
     margins : dict, optional
@@ -643,6 +782,13 @@ def verify_gains(
     Returns
     -------
     VerificationReport
+
+    Raises
+    ------
+    InputError
+        An argument of the wrong type (e.g. a design :class:`Certificate` as
+        ``analysis``), an ``analysis`` whose ``P_bar`` / ``Q_m`` are not
+        ``(N, N)`` / ``(k, k)`` with finite entries, or an ``hf_loop`` of other gains.
 
     Examples
     --------
@@ -659,7 +805,14 @@ def verify_gains(
         raise InputError(
             f"options must be a DesignOptions; got {type(opts).__name__}", argument="options"
         )
-    cl, alpha = closed_loop, opts.decay_rate
+    cl, alpha = _check_loop("closed_loop", closed_loop), opts.decay_rate
+    _check_analysis_fits(cl, analysis)
+    hf_loop = _check_hf_loop(cl, hf_loop)
+    _check_flags(general_hf, margins)
+    if not isinstance(synthesis, str):
+        raise InputError(
+            f"synthesis must be a string; got {type(synthesis).__name__}", argument="synthesis"
+        )
     reasons: list[str] = []
     notes: list[str] = []
     ev, note = _loop_stability(cl, alpha, opts)
