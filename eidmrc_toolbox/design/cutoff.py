@@ -27,7 +27,7 @@ from ..eid import EIDFilter
 from ..errors import InfeasibleDesignError, InputError, VerificationError
 from ..mrc import MRC
 from ..plant import StochasticPlant
-from .designer import Designer, DesignResult
+from .designer import Designer, DesignResult, _options
 from .options import DesignOptions, relative_tolerance
 
 __all__ = ["CutoffPoint", "CutoffSelection", "CutoffSweep", "select_cutoff", "sweep_cutoff"]
@@ -119,7 +119,12 @@ class CutoffSweep:
 
 def _evaluate(designer: Designer, scale: float) -> CutoffPoint:
     t0 = time.perf_counter()
-    outcome = designer.solve(cutoff_scale=scale)
+    try:
+        outcome = designer.solve(cutoff_scale=scale)
+    except InputError as exc:
+        if exc.argument != "cutoff_scale":
+            raise
+        raise InputError(str(exc), argument="scales") from None
     feasible, norms = False, None
     if outcome.accepted:
         feasible, gains = designer.screen()
@@ -153,6 +158,20 @@ def _scales(scales: Any) -> np.ndarray:
     return arr.reshape(-1)
 
 
+def _check_cutoffs(mrc: MRC, grid: np.ndarray) -> None:
+    """Every ``s wm`` of the grid must be finite (huge scales overflow the LMI data)."""
+    if not isinstance(mrc, MRC):
+        return  # Designer names the wrong type
+    top = float(np.max(np.abs(mrc.wm)))
+    with np.errstate(over="ignore"):
+        bad = [float(s) for s in grid if not np.isfinite(s * top)]
+    if bad:
+        raise InputError(
+            f"scales must keep the MRC cutoff finite (largest |wm| entry {top:g}); got {bad[0]:g}",
+            argument="scales",
+        )
+
+
 def _prepare(
     plant: StochasticPlant,
     mrc: MRC,
@@ -160,9 +179,7 @@ def _prepare(
     options: DesignOptions | None,
     design_kw: dict[str, Any],
 ) -> Designer:
-    opts = (
-        DesignOptions.from_mapping(design_kw) if options is None else options.replace(**design_kw)
-    )
+    opts = _options(options, design_kw)  # as design_eid_mrc: a DesignOptions or None
     if opts.objective != "feasibility":
         raise InputError(
             "the cutoff search solves feasibility problems; pass objective='feasibility' "
@@ -201,6 +218,14 @@ def sweep_cutoff(
     -------
     CutoffSweep
 
+    Raises
+    ------
+    InputError
+        ``scales`` not a flat sequence of positive finite real numbers (bools
+        refused), a scale that makes the cutoff or the LMI data overflow,
+        ``options`` not a :class:`DesignOptions` (as in :func:`design_eid_mrc`),
+        or an objective other than feasibility.
+
     Examples
     --------
     >>> from eidmrc_toolbox.examples import f18
@@ -213,6 +238,7 @@ def sweep_cutoff(
     grid = _scales(scales)
     if grid.size == 0 or np.any(grid <= 0):
         raise InputError(f"scales must be positive and finite; got {scales!r}", argument="scales")
+    _check_cutoffs(mrc, grid)
     designer = _prepare(plant, mrc, eid, options, design_kw)
     return CutoffSweep(points=tuple(_evaluate(designer, s) for s in grid))
 
@@ -261,6 +287,10 @@ def select_cutoff(
 
     Raises
     ------
+    InputError
+        ``scales`` not ``(lo, hi)`` with ``0 < lo < hi`` finite and the cutoff
+        finite at ``hi``, a bad ``tol``, ``options`` not a :class:`DesignOptions`,
+        or an objective other than feasibility.
     InfeasibleDesignError
         Already the smallest scale is infeasible.
     VerificationError
@@ -279,6 +309,7 @@ def select_cutoff(
         raise InputError(
             f"scales must be (lo, hi) with 0 < lo < hi; got {scales!r}", argument="scales"
         )
+    _check_cutoffs(mrc, grid)
     lo, hi = float(grid[0]), float(grid[1])
     tol = relative_tolerance("tol", tol)
     t0 = time.perf_counter()

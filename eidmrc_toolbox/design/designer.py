@@ -51,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import as_positive_scalar
 from ..closed_loop import ClosedLoop, closed_loop
 from ..eid import EIDFilter
 from ..errors import InfeasibleDesignError, InputError, VerificationError
@@ -76,6 +77,8 @@ from .structure import check_structure
 from .verification import (
     LoopStability,
     VerificationReport,
+    _certificate_shape,
+    _check_analysis_fits,
     input_margins,
     reduced_lmi_max_eig,
     verify,
@@ -379,7 +382,22 @@ class DesignResult:
 
     @classmethod
     def from_json(cls, text: str, plant: StochasticPlant, mrc: MRC, eid: EIDFilter) -> DesignResult:
-        """Read :meth:`to_json`'s output; the closed loop is rebuilt from the specifications.
+        """Read :meth:`to_json`'s output, rebuild the closed loop and verify it again.
+
+        The closed loop is rebuilt from the specifications given, which are
+        what the certificate must hold for: a design saved as ``"verified"`` or
+        ``"failed"`` is verified again on that loop (:func:`verify` or
+        :func:`verify_gains`, in numpy, with the saved options; for
+        ``formulation="paper"`` the mean-square analysis LMI is solved again,
+        as the design did), and the fresh report replaces the saved one. The
+        status follows the fresh report, so a file loaded with another plant,
+        MRC or EID filter than it was designed for, or whose gains or
+        certificate were edited, is never ``"verified"``. The margins at the
+        plant input are not recomputed: the saved ones are kept when the fresh
+        figures (LMI eigenvalues, delay-independent peak, spectral abscissa)
+        equal the saved ones to ``1e-6`` (relative), else they are dropped
+        (``None``) with a note. A design saved ``"unverified"`` stays so
+        (``verify=False``); its certificate must still fit the loop.
 
         Parameters
         ----------
@@ -399,49 +417,260 @@ class DesignResult:
         Raises
         ------
         InputError
-            Not a design written by :meth:`to_json`.
+            Not a design written by :meth:`to_json` (not JSON, another format,
+            a missing or malformed section, unknown keys, non-numeric gains), or
+            a certificate that does not fit the loop of ``plant``, ``mrc``, ``eid``.
+        VerificationError
+            The design was saved as verified but does not verify for the loop
+            rebuilt from ``plant``, ``mrc``, ``eid`` (with the saved
+            ``raise_on_failure=False`` the result is returned with status
+            ``"failed"`` instead).
         """
         try:
             data = json.loads(text)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, RecursionError) as exc:
             raise InputError(f"not JSON: {exc}", argument="text") from None
         if not isinstance(data, Mapping) or data.get("format") != RESULT_FORMAT:
             raise InputError(
                 f"not a design result (expected 'format': {RESULT_FORMAT!r})", argument="text"
             )
-        gains = Gains(**{k: np.asarray(v, dtype=float) for k, v in data["gains"].items()})
+        raw_gains = _section(data, "gains")
+        _keys("gains", raw_gains, required=("Ko", "Km", "L"))
+        gains = Gains(**raw_gains)
+        raw_options = _section(data, "options")
         options = DesignOptions.from_mapping(
-            {k: tuple(v) if isinstance(v, list) else v for k, v in data["options"].items()}
+            {k: tuple(v) if isinstance(v, list) else v for k, v in raw_options.items()}
         )
-        raw_cert = data["certificate"]
+        raw_cert = _section(data, "certificate")
         cert: Certificate | AnalysisCertificate = (
             AnalysisCertificate.from_dict(raw_cert)
-            if isinstance(raw_cert, Mapping) and raw_cert.get("kind") == "analysis"
+            if raw_cert.get("kind") == "analysis"
             else Certificate.from_dict(raw_cert)
         )
-        cl = closed_loop(plant, mrc, eid, gains, tracking=options.tracking)
-        ver = data.get("verification")
-        report = None
-        if ver is not None:
-            ver = _from_json_ready(ver)
-            hf = ver.pop("hf_loop", None)
-            for key in ("reasons", "notes"):
-                ver[key] = tuple(ver[key])
-            report = VerificationReport(**ver, hf_loop=None if hf is None else LoopStability(**hf))
-        timings = dict(data["timings"])
+        status = data.get("status")
+        if status not in ("verified", "unverified", "failed"):
+            raise InputError(
+                f"design status must be 'verified', 'unverified' or 'failed'; got {status!r}",
+                argument="status",
+            )
+        saved = _saved_report(data.get("verification"))
+        if (saved is None) != (status == "unverified"):
+            raise InputError(
+                f"a design with status {status!r} must "
+                + ("not " if status == "unverified" else "")
+                + "carry a verification report",
+                argument="verification",
+            )
+        timings = dict(_section(data, "timings"))
         timings.pop("total", None)
-        attempts = tuple(SolveAttempt(**a) for a in data.get("attempts", ()))
-        return cls(
+        _keys("timings", timings, required=_field_names(Timings))
+        raw_solver = _section(data, "solver")
+        _keys("solver", raw_solver, required=_field_names(SolverInfo, required=True))
+        attempts_in = data.get("attempts", [])
+        if not isinstance(attempts_in, list):
+            raise InputError(
+                f"design attempts must be a list; got {type(attempts_in).__name__}",
+                argument="attempts",
+            )
+        attempts = []
+        for a in attempts_in:
+            if not isinstance(a, Mapping):
+                raise InputError("each design attempt must be a mapping", argument="attempts")
+            _keys("attempts", a, required=_field_names(SolveAttempt, required=True))
+            attempts.append(SolveAttempt(**a))
+        plant = as_plant(plant)
+        cl = closed_loop(plant, mrc, eid, gains, tracking=options.tracking)
+        kind = "analysis" if options.synthesis == "riccati" else "design"
+        expected = AnalysisCertificate if options.synthesis == "riccati" else Certificate
+        if not isinstance(cert, expected):
+            raise InputError(
+                f"synthesis={options.synthesis!r} needs a {kind} certificate; the file "
+                f"holds a {type(cert).__name__}",
+                argument="certificate",
+            )
+        solver = SolverInfo(**raw_solver)
+        report = None
+        if saved is not None:
+            report = _reverify(plant, mrc, eid, gains, cl, cert, options, solver.solver, saved)
+            status = "verified" if report.passed else "failed"
+        else:
+            _check_fits(cl, cert)
+        result = cls(
             gains=gains,
             closed_loop=cl,
             certificate=cert,
             verification=report,
-            solver=SolverInfo(**data["solver"]),
+            solver=solver,
             timings=Timings(**timings),
-            status=str(data["status"]),
+            status=status,
             options=options,
-            attempts=attempts,
+            attempts=tuple(attempts),
         )
+        if saved is not None and saved.passed and not result.success:
+            assert report is not None
+            if options.raise_on_failure:
+                raise VerificationError(
+                    "the saved design was verified, but it does not verify for the loop "
+                    "rebuilt from the plant, MRC and EID filter given (were they the ones "
+                    "it was designed for, and is the file unedited?): " + "; ".join(report.reasons)
+                )
+        return result
+
+
+def _section(data: Mapping[str, Any], key: str) -> Mapping[str, Any]:
+    """``data[key]``, which must be a mapping (an InputError naming ``key`` otherwise)."""
+    if key not in data:
+        raise InputError(f"the design file has no {key!r} section", argument=key)
+    value = data[key]
+    if not isinstance(value, Mapping):
+        raise InputError(
+            f"the design file's {key!r} must be a mapping; got {type(value).__name__}",
+            argument=key,
+        )
+    return value
+
+
+def _field_names(kind: type, *, required: bool = False) -> tuple[str, ...]:
+    """The dataclass's field names (only those without a default with ``required``)."""
+    return tuple(
+        f.name
+        for f in dataclasses.fields(kind)
+        if not required
+        or (f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING)
+    )
+
+
+def _keys(
+    what: str,
+    values: Mapping[str, Any],
+    *,
+    required: tuple[str, ...],
+    allowed: tuple[str, ...] | None = None,
+) -> None:
+    """Refuse missing and unknown keys of a section, naming them."""
+    kinds = {
+        "gains": ("Ko", "Km", "L"),
+        "timings": _field_names(Timings),
+        "solver": _field_names(SolverInfo),
+        "attempts": _field_names(SolveAttempt),
+        "verification": _field_names(VerificationReport),
+    }
+    allowed = kinds.get(what, tuple(values)) if allowed is None else allowed
+    missing = [k for k in required if k not in values]
+    unknown = sorted(str(k) for k in values if k not in allowed)
+    if missing or unknown:
+        parts = ([f"missing {missing}"] if missing else []) + (
+            [f"unknown {unknown}"] if unknown else []
+        )
+        raise InputError(
+            f"the design file's {what!r} has " + " and ".join(parts) + f" keys; expected "
+            f"{list(allowed)}",
+            argument=what,
+        )
+
+
+def _saved_report(raw: Any) -> VerificationReport | None:
+    """The verification report stored in a design file (``None`` when absent)."""
+    if raw is None:
+        return None
+    if not isinstance(raw, Mapping):
+        raise InputError(
+            f"the design file's 'verification' must be a mapping; got {type(raw).__name__}",
+            argument="verification",
+        )
+    ver = dict(_from_json_ready(dict(raw)))
+    _keys("verification", ver, required=_field_names(VerificationReport, required=True))
+    hf = ver.pop("hf_loop", None)
+    if hf is not None:
+        if not isinstance(hf, Mapping):
+            raise InputError("the saved hf_loop must be a mapping", argument="verification")
+        _keys(
+            "verification",
+            hf,
+            required=_field_names(LoopStability, required=True),
+            allowed=_field_names(LoopStability),
+        )
+    margins = ver.get("margins")
+    if margins is not None and not isinstance(margins, Mapping):
+        raise InputError("the saved margins must be a mapping", argument="verification")
+    for key in ("reasons", "notes"):
+        if not isinstance(ver[key], list) or not all(isinstance(r, str) for r in ver[key]):
+            raise InputError(f"the saved {key} must be a list of strings", argument="verification")
+        ver[key] = tuple(ver[key])
+    if not isinstance(ver["passed"], bool):
+        raise InputError("the saved 'passed' must be a bool", argument="verification")
+    for key in _FIGURES:
+        value = ver[key]
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            raise InputError(
+                f"the saved {key} must be a number; got {value!r}", argument="verification"
+            )
+    return VerificationReport(**ver, hf_loop=None if hf is None else LoopStability(**hf))
+
+
+def _check_fits(cl: ClosedLoop, cert: Certificate | AnalysisCertificate) -> None:
+    """The certificate fits the loop (shapes, finite entries), for an unverified design."""
+    if isinstance(cert, Certificate):
+        _certificate_shape(cl, cert)
+    else:
+        _check_analysis_fits(cl, cert)
+
+
+# the numbers of a report that depend on the loop, compared between a saved and a fresh report
+_FIGURES = (
+    "lmi_max_eig",
+    "exact_lmi_max_eig",
+    "full_lmi_max_eig",
+    "delay_independent_peak",
+    "spectral_abscissa_estimate",
+)
+
+
+def _figures(report: VerificationReport) -> np.ndarray:
+    """:data:`_FIGURES` of ``report`` as floats (``None`` as NaN)."""
+    values = (getattr(report, key) for key in _FIGURES)
+    return np.array([np.nan if v is None else float(v) for v in values])
+
+
+def _reverify(
+    plant: StochasticPlant,
+    mrc: MRC,
+    eid: EIDFilter,
+    gains: Gains,
+    cl: ClosedLoop,
+    cert: Certificate | AnalysisCertificate,
+    opts: DesignOptions,
+    solver: str,
+    saved: VerificationReport,
+) -> VerificationReport:
+    """Verify a loaded design on its rebuilt loop; keep the saved margins if the loop matches."""
+    hf_loop = None
+    if plant.linear_nonlinearity is not None:
+        hf_loop = closed_loop(plant, mrc, eid, gains, tracking=opts.tracking, hf="linear")
+    general = plant.nonlinearity is not None and hf_loop is None
+    if isinstance(cert, AnalysisCertificate):
+        report = verify_gains(cl, cert, opts, hf_loop=hf_loop, general_hf=general)
+    else:
+        _certificate_shape(cl, cert)
+        analysis = None
+        if opts.formulation == "paper":
+            analysis = mean_square_analysis(
+                cl, opts, solver=solver if solver in sdp_solvers() else None
+            )
+        report = verify(cl, cert, opts, hf_loop=hf_loop, general_hf=general, analysis=analysis)
+    if saved.margins is None:
+        return report
+    with np.errstate(invalid="ignore"):
+        same = bool(
+            np.allclose(_figures(report), _figures(saved), rtol=1e-6, atol=0.0, equal_nan=True)
+        )
+    if same:
+        return dataclasses.replace(report, margins=saved.margins)
+    note = (
+        "the saved margins were dropped: the loop rebuilt from the plant, MRC and EID "
+        "filter given is not the one they were computed for (input_margins recomputes them)"
+    )
+    return dataclasses.replace(report, notes=(*report.notes, note))
 
 
 def _raise_if_failed(result: DesignResult, what: str) -> None:
@@ -575,18 +804,51 @@ class Designer:
         Parameters
         ----------
         cutoff_scale : float, optional
-            Only for ``parametric=True``.
+            Only for ``parametric=True``; a positive finite number for which
+            ``mrc.with_cutoff_scale(cutoff_scale)`` exists.
 
         Returns
         -------
         SolveOutcome
+
+        Raises
+        ------
+        InputError
+            ``cutoff_scale`` is not positive and finite, makes the cutoff or
+            the LMI data overflow, or is given to a non-parametric problem.
         """
         if cutoff_scale is not None:
-            self.problem.set_parameters(wm_scale=cutoff_scale)
-            self.cutoff_scale = float(cutoff_scale)
-        self._outcome = solve(
-            self.problem, self.options, solver=self.solver, solver_options=self._solver_options()
-        )
+            if not self.problem.parametric:
+                raise InputError(
+                    "cutoff_scale needs a parametric Designer (parametric=True)",
+                    argument="cutoff_scale",
+                )
+            scale = as_positive_scalar("cutoff_scale", cutoff_scale)
+            try:
+                with np.errstate(over="ignore"):
+                    self.mrc.with_cutoff_scale(scale)  # the scaled cutoff must be finite
+            except InputError:
+                raise InputError(
+                    f"cutoff_scale {scale:g} makes the MRC cutoff overflow "
+                    f"(largest |wm| entry {float(np.max(np.abs(self.mrc.wm))):g})",
+                    argument="cutoff_scale",
+                ) from None
+            self.problem.set_parameters(wm_scale=scale)
+            self.cutoff_scale = scale
+        try:
+            self._outcome = solve(
+                self.problem,
+                self.options,
+                solver=self.solver,
+                solver_options=self._solver_options(),
+            )
+        except ValueError as exc:
+            if isinstance(exc, InputError) or "NaN or Inf" not in str(exc):
+                raise
+            raise InputError(
+                f"the LMI data overflow at cutoff_scale {self.cutoff_scale:g} (cvxpy: {exc})",
+                argument="cutoff_scale",
+            ) from None
         return self._outcome
 
     @property
