@@ -310,3 +310,17 @@ def test_designer_solve_validates_cutoff_scale(f18_example):
         with pytest.raises(InputError) as err:
             parametric.solve(cutoff_scale=bad)
         assert err.value.argument == "cutoff_scale"
+
+
+def test_a_paper_design_is_reverified_with_a_fresh_analysis(f18_example):
+    """formulation="paper": the analysis LMI is solved again on load; the F-18 design stays
+    refused for the same reasons (its loop is unstable)."""
+    ex = f18_example
+    kw = dict(ex.paper_parameters.as_kwargs(), formulation="paper", structure="svd")
+    res = design_eid_mrc(
+        ex.plant, ex.mrc, ex.eid, raise_on_failure=False, report_margins=False, **kw
+    )
+    assert res.status == "failed"
+    back = load(res.to_json(), ex)
+    assert back.status == "failed" and back.verification.reasons == res.verification.reasons
+    assert back.summary()["verification"] == res.summary()["verification"]
