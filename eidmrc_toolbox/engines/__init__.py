@@ -29,7 +29,8 @@ Engines
     kernel (needs the ``fast`` extra, ``pip install eidmrc_toolbox[fast]``):
     about 14x faster than the loop for one path. Chunks of many paths are
     split over threads (:class:`PathThreads`, :func:`path_threads`); the
-    kernel releases the GIL.
+    kernel releases the GIL, and given the chunk's compiled sampler each
+    thread draws its paths' normals in the call that advances them.
 ``"auto"``
     The fastest engine available for the run (:func:`select_engine`): the
     compiled one when numba imports; else scan for chunks of up to
@@ -40,19 +41,28 @@ from __future__ import annotations
 
 import functools
 import itertools
+import math
 import os
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import InputError
 
+if TYPE_CHECKING:
+    from ..normals import PathNormals
+
 __all__ = [
     "ENGINES",
+    "MIN_PATHS_PER_PIECE",
     "MIN_PATHS_PER_THREAD",
+    "PIECES_PER_THREAD",
     "BlockAdvance",
     "PathThreads",
+    "aligned_zeros",
     "check_engine",
     "compiled_available",
     "path_threads",
@@ -62,7 +72,14 @@ __all__ = [
 #: Fewest paths a thread gets: below this a block's work is shorter than
 #: handing it to a thread (measured on F-18: 128 paths x 49 steps take 0.2 ms).
 MIN_PATHS_PER_THREAD = 128
+#: Fewest paths in a piece of a thread's range (:class:`PathThreads`).
+MIN_PATHS_PER_PIECE = 64
+#: Pieces a thread's range is cut into, at most (:class:`PathThreads`). One:
+#: on the 2-core project machine (load 2.9), 2 or 4 pieces per range made a
+#: 1000-path F-18 run 4.5 % slower (more hand-overs) than one piece.
+PIECES_PER_THREAD = 1
 _ALIGN = 8  # range bounds are multiples of this: each thread writes whole cache lines
+_CACHE_LINE = 64  # bytes
 
 #: ``advance(Z, W, eta, b, N, cols, rank)``; ``eta`` is ``None`` without noise.
 BlockAdvance = Callable[[np.ndarray, np.ndarray, "np.ndarray | None", int, int, slice, int], None]
@@ -77,6 +94,31 @@ def _compiled_engine() -> Callable[..., None] | None:
     except ImportError:
         return None
     return advance_block
+
+
+def aligned_zeros(shape: tuple[int, ...]) -> np.ndarray:
+    """A C-contiguous float64 array of zeros whose data starts on a 64-byte boundary.
+
+    NumPy aligns large arrays to 16 bytes only, and the compiled kernel's
+    256-bit loads then straddle cache lines every other time: on the 2-core
+    project machine a block of 1000 paths advanced 1.28x faster from a
+    64-byte-aligned slot array (rows of a multiple of 8 paths are then all
+    aligned). The values computed do not depend on the alignment.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        Shape of the array.
+
+    Returns
+    -------
+    numpy.ndarray
+        Zeros, a view of a slightly longer buffer.
+    """
+    n = math.prod(shape)
+    buf = np.zeros(n + _CACHE_LINE // 8)
+    start = (-buf.ctypes.data % _CACHE_LINE) // 8
+    return buf[start : start + n].reshape(shape)
 
 
 def compiled_available(engine: str) -> bool:
@@ -128,9 +170,14 @@ def path_threads(n_paths: int) -> int:
 class PathThreads:
     """Runs ``task(p0, p1)`` over contiguous ranges of a chunk's paths on threads.
 
-    The calling thread takes the first range, a pool the others; a call
-    returns when all are done and re-raises the first error. Close it (or use
-    it as a context manager) to stop the pool.
+    The paths are cut into ``threads`` ranges, and each range into up to
+    ``pieces`` pieces of at least :data:`MIN_PATHS_PER_PIECE` paths. The
+    calling thread and a pool take the pieces in order, each the next one
+    not yet taken, so a thread that the machine delays (other work on its
+    core, a late wake-up) leaves its share to the others instead of holding
+    up the call: the caller waits only for the pieces other threads took. A
+    call returns when all pieces are done and re-raises the first error.
+    Close it (or use it as a context manager) to stop the pool.
 
     Parameters
     ----------
@@ -139,33 +186,59 @@ class PathThreads:
     threads : int
         Number of ranges (and threads, the caller's included); fewer when the
         paths do not fill them (ranges start at multiples of 8 paths).
+    pieces : int
+        Pieces per range, at most.
 
     Raises
     ------
     InputError
-        No paths or no threads.
+        No paths, no threads or no pieces.
     """
 
-    def __init__(self, n_paths: int, threads: int):
-        if n_paths < 1 or threads < 1:
+    def __init__(self, n_paths: int, threads: int, pieces: int = PIECES_PER_THREAD):
+        if n_paths < 1 or threads < 1 or pieces < 1:
             raise InputError(
-                f"need at least one path and one thread; got {n_paths} paths, {threads} threads",
+                f"need at least one path, one thread and one piece; got {n_paths} paths, "
+                f"{threads} threads, {pieces} pieces",
                 argument="threads",
             )
-        step = n_paths / threads / _ALIGN
-        edges = sorted({min(n_paths, round(i * step) * _ALIGN) for i in range(threads)} | {n_paths})
-        self.ranges = list(itertools.pairwise(edges))  # non-empty, in order
+        self.ranges = _cut(0, n_paths, threads)  # non-empty, in order
+        per_range = max(1, min(pieces, (n_paths // len(self.ranges)) // MIN_PATHS_PER_PIECE))
+        self.pieces = [q for p0, p1 in self.ranges for q in _cut(p0, p1, per_range)]
         self._pool = ThreadPoolExecutor(
             max(1, len(self.ranges) - 1), thread_name_prefix="eidmrc-paths"
         )
 
     def __call__(self, task: Callable[[int, int], None]) -> None:
-        futures = [self._pool.submit(task, p0, p1) for p0, p1 in self.ranges[1:]]
-        try:
-            task(*self.ranges[0])
-        finally:
-            for f in futures:
-                f.result()
+        pieces, n = self.pieces, len(self.pieces)
+        cond = threading.Condition()
+        taken, done, errors = [0], [0], []
+
+        def run() -> None:
+            while True:
+                with cond:
+                    i = taken[0]
+                    if i == n:
+                        return
+                    taken[0] = i + 1
+                try:
+                    task(*pieces[i])
+                except BaseException as exc:  # re-raised in the caller
+                    with cond:
+                        errors.append(exc)
+                finally:
+                    with cond:
+                        done[0] += 1
+                        if done[0] == n:
+                            cond.notify_all()
+
+        for _ in self.ranges[1:]:
+            self._pool.submit(run)  # a thread that starts late finds nothing left to do
+        run()
+        with cond:  # the pieces the pool's threads took
+            cond.wait_for(lambda: done[0] == n)
+        if errors:
+            raise errors[0]
 
     def close(self) -> None:
         """Stop the pool's threads."""
@@ -176,6 +249,13 @@ class PathThreads:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _cut(p0: int, p1: int, n: int) -> list[tuple[int, int]]:
+    """``[p0, p1)`` in up to ``n`` contiguous non-empty ranges starting at multiples of 8."""
+    step = (p1 - p0) / n / _ALIGN
+    edges = sorted({min(p1, p0 + round(i * step) * _ALIGN) for i in range(n)} | {p1})
+    return list(itertools.pairwise(edges))
 
 
 def check_engine(engine: str) -> str:
@@ -201,7 +281,12 @@ def check_engine(engine: str) -> str:
     return engine
 
 
-def select_engine(engine: str, n_paths: int, threads: PathThreads | None = None) -> BlockAdvance:
+def select_engine(
+    engine: str,
+    n_paths: int,
+    threads: PathThreads | None = None,
+    normals: PathNormals | None = None,
+) -> BlockAdvance:
     """The block-advance function of ``engine`` for a chunk of ``n_paths`` paths.
 
     Parameters
@@ -213,6 +298,12 @@ def select_engine(engine: str, n_paths: int, threads: PathThreads | None = None)
     threads : PathThreads, optional
         Threads that share the chunk's paths (compiled engine only; the
         NumPy engines ignore it).
+    normals : PathNormals, optional
+        A compiled sampler from which the compiled engine draws each call's
+        normals itself, into the ``eta`` it is given, in the same call per
+        thread that advances the paths (compiled engine only: pass it only
+        when :func:`compiled_available` is true; the NumPy engines need
+        ``eta`` filled).
 
     Returns
     -------
@@ -228,9 +319,9 @@ def select_engine(engine: str, n_paths: int, threads: PathThreads | None = None)
     if engine in ("auto", "numba"):
         compiled = _compiled_engine()
         if compiled is not None:
-            if threads is None:
+            if threads is None and normals is None:
                 return compiled
-            return functools.partial(compiled, threads=threads)
+            return functools.partial(compiled, threads=threads, normals=normals)
         if engine == "numba":
             raise InputError(
                 "engine='numba' needs numba: install the fast extra "
