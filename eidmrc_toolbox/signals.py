@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import as_real_array, as_real_scalar
+from ._validation import as_real_array, as_real_scalar, check_callable
 from .errors import DimensionError, InputError
 
 __all__ = [
@@ -514,15 +514,88 @@ class _Callable(Signal):
         return out
 
 
+@dataclass(frozen=True, eq=False)
+class _Checked(Signal):
+    """A user's :class:`Signal` subclass, its values checked at every evaluation.
+
+    Shape ``(N, dim)`` and finiteness, as for a plain callable: a wrong value is
+    an error naming ``name``, not a numpy error deep in the simulator or a
+    divergence blamed on the loop. The values themselves are the subclass's.
+    """
+
+    inner: Signal
+    dim: int
+    name: str = "signal"
+
+    def _checked(self, values, t: np.ndarray, method: str) -> np.ndarray:
+        what = f"{self.name} ({type(self.inner).__name__}.{method})"
+        try:
+            arr = as_real_array(self.name, values)
+        except InputError as exc:
+            raise InputError(
+                f"{what} must return real finite numbers ({exc})", argument=self.name
+            ) from exc
+        if arr.shape != (t.size, self.dim):
+            raise DimensionError(
+                f"{what} returned shape {arr.shape} for {t.size} times; expected "
+                f"({t.size}, {self.dim})",
+                argument=self.name,
+            )
+        return arr
+
+    def _evaluate(self, t):
+        return self._checked(self.inner._evaluate(t), t, "_evaluate")
+
+    def _evaluate_left(self, t):
+        return self._checked(self.inner._evaluate_left(t), t, "_evaluate_left")
+
+    def _evaluate_right(self, t):
+        return self._checked(self.inner._evaluate_right(t), t, "_evaluate_right")
+
+    def _evaluate_limits(self, t):
+        left, right = self.inner._evaluate_limits(t)
+        return (
+            self._checked(left, t, "_evaluate_limits"),
+            self._checked(right, t, "_evaluate_limits"),
+        )
+
+    def _has_jumps(self) -> bool:
+        return self.inner._has_jumps()
+
+    def _may_jump_within(self, t: np.ndarray) -> bool:
+        return self.inner._may_jump_within(t)
+
+
+def _checked_signal(name: str, sig: Signal) -> Signal:
+    """``sig`` with every signal not defined by this toolbox wrapped in :class:`_Checked`."""
+    if type(sig) is Stack:
+        channels = tuple(_checked_signal(name, c) for c in sig.channels)
+        changed = any(a is not b for a, b in zip(channels, sig.channels, strict=True))
+        return Stack(channels) if changed else sig
+    if type(sig).__module__.startswith("eidmrc_toolbox."):
+        return sig
+    dim = getattr(sig, "dim", None)
+    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
+        raise InputError(
+            f"{name} ({type(sig).__name__}) must have a positive integer dim; got {dim!r}",
+            argument=name,
+        )
+    checked = _Checked(sig, int(dim), name)
+    checked(0.0)  # fail early, as for a callable
+    return checked
+
+
 def as_signal(name: str, value, dim: int) -> Signal:
     """Turn ``value`` into a :class:`Signal` of dimension ``dim``.
 
     Accepts a :class:`Signal`, ``None`` or ``0`` (zero), a constant vector, a
     sequence of per-channel signals, or a callable ``f(t) -> (dim,)``.
 
-    A callable is checked at ``t = 0`` and at every later evaluation: a
+    A callable (and a user's own :class:`Signal` subclass, also inside a
+    :class:`Stack`) is checked at ``t = 0`` and at every later evaluation: a
     value of the wrong size raises :class:`DimensionError`, a non-numeric or
-    non-finite one :class:`InputError`, both naming ``name``.
+    non-finite one :class:`InputError`, both naming ``name``. A callable must
+    take one argument, ``t``.
 
     Parameters
     ----------
@@ -539,7 +612,8 @@ def as_signal(name: str, value, dim: int) -> Signal:
     -------
     Signal
         ``Zero(dim)`` for ``None`` or ``0``, ``value`` itself for a
-        :class:`Signal`, otherwise a new signal wrapping ``value``.
+        :class:`Signal` of this toolbox, otherwise a new signal wrapping
+        ``value`` (the checks above).
 
     Raises
     ------
@@ -556,12 +630,12 @@ def as_signal(name: str, value, dim: int) -> Signal:
     ):
         return Zero(dim)
     if isinstance(value, Signal):
-        sig = value
+        sig = _checked_signal(name, value)
     elif callable(value):
-        sig = _Callable(value, dim, name)
+        sig = _Callable(check_callable(name, value, "(t)"), dim, name)
         sig(0.0)  # fail early (size, finiteness) with a message naming the argument
     elif isinstance(value, Sequence) and value and all(isinstance(v, Signal) for v in value):
-        sig = Stack(tuple(value))
+        sig = _checked_signal(name, Stack(tuple(value)))
     else:
         try:
             vec = as_real_array(name, value).reshape(-1)

@@ -17,7 +17,8 @@ from eidmrc_toolbox import (
     StochasticPlant,
 )
 from eidmrc_toolbox.examples import f18
-from eidmrc_toolbox.signals import Constant, Ramp, Sinusoid, Stack, Zero, as_signal
+from eidmrc_toolbox.signals import Constant, Ramp, Signal, Sinusoid, Stack, Zero, as_signal
+from eidmrc_toolbox.simulate import simulate
 
 
 def test_plant_dimensions_defaults_and_pinv():
@@ -343,3 +344,33 @@ def test_one_sided_limits_at_the_jumps_of_a_stack():
     np.testing.assert_array_equal(right, np.c_[ramp_right, wave, np.full(5, 0.25)])
     wave_left, wave_right = evaluate_limits(Sinusoid(0.5, 2.0), t)
     assert wave_left is wave_right  # no jumps: one evaluation
+
+
+class _TwoChannels(Signal):
+    """A user's own signal class (not one of the toolbox's)."""
+
+    dim = 2
+
+    def __init__(self, columns=2, bad_after=np.inf):
+        self.columns, self.bad_after = columns, bad_after
+
+    def _evaluate(self, t):
+        out = np.c_[np.sin(t), np.cos(t), t][:, : self.columns]
+        return np.where(t[:, None] > self.bad_after, np.nan, out)
+
+
+def test_a_user_signal_class_is_checked_at_every_evaluation(f18_example):
+    """Its values reach the loop unchanged; a wrong shape or NaN, at t = 0 or later, is an
+    error naming the scenario field (it was a numpy matmul error, or a ConvergenceError
+    blaming the loop)."""
+    ex = dataclasses.replace(f18_example, t_final=0.2)
+    res = simulate(dataclasses.replace(ex, reference=_TwoChannels()), ex.paper_gains, dt=1e-3)
+    np.testing.assert_array_equal(res.r[:, 0, :], np.c_[np.sin(res.t), np.cos(res.t)])
+    with pytest.raises(DimensionError, match=r"reference \(_TwoChannels._evaluate\)"):
+        dataclasses.replace(ex, reference=_TwoChannels(columns=3))
+    late = dataclasses.replace(ex, reference=_TwoChannels(bad_after=0.1))  # fine at t = 0
+    with pytest.raises(InputError) as err:
+        simulate(late, ex.paper_gains, dt=1e-3)
+    assert err.value.argument == "reference"
+    with pytest.raises(InputError, match="called as reference"):
+        dataclasses.replace(ex, reference=lambda: [0.0, 0.0])
