@@ -20,6 +20,7 @@ from eidmrc_toolbox import closed_loop, delay_spectrum, simulate, simulate_ensem
 from eidmrc_toolbox.errors import EidMrcError, InputError
 from eidmrc_toolbox.examples import f18
 from eidmrc_toolbox.loop_response import loop_shape
+from eidmrc_toolbox.signals import Ramp, Stack
 from eidmrc_toolbox.spectrum import delay_spectrum_matrices
 from eidmrc_toolbox.studies import (
     PlantUncertainty,
@@ -312,3 +313,23 @@ def test_cutoff_sweep_keeps_gains_and_agrees_with_sweep_cutoff():
         cutoff_sweep(ex.plant, ex.mrc, ex.eid, scales, objective="min_gain")
     with pytest.raises(InputError, match="scales"):
         cutoff_sweep(ex.plant, ex.mrc, ex.eid, [0.1, -1.0], **kw)
+
+
+def test_a_scaled_disturbance_keeps_the_nominal_jumps():
+    """ScaledSignal(Stack of Ramps, c) against Ramps with c-scaled slopes (a second way to
+    write the same signal), jumps on the grid: a scale that dropped the one-sided limits
+    smeared each jump over a step (an O(1) difference there)."""
+    import dataclasses
+
+    from eidmrc_toolbox.studies import ScaledSignal
+
+    ex = dataclasses.replace(EX, t_final=0.3)
+    nominal = Stack([Ramp(2.0, 0.05, 0.15), Ramp(-1.0, 0.1, 0.2)])
+    c = np.array([1.5, -0.5])
+    direct = Stack([Ramp(2.0 * c[0], 0.05, 0.15), Ramp(-1.0 * c[1], 0.1, 0.2)])
+    runs = [
+        simulate(dataclasses.replace(ex, disturbance=d), EX.paper_gains, dt=1e-3, noise=False)
+        for d in (ScaledSignal(nominal, c), direct)
+    ]
+    scale = np.abs(runs[1].x).max()
+    np.testing.assert_allclose(runs[0].x, runs[1].x, rtol=0, atol=1e-12 * scale)

@@ -92,6 +92,23 @@ class ScaledSignal(Signal):
     def _evaluate(self, t):
         return self.signal._evaluate(t) * self.scale
 
+    # the nominal signal's jumps stay jumps (a scaled Ramp is not smeared over a step)
+    def _evaluate_left(self, t):
+        return self.signal._evaluate_left(t) * self.scale
+
+    def _evaluate_right(self, t):
+        return self.signal._evaluate_right(t) * self.scale
+
+    def _evaluate_limits(self, t):
+        left, right = self.signal._evaluate_limits(t)
+        return left * self.scale, right * self.scale
+
+    def _has_jumps(self) -> bool:
+        return self.signal._has_jumps()
+
+    def _may_jump_within(self, t) -> bool:
+        return self.signal._may_jump_within(t)
+
 
 def _relative(name: str, value, distribution: str, *, below_one: bool) -> float:
     v = as_positive_scalar(name, value, allow_zero=True)
