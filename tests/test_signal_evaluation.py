@@ -96,6 +96,8 @@ def _old_right(s: Signal, t: np.ndarray) -> np.ndarray:
         return np.where(on, s.slope * t + s.offset, 0.0)[:, None]
     if isinstance(s, _Step):
         return s._evaluate(t)
+    if isinstance(s, ScaledSignal):  # scales the nominal limits (a jump stays a jump)
+        return _old_right(s.signal, t) * s.scale
     return _old_evaluate(s, t)
 
 
@@ -104,6 +106,8 @@ def _old_left(s: Signal, t: np.ndarray) -> np.ndarray:
         return np.hstack([_old_left(c, t) for c in s.channels])
     if isinstance(s, _Step):
         return s._evaluate_left(t)
+    if isinstance(s, ScaledSignal):
+        return _old_left(s.signal, t) * s.scale
     return _old_evaluate(s, t)
 
 
