@@ -14,6 +14,11 @@ chunk_size=block_size)`` bit for bit, serial or distributed, fresh or resumed.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
+
+import numpy as np
+
 from ..ensemble import (
     EnsembleStatistics,
     RunOptions,
@@ -98,7 +103,11 @@ def system_statistics(
 
 
 def _names(name: str, group, allowed) -> tuple[str, ...]:
-    if isinstance(group, str) or any(f not in allowed for f in group):
+    if (
+        isinstance(group, str)
+        or not isinstance(group, (Sequence, np.ndarray))
+        or any(not isinstance(f, str) or f not in allowed for f in group)
+    ):
         raise InputError(
             f"{name} must be a sequence of names among {tuple(allowed)}; got {group!r}",
             argument=name,
@@ -181,10 +190,15 @@ def run_ensemble(
         raise InputError(
             f"scenario must be a Scenario; got {type(scenario).__name__}", argument="scenario"
         )
-    if isinstance(block_size, bool) or not isinstance(block_size, int) or block_size < 1:
+    if (
+        isinstance(block_size, bool)
+        or not isinstance(block_size, (int, np.integer))
+        or block_size < 1
+    ):
         raise InputError(
             f"block_size must be a positive int; got {block_size!r}", argument="block_size"
         )
+    block_size = int(block_size)
     system = eid_mrc_system(scenario, gains, eid=eid)
     opts = run_options(
         t_final=scenario.t_final if t_final is None else t_final,
@@ -257,25 +271,38 @@ def run_ensemble(
 
 
 def _run_blocks(fn, shared, items, *, executor, checkpoint, resume, progress, manifest) -> list:
-    """Run ``fn(shared, item)`` per block, reusing and writing a checkpoint folder."""
+    """Run ``fn(shared, item)`` per block, reusing and writing a checkpoint folder.
+
+    Everything is validated, and the executor connected, before the folder is
+    created: a bad argument or an unreachable scheduler leaves nothing behind.
+    """
     if not isinstance(resume, bool):
         raise InputError(f"resume must be a bool; got {resume!r}", argument="resume")
+    if checkpoint is not None and (
+        isinstance(checkpoint, bool) or not isinstance(checkpoint, (str, os.PathLike))
+    ):
+        raise InputError(
+            f"checkpoint must be a folder name (str or Path) or None; got {checkpoint!r}",
+            argument="checkpoint",
+        )
     if resume and checkpoint is None:
         raise InputError("resume=True needs a checkpoint folder", argument="resume")
+    if progress is not None and not callable(progress):
+        raise InputError("progress must be a callable(fraction) or None", argument="progress")
     results: dict[int, object] = {}
-    store = None
-    if checkpoint is not None:
-        store = CheckpointFolder(checkpoint, manifest, len(items), resume=resume)
-        results = {i: store.load(i) for i in store.finished()}
-    todo = [i for i in range(len(items)) if i not in results]
-
-    def arrived(j: int, result) -> None:
-        results[todo[j]] = result
-        if store is not None:
-            store.save(todo[j], result)
-        if progress is not None:
-            progress(len(results) / len(items))
-
     with open_runner(executor) as runner:
+        store = None
+        if checkpoint is not None:
+            store = CheckpointFolder(checkpoint, manifest, len(items), resume=resume)
+            results = {i: store.load(i) for i in store.finished()}
+        todo = [i for i in range(len(items)) if i not in results]
+
+        def arrived(j: int, result) -> None:
+            results[todo[j]] = result
+            if store is not None:
+                store.save(todo[j], result)
+            if progress is not None:
+                progress(len(results) / len(items))
+
         runner.run(fn, shared, [items[i] for i in todo], on_result=arrived)
     return [results[i] for i in range(len(items))]

@@ -14,7 +14,10 @@ work (the compiled loop, the design), sent once per worker on Dask (scattered
 with ``broadcast=True``) and pickled per task for other executors; ``item`` is
 small (a block of path or sample indices). Results come back in item order
 whatever the completion order, so a reduction over them is the same, bit for
-bit, on every executor.
+bit, on every executor. A task that raises does so the same way everywhere,
+serial runs included: a toolbox error (:class:`~eidmrc_toolbox.errors.EidMrcError`,
+e.g. ``InputError``, ``ConvergenceError``) unchanged, anything else as a
+:class:`TaskError` naming the task, the original chained as ``__cause__``.
 
 A lost worker is retried, not fatal: Dask reschedules the tasks of a dead
 worker by itself; a broken ``ProcessPoolExecutor`` is replaced by a fresh pool
@@ -31,7 +34,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import CancelledError, Executor, ProcessPoolExecutor
 from concurrent.futures import as_completed as futures_completed
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any
+from typing import Any, NoReturn
 
 from ..errors import EidMrcError, InputError
 
@@ -84,7 +87,7 @@ def _is_killed_worker(exc: BaseException) -> bool:
     return isinstance(exc, KilledWorker)
 
 
-def _reraise(exc: BaseException, index: int):
+def _reraise(exc: BaseException, index: int) -> NoReturn:
     """Toolbox errors pass through; anything else becomes a :class:`TaskError`."""
     if isinstance(exc, EidMrcError):
         raise exc
@@ -159,7 +162,10 @@ class Runner:
         if self.executor is None:
             out = []
             for i, item in enumerate(items):
-                result = fn(shared, item)
+                try:
+                    result = fn(shared, item)
+                except Exception as exc:  # the same error as on every executor
+                    _reraise(exc, i)
                 if on_result is not None:
                     on_result(i, result)
                 out.append(result)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import itertools
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence, Set
 from dataclasses import dataclass
 from typing import Any
 
@@ -89,7 +89,12 @@ def parameter_sweep(
     Raises
     ------
     InputError
-        Non-callable ``evaluate``/``setup``, empty ``values``, bad ``n_blocks``.
+        Non-callable ``evaluate``/``setup``, ``values`` empty or not a sequence,
+        bad ``n_blocks``.
+    TaskError
+        ``evaluate`` or ``setup`` raised a non-toolbox exception (also on the
+        serial path; toolbox errors pass unchanged), see
+        :mod:`~eidmrc_toolbox.studies.executors`.
 
     Examples
     --------
@@ -98,8 +103,17 @@ def parameter_sweep(
     """
     if not callable(evaluate) or (setup is not None and not callable(setup)):
         raise InputError("evaluate (and setup) must be callables", argument="evaluate")
-    if isinstance(values, (str, bytes)) or len(values) == 0:
-        raise InputError(f"values must be a non-empty sequence; got {values!r}", argument="values")
+    if (
+        isinstance(values, (str, bytes, Mapping, Set))
+        or not isinstance(values, (Sequence, np.ndarray))
+        or (isinstance(values, np.ndarray) and values.ndim == 0)
+        or len(values) == 0
+    ):
+        raise InputError(
+            "values must be a non-empty sequence (list, tuple or array; a generator: "
+            f"list(...) it first); got {values!r}",
+            argument="values",
+        )
     job = _SweepJob(evaluate=evaluate, setup=setup, context=context)
     with open_runner(executor) as runner:
         blocks = _blocks(list(values), _n_blocks(n_blocks, runner.workers))
