@@ -163,7 +163,9 @@ def test_uncertainty_validation():
         PlantUncertainty(distribution="cauchy")
     with pytest.raises(InputError, match="disturbances"):
         PlantUncertainty(disturbances=("ramp",))
-    PlantUncertainty(actuator=1.5, distribution="normal")  # a std may exceed 1
+    with pytest.raises(InputError, match="actuator"):  # truncated to (-1, 1): std below 1
+        PlantUncertainty(actuator=1.5, distribution="normal")
+    PlantUncertainty(A=1.5, distribution="normal")  # unbounded entries: a std may exceed 1
 
 
 def test_sampler_moments_and_per_sample_seeds():

@@ -42,7 +42,7 @@ from ..scenario import Scenario
 from ..signals import Signal
 from ..simulate import eid_mrc_system
 from ..spectrum import delay_independent_check_matrices, delay_spectrum_matrices
-from .checkpoint import fingerprint
+from .checkpoint import _json_ready, fingerprint
 from .ensembles import _run_blocks, block_bounds, system_statistics
 
 __all__ = [
@@ -93,11 +93,16 @@ class ScaledSignal(Signal):
         return self.signal._evaluate(t) * self.scale
 
 
+_BOUNDED = ("actuator", "period", "disturbance")  # a change of -100 % zeroes or flips them
+
+
 def _relative(name: str, value, distribution: str, *, below_one: bool) -> float:
     v = as_positive_scalar(name, value, allow_zero=True)
-    if below_one and distribution == "uniform" and v >= 1:
+    if below_one and v >= 1:
+        spread = "half-width" if distribution == "uniform" else "standard deviation"
         raise InputError(
-            f"{name} must be below 1 (a relative change of 100 % flips or zeroes it); got {v:g}",
+            f"{name} ({distribution} {spread}) must be below 1 (a relative change of -100 % "
+            f"zeroes or flips it); got {v:g}",
             argument=name,
         )
     return v
@@ -110,6 +115,12 @@ class PlantUncertainty:
     Each entry ``X_ij`` becomes ``X_ij (1 + delta_ij)`` with independent
     ``delta_ij`` uniform on ``[-r, r]`` (``distribution="uniform"``) or
     normal with standard deviation ``r`` (``"normal"``); zero entries stay zero.
+    ``actuator``, ``period`` and ``disturbance``, which a change of -100 % would
+    zero or flip (a negative delay, a reversed actuator), need ``r < 1`` with
+    either distribution, and their normal deltas are truncated to
+    ``(-1, 1)``: a draw outside is redrawn (from the sample's own stream, so
+    still reproducible), i.e. they follow the normal conditioned on
+    ``|delta| < 1``. ``A``, ``B1`` and ``AS`` entries take any ``r``.
 
     Parameters
     ----------
@@ -130,8 +141,8 @@ class PlantUncertainty:
     Raises
     ------
     InputError
-        Negative or non-finite values, uniform ``actuator``/``period``/
-        ``disturbance`` of 1 or more, disturbances that are not Signals.
+        Negative or non-finite values, ``actuator``/``period``/``disturbance``
+        of 1 or more, disturbances that are not Signals.
 
     Examples
     --------
@@ -158,7 +169,7 @@ class PlantUncertainty:
             object.__setattr__(
                 self, name, _relative(name, getattr(self, name), self.distribution, below_one=False)
             )
-        for name in ("actuator", "period", "disturbance"):
+        for name in _BOUNDED:
             object.__setattr__(
                 self, name, _relative(name, getattr(self, name), self.distribution, below_one=True)
             )
@@ -170,10 +181,18 @@ class PlantUncertainty:
         object.__setattr__(self, "disturbances", alts)
 
 
-def _draw(rng: np.random.Generator, r: float, shape, distribution: str) -> np.ndarray:
+def _draw(
+    rng: np.random.Generator, r: float, shape, distribution: str, *, bounded: bool = False
+) -> np.ndarray:
     if distribution == "uniform":
         return rng.uniform(-r, r, size=shape)
-    return rng.normal(0.0, r, size=shape)
+    out = rng.normal(0.0, r, size=shape)
+    if bounded:  # truncated to (-1, 1); r < 1, so each redraw succeeds with p > 0.68
+        bad = np.abs(out) >= 1.0
+        while np.any(bad):
+            out[bad] = rng.normal(0.0, r, size=int(bad.sum()))
+            bad = np.abs(out) >= 1.0
+    return out
 
 
 def sample_perturbation(
@@ -195,7 +214,8 @@ def sample_perturbation(
         ``A`` (n, n), ``B1`` (n, m), ``AS`` (n, n), ``actuator`` (m,),
         ``period`` (1,), ``disturbance`` (p,) relative changes ``delta`` and
         ``choice`` (1,), the index of the disturbance scenario (-1: the
-        scenario's own).
+        scenario's own). ``actuator``, ``period`` and ``disturbance`` lie in
+        ``(-1, 1)`` (see :class:`PlantUncertainty`).
     """
     u, plant = uncertainty, scenario.plant
     rng = np.random.Generator(np.random.PCG64(seed))
@@ -205,9 +225,9 @@ def sample_perturbation(
         "A": _draw(rng, u.A, (n, n), d),
         "B1": _draw(rng, u.B1, (n, m), d),
         "AS": _draw(rng, u.AS, (n, n), d),
-        "actuator": _draw(rng, u.actuator, (m,), d),
-        "period": _draw(rng, u.period, (1,), d),
-        "disturbance": _draw(rng, u.disturbance, (p,), d),
+        "actuator": _draw(rng, u.actuator, (m,), d, bounded=True),
+        "period": _draw(rng, u.period, (1,), d, bounded=True),
+        "disturbance": _draw(rng, u.disturbance, (p,), d, bounded=True),
     }
     choice = int(rng.integers(len(u.disturbances))) if u.disturbances else -1
     out["choice"] = np.array([choice])
@@ -500,20 +520,28 @@ class RobustnessResult:
         ]
 
     def summary(self, levels=(0.5, 0.9, 0.99)) -> dict:
-        """JSON-friendly digest: probability of stability, interval, cost quantiles, worst five."""
+        """JSON-ready digest: probability of stability, interval, cost quantiles, worst five.
+
+        Strict JSON (``json.dumps(..., allow_nan=False)`` works): a non-finite
+        float (the ``inf`` cost of an unstable sample, a ``nan`` abscissa not
+        computed) is the string ``"inf"`` or ``"nan"``, as in
+        :meth:`~eidmrc_toolbox.design.DesignResult.summary`.
+        """
         lo, hi = self.stability_interval()
-        return {
-            "n_samples": self.n_samples,
-            "probability_stable": self.probability_stable,
-            "stability_interval_95": [lo, hi],
-            "delay_independent_fraction": float(self.delay_independent.mean()),
-            "cost_quantiles": dict(
-                zip([str(x) for x in levels], self.cost_quantiles(levels).tolist(), strict=True)
-            ),
-            "nominal": {k: np.asarray(v).tolist() for k, v in self.nominal.items()},
-            "worst": self.worst(min(5, self.n_samples)),
-            "seed_entropy": str(self.seed_entropy),
-        }
+        return _json_ready(
+            {
+                "n_samples": self.n_samples,
+                "probability_stable": self.probability_stable,
+                "stability_interval_95": [lo, hi],
+                "delay_independent_fraction": float(self.delay_independent.mean()),
+                "cost_quantiles": dict(
+                    zip([str(x) for x in levels], self.cost_quantiles(levels).tolist(), strict=True)
+                ),
+                "nominal": {k: np.asarray(v).tolist() for k, v in self.nominal.items()},
+                "worst": self.worst(min(5, self.n_samples)),
+                "seed_entropy": str(self.seed_entropy),
+            }
+        )
 
     def __repr__(self) -> str:
         lo, hi = self.stability_interval()
@@ -626,6 +654,9 @@ def robustness_study(
         or max_nodes < 32
     ):
         raise InputError(f"max_nodes must be an int >= 32; got {max_nodes!r}", argument="max_nodes")
+    for name, flag in (("eid", eid), ("simulate_stable", simulate_stable)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise InputError(f"{name} must be a bool; got {flag!r}", argument=name)
     for name, value in (
         ("n_samples", n_samples),
         ("block_size", block_size),
