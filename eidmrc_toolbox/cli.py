@@ -243,7 +243,22 @@ def _check_target(path: Path, *, folder: bool, force: bool) -> Path:
             raise InputError(
                 f"{name} {path} already exists; use --force to replace it", argument="out"
             )
+        if folder and _holds_cwd(path):
+            raise InputError(
+                f"{name} {path} is the current folder or one of its parents; it cannot be "
+                "replaced while in use: choose another output folder",
+                argument="out",
+            )
     return path
+
+
+def _holds_cwd(path: Path) -> bool:
+    """Whether ``path`` is the current folder or one of its ancestors."""
+    try:
+        here, target = Path.cwd().resolve(), path.resolve()
+    except OSError:  # the current folder was deleted
+        return False
+    return target == here or target in here.parents
 
 
 @contextlib.contextmanager

@@ -2,18 +2,27 @@
 
 Hooked into :mod:`eidmrc_toolbox.cli` by :func:`add_subcommands`. Both commands
 write into ``--out``: the checkpoint folder ``blocks/`` (resume an interrupted
-run with ``--resume``), ``summary.json`` and, for a robustness study, a plot.
-``--workers N`` starts a local Dask cluster of ``N`` worker processes for the
-run; ``--scheduler ADDRESS`` uses a running cluster; neither runs serially.
+run with ``--resume``), ``summary.json``, ``statistics.npz`` (ensemble) or
+``robustness.png`` (robustness study), each file written to a temporary name
+and renamed. An existing ``--out`` is refused, unless ``--resume`` is given and
+it holds a run (``blocks/manifest.json``; the same run, or the checkpoint
+refuses it) or ``--force`` is given: the new run is then made in a temporary
+folder beside it, which replaces the old one only once complete (an
+interrupted ``--force`` run leaves the old result untouched). A new ``--out``
+is filled in place, so an interrupted run can be resumed. A study without
+``seed`` draws fresh entropy; ``--resume`` reuses the one recorded in its
+manifest. ``--workers N`` starts a local Dask cluster of ``N`` worker processes
+for the run; ``--scheduler ADDRESS`` uses a running cluster; neither runs
+serially.
 
 A study file is TOML::
 
     [study]
     kind = "robustness"        # or "ensemble"
-    example = "f18"            # or scenario = "f18.toml" (relative to this file)
-    gains = "paper"            # or a gains JSON file (from `eidmrc design`)
-    seed = 1
-    n_samples = 200            # ensemble: n_paths
+    example = "f18"            # or scenario = "f18.toml"
+    gains = "paper"            # (example only) or a gains JSON file (from `eidmrc design`)
+    seed = 1                   # default: fresh entropy, recorded (reused by --resume)
+    n_samples = 200            # robustness: samples (and paths_per_sample); ensemble: n_paths
     block_size = 25
     windows = [[10.0, 15.0], [35.0, 45.0]]
     t_final = 20.0
@@ -23,6 +32,15 @@ A study file is TOML::
     actuator = 0.01
     A = 0.05
     period = 0.01
+
+Relative file names (``scenario``, ``gains``) are relative to the study file's
+folder, not the current one. Keys are checked per kind: ``kind`` and
+``example`` or ``scenario``, then ``gains``, ``seed``, ``block_size``,
+``windows``, ``t_final``, ``dt``, ``eid``, ``noise``, ``method``; an ensemble
+adds ``n_paths``, a robustness study ``n_samples`` and ``paths_per_sample``
+and the ``[uncertainty]`` keys ``A``, ``B1``, ``AS``, ``actuator``, ``period``,
+``disturbance``, ``distribution``. Anything else, or a value of the wrong
+type, is an error naming the key (exit status 2).
 """
 
 from __future__ import annotations
@@ -30,7 +48,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import sys
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -42,23 +62,25 @@ if TYPE_CHECKING:
 
 __all__ = ["add_subcommands"]
 
-_STUDY_KEYS = {
+_COMMON_KEYS = {
     "kind",
     "example",
     "scenario",
     "gains",
     "seed",
-    "n_samples",
-    "n_paths",
     "block_size",
     "windows",
     "t_final",
     "dt",
     "eid",
-    "paths_per_sample",
     "noise",
     "method",
 }
+_STUDY_KEYS = {
+    "ensemble": _COMMON_KEYS | {"n_paths"},
+    "robustness": _COMMON_KEYS | {"n_samples", "paths_per_sample"},
+}
+_UNCERTAINTY_KEYS = ("A", "B1", "AS", "actuator", "period", "disturbance", "distribution")
 
 
 def _executor_args(p: argparse.ArgumentParser) -> None:
@@ -72,10 +94,16 @@ def _executor_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out", required=True, type=Path, help="output folder, also the checkpoint (required)"
     )
-    p.add_argument(
+    again = p.add_mutually_exclusive_group()
+    again.add_argument(
         "--resume",
         action="store_true",
         help="continue the run in --out (default: refuse a used folder)",
+    )
+    again.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing --out once the new run is complete (default: refuse)",
     )
 
 
@@ -159,10 +187,58 @@ def _progress(fraction: float) -> None:
 
 
 def _write_summary(out: Path, data: dict) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "summary.json.tmp"
-    tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    tmp.replace(out / "summary.json")
+    from .cli import _write_file_atomic
+    from .studies.checkpoint import _json_ready
+
+    # strict JSON: a non-finite float is "inf" / "nan", as everywhere in the toolbox
+    _write_file_atomic(
+        out / "summary.json", json.dumps(_json_ready(data), indent=2, allow_nan=False) + "\n"
+    )
+
+
+@contextlib.contextmanager
+def _atomic_file(path: Path) -> Iterator[Any]:
+    """A binary file object on a temporary name beside ``path``, renamed over it on success."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def _output_folder(args) -> Iterator[Path]:
+    """The folder a study writes into: ``--out`` itself, or a stage that replaces it (--force)."""
+    from .cli import _check_target, _staged_folder
+
+    out: Path = args.out
+    if out.exists() and out.is_dir() and args.resume:
+        if not (out / "blocks" / "manifest.json").is_file():
+            raise InputError(
+                f"--out {out} holds no run to resume (no blocks/manifest.json); --resume "
+                "continues an interrupted run in its own folder",
+                argument="out",
+            )
+        yield out
+        return
+    if out.exists() and args.force:
+        with _staged_folder(out, force=True) as stage:  # replaces out only on success
+            yield stage
+        return
+    if out.exists() and out.is_dir():
+        raise InputError(
+            f"--out {out} already exists; use --resume to continue the run in it or --force "
+            "to replace it",
+            argument="out",
+        )
+    _check_target(out, folder=True, force=False)  # a file, or a file among its parents
+    yield out  # new: filled in place, so that an interrupted run can be resumed
 
 
 def _ensemble(scenario, gains, executor, out: Path, resume: bool, **kw) -> dict:
@@ -179,12 +255,13 @@ def _ensemble(scenario, gains, executor, out: Path, resume: bool, **kw) -> dict:
         progress=_progress,
         **kw,
     )
-    np.savez_compressed(
-        out / "statistics.npz",
-        t=st.t,
-        **{f"mean_{k}": v for k, v in st.mean.items()},
-        **{f"std_{k}": v for k, v in st.std.items()},
-    )
+    with _atomic_file(out / "statistics.npz") as f:
+        np.savez_compressed(
+            f,
+            t=st.t,
+            **{f"mean_{k}": v for k, v in st.mean.items()},
+            **{f"std_{k}": v for k, v in st.std.items()},
+        )
     return {
         "kind": "ensemble",
         "n_paths": st.n_paths,
@@ -204,22 +281,23 @@ def _cmd_ensemble(args) -> int:
 
     cfg, example = _load(args)
     gains = _read_gains(args.gains, example)
-    with _executor(args) as executor:
+    windows = _windows(args.windows)
+    with _output_folder(args) as out, _executor(args) as executor:
         summary = _ensemble(
             cfg.scenario,
             gains,
             executor,
-            args.out,
+            out,
             args.resume,
             eid=not args.no_eid,
             t_final=args.t_final,
             dt=args.dt,
             n_paths=args.paths,
             seed=args.seed,
-            windows=_windows(args.windows),
+            windows=windows,
             block_size=args.block_size,
         )
-    _write_summary(args.out, summary)
+        _write_summary(out, summary)
     print(f"wrote blocks/, statistics.npz and summary.json to {args.out}")
     return 0
 
@@ -233,7 +311,7 @@ def _read_study(path: Path) -> dict:
         import tomli as tomllib
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(f"cannot read study file {path}: {exc}", argument="file") from exc
     unknown = set(data) - {"study", "uncertainty"}
     study = data.get("study")
@@ -243,17 +321,54 @@ def _read_study(path: Path) -> dict:
             f"unknown tables {sorted(unknown)}",
             argument="file",
         )
-    bad = set(study) - _STUDY_KEYS
+    kind = study.get("kind")
+    if kind not in _STUDY_KEYS:
+        raise ConfigError(
+            f"{path}: [study] kind must be 'robustness' or 'ensemble'; got {kind!r}",
+            argument="kind",
+        )
+    bad = set(study) - _STUDY_KEYS[kind]
     if bad:
         raise ConfigError(
-            f"{path}: unknown [study] keys {sorted(bad)}; allowed {sorted(_STUDY_KEYS)}",
-            argument="file",
+            f"{path}: unknown [study] keys {sorted(bad)} for kind = {kind!r}; allowed "
+            f"{sorted(_STUDY_KEYS[kind])}",
+            argument=sorted(bad)[0],
         )
-    if study.get("kind") not in ("robustness", "ensemble"):
-        raise ConfigError(
-            f"{path}: [study] kind must be 'robustness' or 'ensemble'", argument="kind"
-        )
+    for key in ("example", "scenario", "gains"):
+        if key in study and not isinstance(study[key], str):
+            raise ConfigError(
+                f"{path}: [study] {key} must be a string; got {study[key]!r}", argument=key
+            )
+    if "uncertainty" in data:
+        unc = data["uncertainty"]
+        if kind == "ensemble":
+            raise ConfigError(f"{path}: an ensemble study takes no [uncertainty]", argument="file")
+        if not isinstance(unc, dict):
+            raise ConfigError(
+                f"{path}: uncertainty must be a table [uncertainty]; got {unc!r}",
+                argument="uncertainty",
+            )
+        bad = set(unc) - set(_UNCERTAINTY_KEYS)
+        if bad:
+            raise ConfigError(
+                f"{path}: unknown [uncertainty] keys {sorted(bad)}; allowed "
+                f"{list(_UNCERTAINTY_KEYS)}",
+                argument="uncertainty",
+            )
     return data
+
+
+def _recorded_seed(out: Path):
+    """The entropy in ``out``'s manifest, as a seed (``None`` if there is none)."""
+    from .studies.checkpoint import read_manifest
+
+    if not (out / "blocks" / "manifest.json").is_file():
+        return None
+    entropy = read_manifest(out / "blocks").get("seed_entropy")
+    try:
+        return int(entropy)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return None
 
 
 def _cmd_study(args) -> int:
@@ -265,6 +380,7 @@ def _cmd_study(args) -> int:
     kind = study.pop("kind")
     if ("example" in study) == ("scenario" in study):
         raise ConfigError("[study] needs exactly one of example or scenario", argument="scenario")
+    here = args.file.parent  # file names in the study are relative to it
     example = None
     scenario: Scenario
     if "example" in study:
@@ -275,52 +391,61 @@ def _cmd_study(args) -> int:
         example = f18()
         scenario = example
     else:
-        scenario = load_config(args.file.parent / study.pop("scenario")).scenario
-    gains = _read_gains(str(study.pop("gains", "paper")), example)
-    windows = [tuple(w) for w in study.pop("windows", [])]
-    with _executor(args) as executor:
+        scenario = load_config(here / study.pop("scenario")).scenario
+    spec = study.pop("gains", "paper")
+    if spec == "paper" and example is None:
+        raise ConfigError(
+            "[study] gains = 'paper' needs example = 'f18'; with a scenario file give a gains "
+            "JSON file",
+            argument="gains",
+        )
+    gains = _read_gains(spec if spec == "paper" else str(here / spec), example)
+    windows = study.pop("windows", [])
+    if args.resume and "seed" not in study:  # a seedless run drew fresh entropy: reuse it
+        seed = _recorded_seed(args.out)
+        if seed is not None:
+            study["seed"] = seed
+    uncertainty = None
+    if kind == "robustness":
+        from .studies.robustness import PlantUncertainty
+
+        uncertainty = PlantUncertainty(**data.get("uncertainty", {}))  # keys checked
+    with _output_folder(args) as out, _executor(args) as executor:
         if kind == "ensemble":
-            if "uncertainty" in data:
-                raise ConfigError("an ensemble study takes no [uncertainty]", argument="file")
             summary = _ensemble(
-                scenario, gains, executor, args.out, args.resume, windows=windows, **study
+                scenario, gains, executor, out, args.resume, windows=windows, **study
             )
         else:
             summary = _robustness(
-                scenario, gains, data.get("uncertainty", {}), windows, executor, args, study
+                scenario, gains, uncertainty, windows, executor, out, args.resume, study
             )
-    _write_summary(args.out, summary)
+        _write_summary(out, summary)
     print(f"wrote summary.json and blocks/ to {args.out}")
     return 0
 
 
-def _robustness(scenario, gains, uncertainty: dict, windows, executor, args, study) -> dict:
+def _robustness(scenario, gains, uncertainty, windows, executor, out: Path, resume, study) -> dict:
     import matplotlib
-
-    from .config import ConfigError
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from .plots.robustness import plot_robustness
-    from .studies.robustness import PlantUncertainty, robustness_study
+    from .studies.robustness import robustness_study
 
-    try:
-        u = PlantUncertainty(**uncertainty)
-    except TypeError as exc:
-        raise ConfigError(f"[uncertainty]: {exc}", argument="uncertainty") from exc
     res = robustness_study(
         scenario,
         gains,
-        u,
+        uncertainty,
         windows=windows,
         executor=executor,
-        checkpoint=args.out / "blocks",
-        resume=args.resume,
+        checkpoint=out / "blocks",
+        resume=resume,
         progress=_progress,
         **study,
     )
     cplt = plot_robustness(res)
-    cplt.figure.savefig(args.out / "robustness.png", dpi=110)  # fitted by plot_robustness
+    with _atomic_file(out / "robustness.png") as f:
+        cplt.figure.savefig(f, format="png", dpi=110)  # fitted by plot_robustness
     plt.close(cplt.figure)
     return {"kind": "robustness", **res.summary()}
