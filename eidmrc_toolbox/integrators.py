@@ -114,7 +114,7 @@ from .errors import DimensionError, InputError, StepSizeWarning
 from .normals import PathNormals
 from .plant import LinearStateCoupling
 from .seeding import PathSeeds
-from .signals import Signal, evaluate, evaluate_limits
+from .signals import Signal, evaluate
 
 __all__ = [
     "METHODS",
@@ -538,6 +538,8 @@ class _DelayLine:
         self.active = n_steps >= D - _INTEGER_TOL
         self.L = self.Dc + 1
         self.ring = np.zeros((self.L if self.active else 0, self.kd, n_paths))
+        self._vals = self._later = np.empty((0, self.kd, n_paths))  # fill's scratch
+        self._direct = np.empty((0, self.kd))  # write's scratch
 
     @property
     def rows(self) -> int:
@@ -548,6 +550,8 @@ class _DelayLine:
         """Store ``y`` for global steps ``first, first+1, ...`` from states ``Z`` (b, N, paths)."""
         if not self.active:
             return
+        if self._direct.shape[0] < min(Z.shape[0], self.L):
+            self._direct = np.empty((min(Z.shape[0], self.L), self.kd))  # reused: Dy g
         start, done = first % self.L, 0
         while done < Z.shape[0]:  # at most two contiguous pieces of the ring
             k = min(Z.shape[0] - done, self.L - start)
@@ -556,37 +560,88 @@ class _DelayLine:
                 _rows_times(Z[done : done + k, :, 0], self.CyT, piece[:, :, 0])
             else:
                 np.matmul(self.Cy, Z[done : done + k], out=piece)
-            piece += _rows_times(g[done : done + k], self.DyT, np.empty((k, self.kd)))[:, :, None]
+            piece += _rows_times(g[done : done + k], self.DyT, self._direct[:k])[:, :, None]
             start, done = 0, done + k
 
     def fill(self, n0: int, b: int, slots: np.ndarray) -> None:
         """Write ``y_d[n]`` (and ``y_d[n+1]``) for steps ``n0 .. n0+b-1`` into ``slots``.
 
         Rows stay as they are (zero from the start) while the block sees only the
-        empty pre-history.
+        empty pre-history. The values ``y(t_j - P)``, ``j = n0 .. n0+b``, are
+        gathered once into a contiguous scratch (slices of the ring, no index
+        arrays), and with ``use_end`` both held values of every slot are copied
+        from it in one pass, through a view whose row ``n`` is ``[y_d[n]; y_d[n+1]]``.
         """
         if not self.active:
             return
-        j = n0 + np.arange(b + 1)
-        rel = j - self.D
-        valid = rel >= -_INTEGER_TOL * self.D  # y(s) = 0 for s < 0
-        if not valid.any():
+        v0 = self._first_defined(n0, b + 1)  # y(s) = 0 for s < 0: steps before v0
+        if v0 > b:
             return
-        i0 = j - self.Dc
-        vals = self.ring.take(i0, axis=0, mode="wrap")
-        if self.frac:
-            vals *= 1.0 - self.frac
-            vals += self.frac * self.ring.take(i0 + 1, axis=0, mode="wrap")
-        vals[~valid] = 0.0
+        if self._vals.shape[0] < b + 1:  # scratch for the longest block, reused
+            self._vals = np.empty((b + 1, *self.ring.shape[1:]))
+            self._later = np.empty_like(self._vals) if self.frac else self._later
+        vals = self._vals[: b + 1]
+        vals[:v0] = 0.0
+        self._gather(n0 + v0 - self.Dc, vals[v0:])
+        if self.frac:  # (1 - frac) y[i] + frac y[i + 1], as vals * (1 - frac) + frac * later
+            vals[v0:] *= 1.0 - self.frac
+            later = self._later[v0 : b + 1]
+            self._gather(n0 + v0 - self.Dc + 1, later)
+            later *= self.frac
+            vals[v0:] += later
         kd = self.kd
-        slots[:, :kd] = vals[:-1]
+        if self.use_end:
+            # vals is C-contiguous, so with its own strides and twice the rows
+            # (b, 2 kd, paths) the view's row n is vals[n] followed by vals[n + 1]
+            pairs = np.lib.stride_tricks.as_strided(
+                vals, shape=(b, 2 * kd, vals.shape[2]), strides=vals.strides, writeable=False
+            )
+            _copy_rows(slots, pairs)
+        else:
+            _copy_rows(slots, vals[:-1])
         if self.start_step is not None and n0 <= self.start_step < n0 + b:
             slots[self.start_step - n0, :kd] = self.ring[0]  # y(0), step 0 is still held
-        if self.use_end:
-            slots[:, kd:] = vals[1:]
-            if self.integer:
-                # the hold that ends at s = 0 uses the left limit y(0-) = 0
-                slots[np.abs(rel[1:]) <= _INTEGER_TOL * self.D, kd:] = 0.0
+        if self.use_end and self.integer:
+            # the hold that ends at s = 0 uses the left limit y(0-) = 0
+            for j in range(round(self.D) - 1, round(self.D) + 2):
+                if n0 < j <= n0 + b and abs(j - self.D) <= _INTEGER_TOL * self.D:
+                    slots[j - n0 - 1, kd:] = 0.0
+
+    def _first_defined(self, n0: int, count: int) -> int:
+        """Smallest ``k < count`` with ``y(t_{n0+k} - P)`` defined (``count`` if none).
+
+        The test of the step grid, ``j - D >= -tol D``, in the same double arithmetic;
+        it holds from ``floor(D)`` or ``floor(D) + 1`` on.
+        """
+        k = max(0, math.floor(self.D) - 1 - n0)
+        while k < count and (n0 + k) - self.D < -_INTEGER_TOL * self.D:
+            k += 1
+        return min(k, count)
+
+    def _gather(self, first: int, out: np.ndarray) -> None:
+        """``out[k] = ring[(first + k) mod L]``: at most two slices (``len(out) <= L``)."""
+        start, done = first % self.L, 0
+        while done < out.shape[0]:
+            k = min(out.shape[0] - done, self.L - start)
+            out[done : done + k] = self.ring[start : start + k]
+            start, done = 0, done + k
+
+
+def _copy_rows(dst: np.ndarray, src: np.ndarray) -> None:
+    """``dst[...] = src`` for arrays (b, ...) of equal shape, row by row as raw bytes.
+
+    A slot's rows are a short run between long strides, and NumPy's strided copy
+    pays per run: when every row of both arrays is one contiguous run, each row is
+    copied as one element of a ``b``-long byte-record view (2.5x faster for the
+    20000 x 4 delayed values of one path). The bytes, hence the values, are the same.
+    """
+    if dst.shape[0] and dst[0].flags.c_contiguous and src[0].flags.c_contiguous:
+        flat_dst = dst.reshape(dst.shape[0], -1)  # a view: the rows are contiguous
+        if np.may_share_memory(flat_dst, dst):  # not a copy
+            record = np.dtype((np.void, flat_dst.shape[1] * flat_dst.itemsize))
+            flat_dst.view(record)[...] = src.reshape(src.shape[0], -1).view(record)
+            return
+    dst[...] = src
 
 
 def _rows_times(a: np.ndarray, m: np.ndarray, out: np.ndarray) -> np.ndarray:
@@ -606,45 +661,72 @@ class _HeldInputs:
     ``c_n = G0 g(t_n+) + G1 g(t_{n+1}-)``: the first-order hold between the
     one-sided limits. Evaluated for :data:`_INPUT_STEPS` steps (or a block, if
     longer) at a time, so a block of few steps (many paths) does not pay the
-    signals' Python overhead on its own; every value is computed elementwise,
-    the same whatever the stretch.
+    signals' Python overhead on its own. ``g`` is computed elementwise, the same
+    whatever the stretch; so is ``c`` row by row, except in a stretch of one step
+    (BLAS rounds a one-row product its own way). The signal writes its channels
+    into preallocated arrays (``Signal._evaluate_into`` / ``_limits_into``), ``g``
+    itself receives ``g(t_n+)`` and is corrected at the jumps only.
     """
 
     def __init__(self, system: LinearDelaySDE, disc: Discretisation, n_steps: int, block: int):
         self.signal, self.dt, self.n_steps = system.inputs, disc.dt, n_steps
         self.G0T, self.G1T = disc.G0.T, disc.G1.T
         self.length = max(block, _INPUT_STEPS)
+        self.jumps = self.signal._has_jumps()  # else g(t-) = g(t+) = g(t): one evaluation
+        # buffers of the first (longest) stretch, reused by the later ones (a fresh
+        # megabyte costs its page faults every stretch): c, its second product, g(t-)
+        self._c = self._second = self._left = np.empty((0, 0))
         self.start, self.stop = 0, -1  # the cached steps [start, stop)
 
     def block(self, n0: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(t, g, c)`` of steps ``n0 .. n0+b``: ``t``, ``g`` at b+1 points, ``c`` at b."""
+        """``(t, g, c)`` of steps ``n0 .. n0+b``: ``t``, ``g`` at b+1 points, ``c`` at b.
+
+        ``c`` is a view of a reused buffer, valid until the next call.
+        """
         if not (self.start <= n0 and n0 + b <= self.stop):
             self._evaluate(n0, min(self.length, self.n_steps - n0))
         k = n0 - self.start
         return self.t[k : k + b + 1], self.g[k : k + b + 1], self.c[k : k + b]
 
     def _evaluate(self, n0: int, length: int) -> None:
-        t = (n0 + np.arange(length + 1)) * self.dt
-        left, right = evaluate_limits(self.signal, t)
-        self.g = _values_from_limits(self.signal, t, left, right)
-        self.c = _rows_times(right[:-1], self.G0T, np.empty((length, self.G0T.shape[1])))
-        self.c += _rows_times(left[1:], self.G1T, np.empty_like(self.c))
-        self.t, self.start, self.stop = t, n0, n0 + length
+        t = np.arange(n0, n0 + length + 1) * self.dt
+        ng, d = self.G0T.shape
+        if self._c.shape[0] < length:
+            self._c, self._second = np.empty((length, d)), np.empty((length, d))
+            self._left = np.empty((length + 1, ng)) if self.jumps else self._left
+        g = np.empty((length + 1, ng))  # g(t+) until the jumps are corrected below
+        # a stretch without jumps (most of a long run, e.g. between a Ramp's ends)
+        # needs one evaluation: g(t-) = g(t+) = g(t) there
+        jumps = self.jumps and self.signal._may_jump_within(t)
+        if jumps:
+            left = self._left[: length + 1]
+            self.signal._limits_into(t, left, g)
+        else:
+            self.signal._evaluate_into(t, g)
+            left = g
+        # the same two products (same rows) as ever: BLAS rounds a one-row product
+        # differently, so the split into stretches is kept as it is
+        self.c = _rows_times(g[:-1], self.G0T, self._c[:length])
+        self.c += _rows_times(left[1:], self.G1T, self._second[:length])
+        if jumps:
+            _values_from_limits(self.signal, t, left, g)
+        self.t, self.g, self.start, self.stop = t, g, n0, n0 + length
 
 
 def _values_from_limits(
     signal: Signal, t: np.ndarray, left: np.ndarray, right: np.ndarray
 ) -> np.ndarray:
-    """``g(t)`` from its one-sided limits: equal to both except where the signal jumps.
+    """``g(t)`` from its one-sided limits, in place of ``right``: equal to both except where
+    the signal jumps.
 
     Evaluates ``g`` itself only at the (few) jump times, a third of the cost
-    of evaluating it everywhere.
+    of evaluating it everywhere. Returns ``right``, now holding ``g(t)``.
     """
-    g = right.copy()
-    jumps = np.flatnonzero(np.any(left != right, axis=1))
-    if jumps.size:
-        g[jumps] = evaluate(signal, t[jumps])
-    return g
+    differ = np.flatnonzero(np.not_equal(left, right).reshape(-1))
+    if differ.size:
+        jumps = np.unique(differ // right.shape[1])
+        right[jumps] = evaluate(signal, t[jumps])
+    return right
 
 
 def _check_nonlinearity_output(h: np.ndarray, shape: tuple[int, int]) -> np.ndarray:

@@ -12,7 +12,7 @@ them with :class:`Stack` for vector signals.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,7 +35,13 @@ __all__ = [
 
 
 class Signal:
-    """Base class: a vector signal of time. Subclasses define ``_evaluate``."""
+    """Base class: a vector signal of time. Subclasses define ``_evaluate``.
+
+    A subclass may also define the one-sided limits ``_evaluate_left`` (``g(t-)``)
+    and ``_evaluate_right`` (``g(t+)``) where it jumps, and, to spare the
+    simulator a copy, ``_evaluate_into`` / ``_limits_into``, which write the
+    same values into given arrays (the built-in signals do).
+    """
 
     dim: int
 
@@ -53,6 +59,22 @@ class Signal:
     def _evaluate_right(self, t: np.ndarray) -> np.ndarray:  # g(t+)
         return self._evaluate(t)
 
+    def _has_jumps(self) -> bool:
+        """Whether ``g(t-)`` and ``g(t+)`` may differ (the class defines either limit itself)."""
+        cls = type(self)
+        return not (
+            cls._evaluate_left is Signal._evaluate_left
+            and cls._evaluate_right is Signal._evaluate_right
+            and cls._evaluate_limits is Signal._evaluate_limits
+        )
+
+    def _may_jump_within(self, t: np.ndarray) -> bool:
+        """Whether ``g(t-)`` and ``g(t+)`` may differ at some of the times ``t``.
+
+        ``False`` promises that ``_evaluate`` gives both limits at every ``t``.
+        """
+        return self._has_jumps()
+
     def _evaluate_limits(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(g(t-), g(t+))``; one evaluation for a signal without jumps."""
         cls = type(self)
@@ -63,6 +85,26 @@ class Signal:
             values = self._evaluate(t)
             return values, values
         return self._evaluate_left(t), self._evaluate_right(t)
+
+    def _evaluate_into(self, t: np.ndarray, out: np.ndarray) -> None:
+        """Write ``g(t)`` into ``out`` (N, dim), which may be a view with strided rows.
+
+        The values are those of ``_evaluate``, bit for bit.
+        """
+        out[...] = self._evaluate(t)
+
+    def _limits_into(self, t: np.ndarray, left: np.ndarray, right: np.ndarray) -> None:
+        """Write ``g(t-)`` into ``left`` and ``g(t+)`` into ``right`` (N, dim views).
+
+        The values are those of ``_evaluate_limits``, bit for bit.
+        """
+        if self._has_jumps():
+            lo, hi = self._evaluate_limits(t)
+            left[...] = lo
+            right[...] = hi
+        else:
+            self._evaluate_into(t, right)
+            left[...] = right
 
 
 def _times(t) -> np.ndarray:
@@ -88,6 +130,21 @@ def _finite(name, value) -> float:
     return as_real_scalar(name, value)
 
 
+_VALUE_METHODS = ("_evaluate", "_evaluate_left", "_evaluate_right", "_evaluate_limits")
+
+
+def _own_values(signal: Signal, cls: type) -> bool:
+    """Whether ``signal`` takes all its values from ``cls``'s own methods.
+
+    A built-in class's shortcuts (``_evaluate_into``, ``_limits_into``,
+    ``_may_jump_within``) compute what its value methods do; a subclass that
+    overrides one of those gets the generic paths of :class:`Signal` instead,
+    which call its methods as before.
+    """
+    kind = type(signal)
+    return kind is cls or all(getattr(kind, m) is getattr(cls, m) for m in _VALUE_METHODS)
+
+
 @dataclass(frozen=True)
 class Zero(Signal):
     """The zero signal of dimension ``dim``.
@@ -107,6 +164,11 @@ class Zero(Signal):
 
     def _evaluate(self, t):
         return np.zeros((t.size, self.dim))
+
+    def _evaluate_into(self, t, out):
+        if not _own_values(self, Zero):
+            return Signal._evaluate_into(self, t, out)
+        out[...] = 0.0
 
 
 @dataclass(frozen=True)
@@ -130,6 +192,11 @@ class Constant(Signal):
 
     def _evaluate(self, t):
         return np.full((t.size, 1), self.value)
+
+    def _evaluate_into(self, t, out):
+        if not _own_values(self, Constant):
+            return Signal._evaluate_into(self, t, out)
+        out[...] = self.value
 
 
 @dataclass(frozen=True)
@@ -172,7 +239,23 @@ class Sinusoid(Signal):
         return np.inf if self.omega == 0 else 2 * np.pi / abs(self.omega)
 
     def _evaluate(self, t):
-        return (self.amplitude * np.sin(self.omega * t + self.phase) + self.offset)[:, None]
+        out = np.empty((t.size, 1))
+        self._sine_into(t, out)
+        return out
+
+    def _evaluate_into(self, t, out):
+        if not _own_values(self, Sinusoid):
+            return Signal._evaluate_into(self, t, out)
+        self._sine_into(t, out)
+
+    def _sine_into(self, t, out):
+        # amplitude sin(omega t + phase) + offset, in this order of operations, with one
+        # contiguous temporary (np.sin on it as on any contiguous array)
+        phase = np.multiply(t, self.omega)
+        phase += self.phase
+        np.sin(phase, out=phase)
+        phase *= self.amplitude
+        np.add(phase, self.offset, out=out[:, 0])
 
 
 @dataclass(frozen=True)
@@ -214,13 +297,89 @@ class Ramp(Signal):
         object.__setattr__(self, "stop", stop)
         object.__setattr__(self, "dim", _scalar_dim(self.dim))
 
-    def _evaluate(self, t):
-        on = (t > self.start) & (t <= self.stop)  # also the left limit
-        return np.where(on, self.slope * t + self.offset, 0.0)[:, None]
+    def _evaluate(self, t):  # also the left limit g(t-): on (start, stop]
+        out = np.empty((t.size, 1))
+        self._one_limit_into(t, out[:, 0], left=True)
+        return out
 
-    def _evaluate_right(self, t):
-        on = (t >= self.start) & (t < self.stop)
-        return np.where(on, self.slope * t + self.offset, 0.0)[:, None]
+    def _evaluate_right(self, t):  # g(t+): on [start, stop)
+        out = np.empty((t.size, 1))
+        self._one_limit_into(t, out[:, 0], left=False)
+        return out
+
+    def _evaluate_limits(self, t):
+        if not _own_values(self, Ramp):
+            return Signal._evaluate_limits(self, t)
+        left, right = np.empty((t.size, 1)), np.empty((t.size, 1))
+        self._both_into(t, left, right)
+        return left, right
+
+    def _evaluate_into(self, t, out):
+        if not _own_values(self, Ramp):
+            return Signal._evaluate_into(self, t, out)
+        self._one_limit_into(t, out[:, 0], left=True)
+
+    def _limits_into(self, t, left, right):
+        if not _own_values(self, Ramp):
+            return Signal._limits_into(self, t, left, right)
+        self._both_into(t, left, right)
+
+    def _may_jump_within(self, t):
+        if not _own_values(self, Ramp):
+            return Signal._may_jump_within(self, t)
+        return self._side(t) == "both"
+
+    def _both_into(self, t, left, right) -> None:
+        side = self._side(t)
+        if side == "outside":
+            left[...] = 0.0
+            right[...] = 0.0
+            return
+        line = self._line(t)  # shared by both limits
+        if side == "inside":
+            left[:, 0] = line
+            right[:, 0] = line
+            return
+        self._window_into(t, line, left[:, 0], left=True)
+        self._window_into(t, line, right[:, 0], left=False)
+
+    def _one_limit_into(self, t, out, *, left: bool) -> None:
+        side = self._side(t)
+        if side == "outside":
+            out[...] = 0.0
+        elif side == "inside":
+            out[...] = self._line(t)
+        else:
+            self._window_into(t, self._line(t), out, left=left)
+
+    def _side(self, t) -> str:
+        """``"outside"``: every ``t`` outside ``[start, stop]`` (both limits 0);
+        ``"inside"``: every ``t`` inside ``(start, stop)`` (both limits on the line);
+        else ``"both"``. Most stretches of a long run lie on one side of the ends."""
+        if not t.size:
+            return "both"
+        lo, hi = t.min(), t.max()
+        if hi < self.start or lo > self.stop:
+            return "outside"
+        if self.start < lo and hi < self.stop:
+            return "inside"
+        return "both"
+
+    def _line(self, t):
+        line = np.multiply(t, self.slope)
+        line += self.offset
+        return line
+
+    def _window_into(self, t, line, out, *, left: bool) -> None:
+        """``out = line`` inside the window, ``+0.0`` outside (as ``np.where(on, line, 0.0)``)."""
+        if left:
+            on = np.greater(t, self.start)
+            on &= np.less_equal(t, self.stop)
+        else:
+            on = np.greater_equal(t, self.start)
+            on &= np.less(t, self.stop)
+        out[...] = 0.0
+        np.copyto(out, line, where=on)
 
 
 @dataclass(frozen=True)
@@ -259,18 +418,67 @@ class Stack(Signal):
         object.__setattr__(self, "channels", chans)
         object.__setattr__(self, "dim", sum(c.dim for c in chans))
 
+    # Each channel writes its own columns of one preallocated array (no stacking of pieces).
+
+    def _columns(self) -> Iterator[tuple[Signal, slice]]:
+        a = 0
+        for c in self.channels:
+            yield c, slice(a, a + c.dim)
+            a += c.dim
+
     def _evaluate(self, t):
-        return np.hstack([c._evaluate(t) for c in self.channels])
+        out = np.empty((t.size, self.dim))
+        self._channels_into(t, out)
+        return out
 
     def _evaluate_left(self, t):
-        return np.hstack([c._evaluate_left(t) for c in self.channels])
+        out = np.empty((t.size, self.dim))
+        for c, cols in self._columns():
+            out[:, cols] = c._evaluate_left(t)
+        return out
 
     def _evaluate_right(self, t):
-        return np.hstack([c._evaluate_right(t) for c in self.channels])
+        out = np.empty((t.size, self.dim))
+        for c, cols in self._columns():
+            out[:, cols] = c._evaluate_right(t)
+        return out
 
-    def _evaluate_limits(self, t):
-        limits = [c._evaluate_limits(t) for c in self.channels]
-        return np.hstack([lo for lo, _ in limits]), np.hstack([hi for _, hi in limits])
+    def _has_jumps(self) -> bool:
+        if not _own_values(self, Stack):
+            return Signal._has_jumps(self)
+        return any(c._has_jumps() for c in self.channels)
+
+    def _may_jump_within(self, t):
+        if not _own_values(self, Stack):
+            return Signal._may_jump_within(self, t)
+        return any(c._may_jump_within(t) for c in self.channels)
+
+    def _evaluate_limits(self, t):  # the channels' limits, also in a subclass (as before)
+        if not any(c._has_jumps() for c in self.channels):
+            values = np.empty((t.size, self.dim))
+            self._channels_into(t, values)
+            return values, values
+        left, right = np.empty((t.size, self.dim)), np.empty((t.size, self.dim))
+        self._channel_limits_into(t, left, right)
+        return left, right
+
+    def _evaluate_into(self, t, out):
+        if not _own_values(self, Stack):
+            return Signal._evaluate_into(self, t, out)
+        self._channels_into(t, out)
+
+    def _limits_into(self, t, left, right):
+        if not _own_values(self, Stack):
+            return Signal._limits_into(self, t, left, right)
+        self._channel_limits_into(t, left, right)
+
+    def _channels_into(self, t, out) -> None:
+        for c, cols in self._columns():
+            c._evaluate_into(t, out[:, cols])
+
+    def _channel_limits_into(self, t, left, right) -> None:
+        for c, cols in self._columns():
+            c._limits_into(t, left[:, cols], right[:, cols])
 
 
 @dataclass(frozen=True, eq=False)
