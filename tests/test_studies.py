@@ -335,3 +335,15 @@ def test_a_scaled_disturbance_keeps_the_nominal_jumps():
     ]
     scale = np.abs(runs[1].x).max()
     np.testing.assert_allclose(runs[0].x, runs[1].x, rtol=0, atol=1e-12 * scale)
+
+
+def test_cutoff_sweep_checks_scales_and_options_as_sweep_cutoff_does():
+    from eidmrc_toolbox.studies import cutoff_sweep
+
+    for scales in ([True], [[0.1, 1.0]], [1e306], "0.1"):
+        with pytest.raises(InputError) as err:
+            cutoff_sweep(EX.plant, EX.mrc, EX.eid, scales, gain_bound=100.0)
+        assert err.value.argument == "scales"
+    with pytest.raises(InputError) as err:  # a dict is not a DesignOptions
+        cutoff_sweep(EX.plant, EX.mrc, EX.eid, [0.1], options={"gain_bound": 100.0})
+    assert err.value.argument == "options"

@@ -27,10 +27,17 @@ from ..eid import EIDFilter
 from ..errors import InfeasibleDesignError, InputError, VerificationError
 from ..mrc import MRC
 from ..plant import StochasticPlant
-from .designer import Designer, DesignResult, _options
+from .designer import Designer, DesignResult
 from .options import DesignOptions, relative_tolerance
 
-__all__ = ["CutoffPoint", "CutoffSelection", "CutoffSweep", "select_cutoff", "sweep_cutoff"]
+__all__ = [
+    "CutoffPoint",
+    "CutoffSelection",
+    "CutoffSweep",
+    "cutoff_scales",
+    "select_cutoff",
+    "sweep_cutoff",
+]
 
 
 @dataclass(frozen=True)
@@ -158,6 +165,34 @@ def _scales(scales: Any) -> np.ndarray:
     return arr.reshape(-1)
 
 
+def cutoff_scales(mrc: MRC, scales: Any) -> np.ndarray:
+    """A grid of cutoff scales: positive finite numbers that keep ``s wm`` finite.
+
+    Parameters
+    ----------
+    mrc : MRC
+        The MRC whose cutoff ``wm`` the scales multiply.
+    scales : sequence of float
+        The scales (a flat sequence; strings, bools and 2-D arrays are refused).
+
+    Returns
+    -------
+    numpy.ndarray
+        The scales as a flat float array.
+
+    Raises
+    ------
+    InputError
+        Empty, non-positive, non-finite or non-numeric scales, or one that
+        overflows the cutoff (``argument="scales"``).
+    """
+    grid = _scales(scales)
+    if grid.size == 0 or np.any(grid <= 0):
+        raise InputError(f"scales must be positive and finite; got {scales!r}", argument="scales")
+    _check_cutoffs(mrc, grid)
+    return grid
+
+
 def _check_cutoffs(mrc: MRC, grid: np.ndarray) -> None:
     """Every ``s wm`` of the grid must be finite (huge scales overflow the LMI data)."""
     if not isinstance(mrc, MRC):
@@ -179,7 +214,7 @@ def _prepare(
     options: DesignOptions | None,
     design_kw: dict[str, Any],
 ) -> Designer:
-    opts = _options(options, design_kw)  # as design_eid_mrc: a DesignOptions or None
+    opts = DesignOptions.resolve(options, design_kw)  # as design_eid_mrc
     if opts.objective != "feasibility":
         raise InputError(
             "the cutoff search solves feasibility problems; pass objective='feasibility' "
@@ -235,10 +270,7 @@ def sweep_cutoff(
     >>> sw.feasible.tolist()
     [True, False]
     """
-    grid = _scales(scales)
-    if grid.size == 0 or np.any(grid <= 0):
-        raise InputError(f"scales must be positive and finite; got {scales!r}", argument="scales")
-    _check_cutoffs(mrc, grid)
+    grid = cutoff_scales(mrc, scales)
     designer = _prepare(plant, mrc, eid, options, design_kw)
     return CutoffSweep(points=tuple(_evaluate(designer, s) for s in grid))
 

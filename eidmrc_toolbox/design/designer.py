@@ -710,16 +710,6 @@ def _from_json_ready(value: Any) -> Any:
 # the designer
 
 
-def _options(options: DesignOptions | None, kwargs: Mapping[str, Any]) -> DesignOptions:
-    if options is None:
-        return DesignOptions.from_mapping(kwargs)
-    if not isinstance(options, DesignOptions):
-        raise InputError(
-            f"options must be a DesignOptions; got {type(options).__name__}", argument="options"
-        )
-    return options.replace(**kwargs) if kwargs else options
-
-
 class Designer:
     """One design problem, compiled once: solve (for several cutoffs), screen, finish.
 
@@ -1239,7 +1229,7 @@ def design_eid_mrc(
     ('linear', True)
     """
     plant = as_plant(plant)  # a control.StateSpace is converted here
-    opts = _options(options, kwargs)
+    opts = DesignOptions.resolve(options, kwargs)
     if opts.synthesis == "riccati":
         return _design_riccati(plant, mrc, eid, opts)
     return Designer(plant, mrc, eid, opts).design()
@@ -1302,7 +1292,7 @@ def design_riccati(
     True
     """
     plant = as_plant(plant)
-    opts = _options(options, {**kwargs, "synthesis": "riccati"})
+    opts = DesignOptions.resolve(options, {**kwargs, "synthesis": "riccati"})
     return _design_riccati(plant, mrc, eid, opts)
 
 

@@ -325,6 +325,28 @@ class DesignOptions:
             )
         return cls(**dict(values))
 
+    @classmethod
+    def resolve(cls, options: DesignOptions | None, overrides: Mapping[str, Any]) -> DesignOptions:
+        """``options`` (a :class:`DesignOptions`, or ``None`` for the defaults) with ``overrides``.
+
+        What :func:`~eidmrc_toolbox.design.design_eid_mrc` and the cutoff tools
+        do with their ``options=`` and keyword arguments.
+
+        Raises
+        ------
+        InputError
+            ``options`` of another type (a dict: pass its items as keywords, or
+            use :meth:`from_mapping`), or a bad override.
+        """
+        if options is None:
+            return cls.from_mapping(overrides)
+        if not isinstance(options, DesignOptions):
+            raise InputError(
+                f"options must be a DesignOptions; got {type(options).__name__}",
+                argument="options",
+            )
+        return options.replace(**overrides) if overrides else options
+
     def replace(self, **changes: Any) -> DesignOptions:
         """A copy with some options changed (validated again).
 

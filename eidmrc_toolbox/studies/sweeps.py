@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..design import Designer, DesignOptions
+from ..design.cutoff import cutoff_scales
 from ..eid import EIDFilter
 from ..errors import InputError
 from ..gains import Gains
@@ -220,22 +221,8 @@ def cutoff_sweep(
     >>> [p.feasible for p in pts], pts[0].gains.Ko.shape
     ([True, False], (2, 2))
     """
-    try:
-        grid = np.asarray(scales, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        grid = np.array([np.nan])
-    if (
-        isinstance(scales, (str, bytes))
-        or grid.size == 0
-        or not np.all(np.isfinite(grid))
-        or (np.any(grid <= 0))
-    ):
-        raise InputError(
-            f"scales must be positive finite numbers; got {scales!r}", argument="scales"
-        )
-    opts = (
-        DesignOptions.from_mapping(design_kw) if options is None else options.replace(**design_kw)
-    )
+    grid = cutoff_scales(mrc, scales)  # as sweep_cutoff: no strings, bools, 2-D, overflow
+    opts = DesignOptions.resolve(options, design_kw)
     if opts.objective != "feasibility":
         raise InputError(
             "a cutoff sweep solves feasibility problems; pass objective='feasibility' "
