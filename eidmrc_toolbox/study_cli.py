@@ -48,9 +48,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import os
 import sys
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -197,22 +195,6 @@ def _write_summary(out: Path, data: dict) -> None:
 
 
 @contextlib.contextmanager
-def _atomic_file(path: Path) -> Iterator[Any]:
-    """A binary file object on a temporary name beside ``path``, renamed over it on success."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-@contextlib.contextmanager
 def _output_folder(args) -> Iterator[Path]:
     """The folder a study writes into: ``--out`` itself, or a stage that replaces it (--force)."""
     from .cli import _check_target, _staged_folder
@@ -255,6 +237,8 @@ def _ensemble(scenario, gains, executor, out: Path, resume: bool, **kw) -> dict:
         progress=_progress,
         **kw,
     )
+    from .cli import _atomic_file
+
     with _atomic_file(out / "statistics.npz") as f:
         np.savez_compressed(
             f,
@@ -445,6 +429,8 @@ def _robustness(scenario, gains, uncertainty, windows, executor, out: Path, resu
         **study,
     )
     cplt = plot_robustness(res)
+    from .cli import _atomic_file
+
     with _atomic_file(out / "robustness.png") as f:
         cplt.figure.savefig(f, format="png", dpi=110)  # fitted by plot_robustness
     plt.close(cplt.figure)

@@ -58,24 +58,27 @@ def check_plant_modes(
     InfeasibleDesignError
         ``status="structural"``, the modes in the message.
     """
-    bad = _uncontrollable_modes(plant.A, plant.B1, -decay_rate)
-    if bad.size:
-        raise InfeasibleDesignError(
-            f"(A, B1) has uncontrollable modes {np.round(bad, 6).tolist()} with real part "
-            f">= {-decay_rate + 0.0:.4g}; no Ko can move them.",
-            status="structural",
-            hint="the plant must be stabilisable"
-            + (" (lower decay_rate)" if decay_rate > 0 else ""),
-        )
-    bad = _uncontrollable_modes(plant.A.T, plant.C.T, -observer_decay_rate)
-    if bad.size:
-        raise InfeasibleDesignError(
-            f"(C, A) has unobservable modes {np.round(bad, 6).tolist()} with real part "
-            f">= {-observer_decay_rate + 0.0:.4g}; no observer gain L can move them.",
-            status="structural",
-            hint="the plant must be detectable"
-            + (" (lower decay_rate)" if observer_decay_rate > 0 else ""),
-        )
+    # detectability of (C, A) is stabilisability of the dual pair (A', C')
+    for A, B, pair, modes, gain, needed, rate in (
+        (plant.A, plant.B1, "(A, B1)", "uncontrollable", "Ko", "stabilisable", decay_rate),
+        (
+            plant.A.T,
+            plant.C.T,
+            "(C, A)",
+            "unobservable",
+            "observer gain L",
+            "detectable",
+            observer_decay_rate,
+        ),
+    ):
+        bad = _uncontrollable_modes(A, B, -rate)
+        if bad.size:
+            raise InfeasibleDesignError(
+                f"{pair} has {modes} modes {np.round(bad, 6).tolist()} with real part "
+                f">= {-rate + 0.0:.4g}; no {gain} can move them.",
+                status="structural",
+                hint=f"the plant must be {needed}" + (" (lower decay_rate)" if rate > 0 else ""),
+            )
 
 
 def _kernel_compression(A: np.ndarray, C: np.ndarray) -> np.ndarray:
