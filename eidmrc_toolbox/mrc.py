@@ -213,7 +213,16 @@ class MRC:
 
     def with_cutoff_scale(self, scale: float) -> MRC:
         """A copy with ``wm`` multiplied by a positive ``scale`` (for cutoff sweeps)."""
-        return MRC(self.period, self.wm * as_positive_scalar("scale", scale))
+        factor = as_positive_scalar("scale", scale)
+        with np.errstate(over="ignore"):  # an overflow is refused below, by name
+            wm = self.wm * factor
+        if not np.all(np.isfinite(wm)):
+            raise InputError(
+                f"scale {factor:g} overflows the cutoff (largest |wm| entry "
+                f"{float(np.abs(self.wm).max()):g})",
+                argument="scale",
+            )
+        return MRC(self.period, wm)
 
     # frequency grids and responses ----------------------------------------------------
     def frequency_grid(self, points: int = 2000, upper: float | None = None) -> np.ndarray:

@@ -423,3 +423,11 @@ def test_from_lowpass_recovers_wm_from_any_realisation():
     assert err.value.argument == "lowpass"
     with pytest.raises(InputError, match="strictly proper"):
         MRC.from_lowpass(1.0, control.ss([[-2.0]], [[2.0]], [[1.0]], [[0.1]]))
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_a_cutoff_scale_that_overflows_is_named_without_a_warning():
+    with pytest.raises(InputError) as err:
+        F18_MRC.with_cutoff_scale(1e306)
+    assert err.value.argument == "scale"
+    np.testing.assert_array_equal(F18_MRC.with_cutoff_scale(2.0).wm, 2.0 * F18_MRC.wm)

@@ -815,8 +815,7 @@ class Designer:
                 )
             scale = as_positive_scalar("cutoff_scale", cutoff_scale)
             try:
-                with np.errstate(over="ignore"):
-                    self.mrc.with_cutoff_scale(scale)  # the scaled cutoff must be finite
+                self.mrc.with_cutoff_scale(scale)  # the scaled cutoff must be finite
             except InputError:
                 raise InputError(
                     f"cutoff_scale {scale:g} makes the MRC cutoff overflow "
