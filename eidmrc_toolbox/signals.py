@@ -514,7 +514,7 @@ class _Callable(Signal):
         return out
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True)
 class _Checked(Signal):
     """A user's :class:`Signal` subclass, its values checked at every evaluation.
 
@@ -567,7 +567,11 @@ class _Checked(Signal):
 
 
 def _checked_signal(name: str, sig: Signal) -> Signal:
-    """``sig`` with every signal not defined by this toolbox wrapped in :class:`_Checked`."""
+    """``sig`` with every signal not defined by this toolbox wrapped in :class:`_Checked`.
+
+    What the simulator evaluates (:func:`~eidmrc_toolbox.simulate.input_signal`):
+    the values are the same, but a wrong shape or a NaN names ``name``.
+    """
     if type(sig) is Stack:
         channels = tuple(_checked_signal(name, c) for c in sig.channels)
         changed = any(a is not b for a, b in zip(channels, sig.channels, strict=True))
@@ -580,9 +584,7 @@ def _checked_signal(name: str, sig: Signal) -> Signal:
             f"{name} ({type(sig).__name__}) must have a positive integer dim; got {dim!r}",
             argument=name,
         )
-    checked = _Checked(sig, int(dim), name)
-    checked(0.0)  # fail early, as for a callable
-    return checked
+    return _Checked(sig, int(dim), name)
 
 
 def as_signal(name: str, value, dim: int) -> Signal:
@@ -592,7 +594,8 @@ def as_signal(name: str, value, dim: int) -> Signal:
     sequence of per-channel signals, or a callable ``f(t) -> (dim,)``.
 
     A callable (and a user's own :class:`Signal` subclass, also inside a
-    :class:`Stack`) is checked at ``t = 0`` and at every later evaluation: a
+    :class:`Stack`, when the simulator evaluates it) is checked at ``t = 0``
+    and at every later evaluation: a
     value of the wrong size raises :class:`DimensionError`, a non-numeric or
     non-finite one :class:`InputError`, both naming ``name``. A callable must
     take one argument, ``t``.
@@ -612,8 +615,7 @@ def as_signal(name: str, value, dim: int) -> Signal:
     -------
     Signal
         ``Zero(dim)`` for ``None`` or ``0``, ``value`` itself for a
-        :class:`Signal` of this toolbox, otherwise a new signal wrapping
-        ``value`` (the checks above).
+        :class:`Signal`, otherwise a new signal wrapping ``value``.
 
     Raises
     ------
@@ -630,12 +632,14 @@ def as_signal(name: str, value, dim: int) -> Signal:
     ):
         return Zero(dim)
     if isinstance(value, Signal):
-        sig = _checked_signal(name, value)
+        sig = value  # kept as given (its type, its equality); the simulator checks its values
+        _checked_signal(name, value)(0.0)  # fail early, as for a callable
     elif callable(value):
         sig = _Callable(check_callable(name, value, "(t)"), dim, name)
         sig(0.0)  # fail early (size, finiteness) with a message naming the argument
     elif isinstance(value, Sequence) and value and all(isinstance(v, Signal) for v in value):
-        sig = _checked_signal(name, Stack(tuple(value)))
+        sig = Stack(tuple(value))
+        _checked_signal(name, sig)(0.0)
     else:
         try:
             vec = as_real_array(name, value).reshape(-1)

@@ -43,7 +43,7 @@ from .gains import Gains
 from .integrators import LinearDelaySDE, discretise, linear_coupling_matrix
 from .results import SimulationResult, loop_signal_names
 from .scenario import Scenario
-from .signals import Stack, evaluate
+from .signals import Stack, _checked_signal, evaluate
 
 __all__ = ["eid_mrc_system", "simulate", "simulate_ensemble"]
 
@@ -59,8 +59,14 @@ def _check_scenario(scenario) -> Scenario:
 
 
 def input_signal(scenario: Scenario) -> Stack:
-    """``g(t) = [r(t), wd(t)]``, the known inputs of every simulated loop."""
-    return Stack((scenario.reference, scenario.disturbance))
+    """``g(t) = [r(t), wd(t)]``, the known inputs of every simulated loop.
+
+    A user's own :class:`~eidmrc_toolbox.signals.Signal` class has its values
+    checked (shape, finiteness) at every evaluation, naming the field.
+    """
+    ref, dist = scenario.reference, scenario.disturbance
+    assert ref is not None and dist is not None  # Scenario made them signals
+    return Stack((_checked_signal("reference", ref), _checked_signal("disturbance", dist)))
 
 
 def eid_mrc_system(scenario: Scenario, gains: Gains, *, eid: bool = True) -> LinearDelaySDE:

@@ -364,7 +364,10 @@ def test_a_user_signal_class_is_checked_at_every_evaluation(f18_example):
     error naming the scenario field (it was a numpy matmul error, or a ConvergenceError
     blaming the loop)."""
     ex = dataclasses.replace(f18_example, t_final=0.2)
-    res = simulate(dataclasses.replace(ex, reference=_TwoChannels()), ex.paper_gains, dt=1e-3)
+    mine = _TwoChannels()
+    sc = dataclasses.replace(ex, reference=mine)
+    assert sc.reference is mine  # the scenario keeps the user's object and its type
+    res = simulate(sc, ex.paper_gains, dt=1e-3)
     np.testing.assert_array_equal(res.r[:, 0, :], np.c_[np.sin(res.t), np.cos(res.t)])
     with pytest.raises(DimensionError, match=r"reference \(_TwoChannels._evaluate\)"):
         dataclasses.replace(ex, reference=_TwoChannels(columns=3))
