@@ -458,21 +458,23 @@ class PathNormals:
             self._bits = _RawBits(words)
             self._scratch = _Scratch()
 
-    def reserve(self, steps: int) -> tuple[np.ndarray, np.ndarray, int]:
-        """Hand the next ``steps`` steps of normals to a kernel that draws them itself.
+    def reserve(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """Hand the next ``b`` steps of normals, for ``out``, to a kernel that draws them itself.
 
         For the compiled engine, which draws a range of paths' normals and
         advances them in one call per thread
         (:func:`~eidmrc_toolbox.engines.compiled.advance_block`). The sampler
-        counts the steps as drawn; the caller must draw exactly these steps
-        for every path with :func:`~eidmrc_toolbox.engines.normals_numba.fill_normals`
-        (which advances the states in place), so the values are those
-        :meth:`take` would have given.
+        checks ``out`` as :meth:`take` does and counts its ``b`` steps as
+        drawn; the kernel must fill exactly ``out`` for every path, as
+        :func:`~eidmrc_toolbox.engines.normals_numba.fill_normals` does (which
+        advances the states in place), so the values are those :meth:`take`
+        would have given.
 
         Parameters
         ----------
-        steps : int
-            Steps the caller draws.
+        out : numpy.ndarray
+            float64, C-contiguous, shape (b, rank, paths): where the kernel
+            writes the normals.
 
         Returns
         -------
@@ -488,15 +490,34 @@ class PathNormals:
         InputError
             The sampler is not the compiled one (the NumPy sampler keeps
             read-ahead bits that a kernel cannot continue).
+        DimensionError
+            ``out`` has another shape, dtype or layout (the kernel does not
+            check bounds).
         """
         if self._fill is None:
             raise InputError(
                 "only the compiled sampler hands its normals to a kernel",
                 argument="compiled",
             )
+        self._check_out(out)
         m0 = self.drawn
-        self.drawn += steps * self.rank
+        self.drawn += out.shape[0] * self.rank
         return self._state, self.keys, m0
+
+    def _check_out(self, out: np.ndarray) -> None:
+        n = len(self.keys)
+        if (
+            not isinstance(out, np.ndarray)
+            or out.ndim != 3
+            or out.shape[1:] != (self.rank, n)
+            or out.dtype != np.float64
+            or not out.flags.c_contiguous
+        ):
+            raise DimensionError(
+                f"out must be a C-contiguous float64 array of shape (steps, {self.rank}, {n}); "
+                f"got {getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}",
+                argument="out",
+            )
 
     def take(self, out: np.ndarray) -> None:
         """Fill ``out`` (b, rank, paths) with the next ``b`` steps of every path's normals.
@@ -513,18 +534,7 @@ class PathNormals:
             ``out`` has another shape, dtype or layout (the compiled sampler
             does not check bounds: a wrong ``out`` would corrupt memory).
         """
-        n = len(self.keys)
-        if (
-            out.ndim != 3
-            or out.shape[1:] != (self.rank, n)
-            or out.dtype != np.float64
-            or not out.flags.c_contiguous
-        ):
-            raise DimensionError(
-                f"out must be a C-contiguous float64 array of shape (steps, {self.rank}, {n}); "
-                f"got {out.dtype} {out.shape}",
-                argument="out",
-            )
+        self._check_out(out)
         b, rank, n_paths = out.shape
         count = b * rank
         if self._fill is not None:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import integrate, special, stats
 
-from eidmrc_toolbox import InputError, normals
+from eidmrc_toolbox import DimensionError, InputError, normals
 from eidmrc_toolbox.normals import PathNormals, philox4x64, sfc64_states, ziggurat_tables
 from eidmrc_toolbox.seeding import PathSeeds
 
@@ -288,7 +288,6 @@ def test_tail_draws_follow_the_normal_tail():
 
 
 def test_take_refuses_an_out_it_cannot_fill():
-    from eidmrc_toolbox.errors import DimensionError
 
     sampler = PathNormals(seeds(3), 2)
     for bad in (
@@ -324,10 +323,14 @@ def test_reserve_hands_the_next_normals_to_a_kernel(compiled_sampler):
     oa, ob = np.empty((9, 3, 20)), np.empty((9, 3, 20))
     a.take(oa[:4])
     b.take(ob[:4])
-    state, keys, m0 = b.reserve(5)
+    state, keys, m0 = b.reserve(ob[4:])
     assert m0 == 12 and b.drawn == 27
     fill_normals(state, keys, m0, ob[4:], 0, 20)
     a.take(oa[4:])
     assert np.array_equal(oa.view(np.uint64), ob.view(np.uint64))
     with pytest.raises(InputError, match="compiled"):
-        PathNormals(s, 3).reserve(1)
+        PathNormals(s, 3).reserve(ob[:1])
+    for bad in (np.empty((2, 3, 19)), np.empty((2, 3, 20), np.float32), ob[:, :, ::2], 5):
+        with pytest.raises(DimensionError):  # the kernel would write out of bounds
+            b.reserve(bad)
+    assert b.drawn == 27  # a refused call counts nothing

@@ -219,8 +219,8 @@ def advance_block(
         eta, rank, normals = _NO_NOISE, 0, None
     c0 = cols.start
     if normals is not None:
-        eta = eta[:b]  # the sampler fills every step of its ``out``
-        state, keys, m0 = normals.reserve(b)
+        eta = eta[:b]  # the kernel fills every step of it
+        state, keys, m0 = normals.reserve(eta)  # checks eta: the kernel does not
         z = ziggurat_tables()
 
         def task(p0: int, p1: int) -> None:
