@@ -103,6 +103,7 @@ class _Estimate(NamedTuple):
 
 
 _AXIS_TOL = 1e-10  # relative distance from the axis below which a root counts as on it
+_EIG_TOL = 1e3 * np.finfo(float).eps  # eigenvalue accuracy relative to ||M||_F (_hurwitz)
 _REPR_ROOTS = 4  # roots spelled out in a repr
 
 
@@ -200,7 +201,7 @@ class DelayIndependentResult:
     ----------
     A_hurwitz : bool
         All eigenvalues of ``A`` in the open left half-plane, by more than their
-        accuracy (``1e-10 max(1, ||A||_F)``).
+        accuracy (``1e3 eps ||A||_F``).
     A_plus_Ad_hurwitz : bool
         The delay-free system ``A + Ad`` is Hurwitz (the test at ``w = 0``).
     peak : float
@@ -1045,7 +1046,7 @@ def delay_independent_check_matrices(A, Ad, omega=None) -> DelayIndependentResul
     -------
     DelayIndependentResult
         ``stable_for_all_delays`` is true iff ``A`` and ``A + Ad`` are Hurwitz
-        (every eigenvalue left of the axis by more than ``1e-10 max(1, ||M||_F)``,
+        (every eigenvalue left of the axis by more than ``1e3 eps ||M||_F``,
         their accuracy: a mode at 0 computed as ``-1e-15`` is not stable) and
         the peak of ``rho`` (refined around the grid maximum) is below one.
 
@@ -1105,10 +1106,12 @@ def _hurwitz(M: np.ndarray) -> tuple[np.ndarray, bool]:
 
     Computed eigenvalues are accurate to about ``eps ||M||`` (times their
     condition): a mode at 0 comes out at ``-1e-15`` and is not stable.
-    The margin is :data:`_AXIS_TOL` ``max(1, ||M||_F)``, as for the spectrum.
+    The margin is ``1e3 eps ||M||_F`` (:data:`_EIG_TOL`): eigenvalues of condition
+    up to 1e3 are resolved, a slow but clearly stable mode (``-1e-6`` of a matrix
+    of norm 1e5) still counts.
     """
     eig = np.linalg.eigvals(M)
-    tol = _AXIS_TOL * max(1.0, float(np.linalg.norm(M)))
+    tol = _EIG_TOL * float(np.linalg.norm(M))
     return eig, bool(np.all(eig.real < -tol))
 
 

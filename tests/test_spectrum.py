@@ -422,9 +422,11 @@ def test_delay_independent_check_does_not_certify_a_mode_on_the_axis():
     assert np.linalg.eigvals(A).real.max() < 0  # what a bare "< 0" test accepted
     res = delay_independent_check_matrices(A, np.zeros((3, 3)))
     assert not res.A_hurwitz and not res.stable_for_all_delays
-    # a slow but clearly stable mode is still certified
+    # a slow but clearly stable mode is still certified, also beside a stiff one
     B = T @ np.diag([-1e-6, -1.0, -2.0]) @ np.linalg.inv(T)
     assert delay_independent_check_matrices(B, np.zeros((3, 3))).stable_for_all_delays
+    stiff = delay_independent_check_matrices(np.diag([-1e6, -1e-5]), 1e-7 * np.eye(2))
+    assert stiff.A_hurwitz and stiff.A_plus_Ad_hurwitz
 
 
 @pytest.mark.filterwarnings("error::RuntimeWarning")
