@@ -185,12 +185,12 @@ def _progress(fraction: float) -> None:
 
 
 def _write_summary(out: Path, data: dict) -> None:
+    from ._json import json_ready
     from .cli import _write_file_atomic
-    from .studies.checkpoint import _json_ready
 
     # strict JSON: a non-finite float is "inf" / "nan", as everywhere in the toolbox
     _write_file_atomic(
-        out / "summary.json", json.dumps(_json_ready(data), indent=2, allow_nan=False) + "\n"
+        out / "summary.json", json.dumps(json_ready(data), indent=2, allow_nan=False) + "\n"
     )
 
 

@@ -196,3 +196,13 @@ def test_loop_shape_html_and_summary_show_the_margins(f18_analyses):
     assert text.splitlines()[0] == "LoopShape"
     assert _cell(html, "disk margin") in text and "delay margin (s)" in text
     assert f"{shape.disk_margin:.4g}" in repr(shape) and f"{shape.peak_S:.4g}" in repr(shape)
+
+
+def test_strict_json_writes_non_finite_floats_as_strings_and_reads_them_back():
+    from eidmrc_toolbox._json import from_json_ready, json_ready
+
+    data = {"a": (1.0, np.inf), "b": [np.float32("nan"), -np.inf, 2], "c": {"d": "x"}}
+    text = json.dumps(json_ready(data), allow_nan=False)  # strict: would raise on NaN
+    assert json.loads(text) == {"a": [1.0, "inf"], "b": ["nan", "-inf", 2], "c": {"d": "x"}}
+    back = from_json_ready(json.loads(text))
+    assert back["a"] == [1.0, np.inf] and np.isnan(back["b"][0]) and back["b"][1:] == [-np.inf, 2]

@@ -51,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from .._json import from_json_ready, json_ready
 from .._validation import as_positive_scalar
 from ..closed_loop import ClosedLoop, closed_loop
 from ..eid import EIDFilter
@@ -282,7 +283,7 @@ class DesignResult:
         }
         if self.verification is not None:
             out["verification"] = dataclasses.asdict(self.verification)
-        return _json_ready(out)
+        return json_ready(out)
 
     def __repr__(self) -> str:
         norms = ", ".join(f"||{k}||={v:.4g}" for k, v in self.gain_norms().items())
@@ -578,7 +579,7 @@ def _saved_report(raw: Any) -> VerificationReport | None:
             f"the design file's 'verification' must be a mapping; got {type(raw).__name__}",
             argument="verification",
         )
-    ver = dict(_from_json_ready(dict(raw)))
+    ver = dict(from_json_ready(dict(raw)))
     _keys("verification", ver, required=_field_names(VerificationReport, required=True))
     hf = ver.pop("hf_loop", None)
     if hf is not None:
@@ -682,28 +683,6 @@ def _raise_if_failed(result: DesignResult, what: str) -> None:
             + "; ".join(result.verification.reasons)
             + ". (raise_on_failure=False returns the failed result for inspection.)"
         )
-
-
-def _json_ready(value: Any) -> Any:
-    """Tuples to lists, non-finite floats to strings, recursively."""
-    if isinstance(value, dict):
-        return {k: _json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_ready(v) for v in value]
-    if isinstance(value, float) and not np.isfinite(value):
-        return str(value)
-    return value
-
-
-def _from_json_ready(value: Any) -> Any:
-    """Undo :func:`_json_ready` for the non-finite floats."""
-    if isinstance(value, dict):
-        return {k: _from_json_ready(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_from_json_ready(v) for v in value]
-    if value in ("inf", "-inf", "nan"):
-        return float(value)
-    return value
 
 
 # ---------------------------------------------------------------------------

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._json import json_ready
 from ..errors import InputError
 
 __all__ = ["CheckpointFolder", "fingerprint"]
@@ -48,17 +49,6 @@ def fingerprint(*objects) -> str:
         Hex digest.
     """
     return hashlib.sha256(pickle.dumps(objects, protocol=4)).hexdigest()
-
-
-def _json_ready(value):
-    """Tuples to lists, non-finite floats to ``"nan"``/``"inf"``/``"-inf"``, recursively."""
-    if isinstance(value, dict):
-        return {k: _json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_ready(v) for v in value]
-    if isinstance(value, (float, np.floating)) and not np.isfinite(value):
-        return str(float(value))
-    return value
 
 
 def _flatten(block: dict) -> dict[str, np.ndarray]:
@@ -138,7 +128,7 @@ class CheckpointFolder:
             )
         self.path = Path(path)
         self.n_blocks = int(n_blocks)
-        self.manifest = _json_ready({"format": _FORMAT, **manifest, "n_blocks": self.n_blocks})
+        self.manifest = json_ready({"format": _FORMAT, **manifest, "n_blocks": self.n_blocks})
         try:
             text = json.dumps(self.manifest, indent=2, allow_nan=False) + "\n"
         except (TypeError, ValueError) as exc:

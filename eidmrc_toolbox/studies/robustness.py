@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from .._json import json_ready
 from .._validation import as_positive_scalar, frozen_array
 from ..ensemble import check_windows, run_options
 from ..errors import ConvergenceError, InputError
@@ -42,7 +43,7 @@ from ..scenario import Scenario
 from ..signals import Signal
 from ..simulate import eid_mrc_system
 from ..spectrum import delay_independent_check_matrices, delay_spectrum_matrices
-from .checkpoint import _json_ready, fingerprint
+from .checkpoint import fingerprint
 from .ensembles import _run_blocks, block_bounds, system_statistics
 
 __all__ = [
@@ -545,7 +546,7 @@ class RobustnessResult:
         :meth:`~eidmrc_toolbox.design.DesignResult.summary`.
         """
         lo, hi = self.stability_interval()
-        return _json_ready(
+        return json_ready(
             {
                 "n_samples": self.n_samples,
                 "probability_stable": self.probability_stable,
