@@ -1,6 +1,5 @@
 """The compiled (numba) block engine against the NumPy loop engine and exact moments."""
 
-import itertools
 import subprocess
 import sys
 
@@ -277,34 +276,23 @@ def test_sub_blocks_and_threads_change_no_state_with_normals_in_the_kernel(compi
         assert np.array_equal(getattr(reference, name), getattr(split, name)), name
 
 
-def test_path_threads_share_pieces_so_a_delayed_thread_holds_up_nothing():
-    """A pool thread stuck in its first piece: the caller takes every other piece."""
+def test_path_threads_a_pool_thread_that_starts_late_leaves_its_range_to_the_caller():
+    """The pool's only thread is busy elsewhere: the caller runs both ranges and returns."""
     import threading
 
-    from eidmrc_toolbox.engines import MIN_PATHS_PER_PIECE, PathThreads
+    from eidmrc_toolbox.engines import PathThreads
 
-    with PathThreads(1000, 2, pieces=4) as threads:
-        assert len(threads.pieces) == 8 and threads.pieces[0][0] == 0
-        assert threads.pieces[-1][1] == 1000
-        assert all(a[1] == b[0] for a, b in itertools.pairwise(threads.pieces))
-        assert all(p0 % 8 == 0 and p1 - p0 >= MIN_PATHS_PER_PIECE for p0, p1 in threads.pieces)
-        caller, done, release = threading.get_ident(), [], threading.Event()
-        lock = threading.Lock()
-
-        def task(p0, p1):
-            with lock:
-                done.append((p0, threading.get_ident()))
-                mine = sum(ident == caller for _, ident in done)
-            if threading.get_ident() != caller:
-                assert release.wait(timeout=30)
-            elif mine >= len(threads.pieces) - 1:
-                release.set()
-
-        threads(task)
-        assert sorted(p0 for p0, _ in done) == [p0 for p0, _ in threads.pieces]
-        assert sum(ident == caller for _, ident in done) >= len(threads.pieces) - 1
-    with PathThreads(200, 2, pieces=4) as threads:
-        assert threads.pieces == threads.ranges  # 100 paths a range: fewer than 2 x 64
+    with PathThreads(1000, 2) as threads:
+        (a0, a1), (b0, b1) = threads.ranges  # contiguous, on multiples of 8
+        assert a0 == 0 and a1 == b0 and b1 == 1000 and a1 % 8 == 0 and 400 < a1 < 600
+        release = threading.Event()
+        busy = threads._pool.submit(release.wait, 30)  # occupies the pool's thread
+        caller, done = threading.get_ident(), []
+        threads(lambda p0, p1: done.append((p0, p1, threading.get_ident())))
+        assert [(p0, p1) for p0, p1, _ in done] == threads.ranges
+        assert all(ident == caller for *_, ident in done)
+        release.set()
+        assert busy.result(timeout=30)
 
 
 def test_aligned_zeros_start_on_a_cache_line():

@@ -57,9 +57,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "ENGINES",
-    "MIN_PATHS_PER_PIECE",
     "MIN_PATHS_PER_THREAD",
-    "PIECES_PER_THREAD",
     "BlockAdvance",
     "PathThreads",
     "aligned_zeros",
@@ -72,12 +70,6 @@ __all__ = [
 #: Fewest paths a thread gets: below this a block's work is shorter than
 #: handing it to a thread (measured on F-18: 128 paths x 49 steps take 0.2 ms).
 MIN_PATHS_PER_THREAD = 128
-#: Fewest paths in a piece of a thread's range (:class:`PathThreads`).
-MIN_PATHS_PER_PIECE = 64
-#: Pieces a thread's range is cut into, at most (:class:`PathThreads`). One:
-#: on the 2-core project machine (load 2.9), 2 or 4 pieces per range made a
-#: 1000-path F-18 run 4.5 % slower (more hand-overs) than one piece.
-PIECES_PER_THREAD = 1
 _ALIGN = 8  # range bounds are multiples of this: each thread writes whole cache lines
 _CACHE_LINE = 64  # bytes
 
@@ -170,14 +162,15 @@ def path_threads(n_paths: int) -> int:
 class PathThreads:
     """Runs ``task(p0, p1)`` over contiguous ranges of a chunk's paths on threads.
 
-    The paths are cut into ``threads`` ranges, and each range into up to
-    ``pieces`` pieces of at least :data:`MIN_PATHS_PER_PIECE` paths. The
-    calling thread and a pool take the pieces in order, each the next one
-    not yet taken, so a thread that the machine delays (other work on its
-    core, a late wake-up) leaves its share to the others instead of holding
-    up the call: the caller waits only for the pieces other threads took. A
-    call returns when all pieces are done and re-raises the first error.
-    Close it (or use it as a context manager) to stop the pool.
+    The paths are cut into ``threads`` ranges. The calling thread and a pool
+    take the ranges in order, each the next one not yet taken, so a pool
+    thread that starts late (other work on its core, a late wake-up) leaves
+    its range to the caller instead of holding up the call: the caller waits
+    only for the ranges other threads took. (Cutting each range into smaller
+    pieces for finer sharing made a 1000-path F-18 run 4.5 % slower on the
+    2-core project machine: more hand-overs.) A call returns when all ranges
+    are done and re-raises the first error. Close it (or use it as a context
+    manager) to stop the pool.
 
     Parameters
     ----------
@@ -186,31 +179,26 @@ class PathThreads:
     threads : int
         Number of ranges (and threads, the caller's included); fewer when the
         paths do not fill them (ranges start at multiples of 8 paths).
-    pieces : int
-        Pieces per range, at most.
 
     Raises
     ------
     InputError
-        No paths, no threads or no pieces.
+        No paths or no threads.
     """
 
-    def __init__(self, n_paths: int, threads: int, pieces: int = PIECES_PER_THREAD):
-        if n_paths < 1 or threads < 1 or pieces < 1:
+    def __init__(self, n_paths: int, threads: int):
+        if n_paths < 1 or threads < 1:
             raise InputError(
-                f"need at least one path, one thread and one piece; got {n_paths} paths, "
-                f"{threads} threads, {pieces} pieces",
+                f"need at least one path and one thread; got {n_paths} paths, {threads} threads",
                 argument="threads",
             )
         self.ranges = _cut(0, n_paths, threads)  # non-empty, in order
-        per_range = max(1, min(pieces, (n_paths // len(self.ranges)) // MIN_PATHS_PER_PIECE))
-        self.pieces = [q for p0, p1 in self.ranges for q in _cut(p0, p1, per_range)]
         self._pool = ThreadPoolExecutor(
             max(1, len(self.ranges) - 1), thread_name_prefix="eidmrc-paths"
         )
 
     def __call__(self, task: Callable[[int, int], None]) -> None:
-        pieces, n = self.pieces, len(self.pieces)
+        ranges, n = self.ranges, len(self.ranges)
         cond = threading.Condition()
         taken, done, errors = [0], [0], []
 
@@ -222,7 +210,7 @@ class PathThreads:
                         return
                     taken[0] = i + 1
                 try:
-                    task(*pieces[i])
+                    task(*ranges[i])
                 except BaseException as exc:  # re-raised in the caller
                     with cond:
                         errors.append(exc)
@@ -235,7 +223,7 @@ class PathThreads:
         for _ in self.ranges[1:]:
             self._pool.submit(run)  # a thread that starts late finds nothing left to do
         run()
-        with cond:  # the pieces the pool's threads took
+        with cond:  # the ranges the pool's threads took
             cond.wait_for(lambda: done[0] == n)
         if errors:
             raise errors[0]
