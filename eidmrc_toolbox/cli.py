@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from . import __version__
+from ._files import write_atomic
 from .errors import EidMrcError, InfeasibleDesignError, InputError, VerificationError
 
 if TYPE_CHECKING:
@@ -281,26 +282,9 @@ def _staged_folder(path: Path, *, force: bool) -> Iterator[Path]:
             shutil.rmtree(stage, ignore_errors=True)
 
 
-@contextlib.contextmanager
-def _atomic_file(path: Path) -> Iterator[Any]:
-    """A binary file object on a temporary name beside ``path``, renamed over it on success."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def _write_file_atomic(path: Path, text: str) -> None:
     """Write ``text`` (UTF-8) to a temporary file beside ``path``, then rename it over ``path``."""
-    with _atomic_file(path) as f:
-        f.write(text.encode("utf-8"))
+    write_atomic(path, text.encode("utf-8"))
 
 
 def _json_text(data: dict) -> str:

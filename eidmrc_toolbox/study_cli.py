@@ -53,6 +53,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ._files import atomic_file
 from .errors import InputError
 
 if TYPE_CHECKING:
@@ -237,9 +238,7 @@ def _ensemble(scenario, gains, executor, out: Path, resume: bool, **kw) -> dict:
         progress=_progress,
         **kw,
     )
-    from .cli import _atomic_file
-
-    with _atomic_file(out / "statistics.npz") as f:
+    with atomic_file(out / "statistics.npz") as f:
         np.savez_compressed(
             f,
             t=st.t,
@@ -429,9 +428,7 @@ def _robustness(scenario, gains, uncertainty, windows, executor, out: Path, resu
         **study,
     )
     cplt = plot_robustness(res)
-    from .cli import _atomic_file
-
-    with _atomic_file(out / "robustness.png") as f:
+    with atomic_file(out / "robustness.png") as f:
         cplt.figure.savefig(f, format="png", dpi=110)  # fitted by plot_robustness
     plt.close(cplt.figure)
     return {"kind": "robustness", **res.summary()}

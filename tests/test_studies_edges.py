@@ -412,3 +412,26 @@ def test_force_refuses_the_current_folder_and_its_parents(tmp_path, monkeypatch,
         assert "current folder" in _err(capsys)
         assert _snapshot(tmp_path) == before
         assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "study.toml"]
+
+
+def test_a_failed_block_write_leaves_no_file_and_the_earlier_block(tmp_path, monkeypatch):
+    """save() writes through a unique temporary name: a failing writer leaves neither a
+    partial block nor a temporary file, and an earlier copy of the block stays."""
+    from eidmrc_toolbox.studies.checkpoint import CheckpointFolder
+
+    folder = CheckpointFolder(tmp_path / "ck", {"fingerprint": "f1", "kind": "t"}, 2)
+    folder.save(0, {"x": np.arange(3.0)})
+    before = (tmp_path / "ck" / "block_00000.npz").read_bytes()
+
+    def broken_savez(file, **arrays):
+        file.write(b"PK\x03\x04 half a zip")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(np, "savez", broken_savez)
+    with pytest.raises(OSError, match="disk full"):
+        folder.save(0, {"x": np.arange(4.0)})
+    assert (tmp_path / "ck" / "block_00000.npz").read_bytes() == before
+    assert sorted(p.name for p in (tmp_path / "ck").iterdir()) == [
+        "block_00000.npz",
+        "manifest.json",
+    ]

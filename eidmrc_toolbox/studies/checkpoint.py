@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._files import atomic_file, write_atomic
 from .._json import json_ready
 from ..errors import InputError
 
@@ -171,16 +172,10 @@ class CheckpointFolder:
             raise InputError(
                 f"cannot create checkpoint folder {self.path}: {exc}", argument="checkpoint"
             ) from exc
-        self._write_atomic(file, text.encode())
+        write_atomic(file, text.encode())
 
     def _block_file(self, index: int) -> Path:
         return self.path / f"block_{index:05d}.npz"
-
-    @staticmethod
-    def _write_atomic(file: Path, data: bytes) -> None:
-        tmp = file.with_name(file.name + ".tmp")
-        tmp.write_bytes(data)
-        os.replace(tmp, file)
 
     def finished(self) -> list[int]:
         """Indices of the blocks already on disk."""
@@ -207,9 +202,8 @@ class CheckpointFolder:
         flat = _flatten(block)
         flat[_FINGERPRINT_KEY] = np.asarray(self.fingerprint)
         flat[_INDEX_KEY] = np.asarray(index)
-        tmp = self._block_file(index).with_suffix(".tmp.npz")
-        np.savez(tmp, **flat)  # type: ignore[arg-type]
-        os.replace(tmp, self._block_file(index))
+        with atomic_file(self._block_file(index)) as f:
+            np.savez(f, **flat)  # type: ignore[arg-type]
 
     def load(self, index: int) -> dict:
         """Block ``index`` as written by :meth:`save` (arrays bit for bit).
