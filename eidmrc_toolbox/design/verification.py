@@ -357,17 +357,23 @@ def _finite_matrix(what: str, value: Any, shape: tuple[int, int], argument: str)
     return arr
 
 
+def _type_hint(value: Any, other: type, other_hint: str, reader: str) -> str:
+    """What to say of a wrong-typed certificate: the other kind's checker, or its reader."""
+    if isinstance(value, other):
+        return f" ({other_hint})"
+    if isinstance(value, Mapping):
+        return f" ({reader}.from_dict reads a mapping)"
+    return ""
+
+
 def _certificate_shape(cl: ClosedLoop, certificate: Certificate) -> None:
     """The certificate fits ``cl``: its type, shapes, finite entries and scalars."""
     if not isinstance(certificate, Certificate):
-        hint = (
-            " (an AnalysisCertificate is checked by verify_gains)"
-            if isinstance(certificate, AnalysisCertificate)
-            else (
-                " (Certificate.from_dict reads a mapping)"
-                if isinstance(certificate, Mapping)
-                else ""
-            )
+        hint = _type_hint(
+            certificate,
+            AnalysisCertificate,
+            "an AnalysisCertificate is checked by verify_gains",
+            "Certificate",
         )
         raise InputError(
             f"certificate must be a Certificate; got {type(certificate).__name__}{hint}",
@@ -399,14 +405,11 @@ def _check_analysis_fits(cl: ClosedLoop, analysis: Any) -> None:
     if analysis is None:
         return
     if not isinstance(analysis, AnalysisCertificate):
-        hint = (
-            " (a design Certificate is checked by verify)"
-            if isinstance(analysis, Certificate)
-            else (
-                " (AnalysisCertificate.from_dict reads a mapping)"
-                if isinstance(analysis, Mapping)
-                else ""
-            )
+        hint = _type_hint(
+            analysis,
+            Certificate,
+            "a design Certificate is checked by verify",
+            "AnalysisCertificate",
         )
         raise InputError(
             f"analysis must be an AnalysisCertificate or None; got {type(analysis).__name__}{hint}",
