@@ -1,5 +1,6 @@
 """DesignOptions: one validated list of options, floors and caps that stop runaway work."""
 
+import numpy as np
 import pytest
 
 from eidmrc_toolbox import InputError
@@ -48,3 +49,28 @@ def test_normalisation_and_round_trip():
 
 def test_config_design_keys_are_the_option_fields():
     assert DESIGN_KEYS | {"tracking"} == set(DesignOptions.field_names())
+
+
+def test_resolve_merges_overrides_into_the_base_or_the_defaults():
+    from eidmrc_toolbox.design.options import DesignOptions
+
+    base = DesignOptions(margin=1e-3)
+    assert DesignOptions.resolve(None, {}) == DesignOptions()
+    assert DesignOptions.resolve(base, {}) is base
+    merged = DesignOptions.resolve(base, {"decay_rate": 0.5})
+    assert (merged.margin, merged.decay_rate) == (1e-3, 0.5)
+    with pytest.raises(InputError) as err:
+        DesignOptions.resolve({"margin": 1e-3}, {})
+    assert err.value.argument == "options"
+
+
+def test_cutoff_scales_are_positive_and_keep_the_cutoff_finite(f18_example):
+    from eidmrc_toolbox.design.cutoff import cutoff_scales
+
+    grid = cutoff_scales(f18_example.mrc, (0.5, 2))
+    assert grid.dtype == float and grid.tolist() == [0.5, 2.0]
+    assert float(np.abs(f18_example.mrc.wm).max()) * 1e306 == np.inf  # 250 x 1e306 overflows
+    for bad in ([], [0.0], [-1.0], [True], [[0.5]], ["1"], [1e306]):
+        with pytest.raises(InputError) as err:
+            cutoff_scales(f18_example.mrc, bad)
+        assert err.value.argument == "scales"

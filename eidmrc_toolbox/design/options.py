@@ -332,6 +332,17 @@ class DesignOptions:
         What :func:`~eidmrc_toolbox.design.design_eid_mrc` and the cutoff tools
         do with their ``options=`` and keyword arguments.
 
+        Parameters
+        ----------
+        options : DesignOptions or None
+            The base options (``None``: the defaults).
+        overrides : mapping of str -> object
+            Option names and values replacing the base's.
+
+        Returns
+        -------
+        DesignOptions
+
         Raises
         ------
         InputError
